@@ -1,0 +1,5 @@
+import sys
+
+from beermat_fmi.cli import main
+
+sys.exit(main())

@@ -1,0 +1,27 @@
+import json
+import subprocess
+import sys
+
+import pytest
+
+
+@pytest.mark.slow
+def test_check_command_json(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "beermat_fmi", "check", "--json"],
+                          capture_output=True, text=True, timeout=600, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    report = json.loads(proc.stdout)
+    assert report["passed"] is True
+    names = [c["name"] for c in report["checks"]]
+    assert any("Euler-Lagrange" in n for n in names) and len(names) >= 20
+    assert all(c["passed"] for c in report["checks"])
+
+
+def test_help_and_unknown_command(tmp_path):
+    def run(*args):
+        return subprocess.run([sys.executable, "-m", "beermat_fmi", *args], capture_output=True,
+                              text=True, cwd=tmp_path)
+    out = run("--help")
+    assert out.returncode == 0 and "check" in out.stdout
+    bad = run("fly-away")
+    assert bad.returncode == 2 and "invalid choice" in bad.stderr
