@@ -49,11 +49,21 @@ class Flight:
         return self.outputs[:, 6:9]
 
 
-def _sample(model, xs: np.ndarray, wind, p) -> tuple:
-    out = np.array(model.outputs.map(xs.shape[1])(xs, wind, p)).T
-    inv = model.invariants.map(xs.shape[1])(xs, p)
-    energy, L, omega = (np.array(v) for v in inv[:3])
-    return out, omega.T, energy.ravel(), L.T
+def flight_from_states(t, states, charts, params: FullParameters, wind=(0.0, 0.0, 0.0), *,
+                       laminar: str = "invariant", **extra) -> Flight:
+    """A :class:`Flight` from states (rows) each given in its chart."""
+    t, states, charts = np.asarray(t, float), np.asarray(states, float), np.asarray(charts, int)
+    p, wind = params.vector(), np.asarray(wind, dtype=float)
+    n = t.size
+    outputs, omega = np.empty((n, len(OUTPUT_NAMES))), np.empty((n, 3))
+    energy, L = np.empty(n), np.empty((n, 3))
+    for k in np.unique(charts):
+        idx = np.nonzero(charts == k)[0]
+        model, xs = full_model(int(k), laminar), states[idx].T
+        outputs[idx] = np.array(model.outputs.map(idx.size)(xs, wind, p)).T
+        e, ang, om = (np.array(v) for v in model.invariants.map(idx.size)(xs, p)[:3])
+        energy[idx], L[idx], omega[idx] = e.ravel(), ang.T, om.T
+    return Flight(t, outputs, omega, energy, L, charts, **extra)
 
 
 def fly(params: FullParameters, t_end: float, initial: InitialConditions | tuple | None = None,
@@ -118,15 +128,11 @@ def fly(params: FullParameters, t_end: float, initial: InitialConditions | tuple
         break
     else:
         raise FlightError(f"more than {max_segments} chart switches before t = {t:.9g} s")
-    ts, outs, omegas, energies, Ls, charts = [], [], [], [], [], []
-    seen = set()
-    for ts_seg, xs, k, model in segments:
+    ts, xs, charts, seen = [], [], [], set()
+    for ts_seg, xs_seg, k, _ in segments:
         keep = np.array([tt not in seen for tt in ts_seg])   # a sample at a switch time once
         seen.update(ts_seg.tolist())
-        if not keep.any():
-            continue
-        out, om, en, L = _sample(model, xs[:, keep], wind, p)
-        ts.append(ts_seg[keep]); outs.append(out); omegas.append(om)
-        energies.append(en); Ls.append(L); charts.append(np.full(keep.sum(), k))
-    return Flight(np.concatenate(ts), np.vstack(outs), np.vstack(omegas), np.concatenate(energies),
-                  np.vstack(Ls), np.concatenate(charts), switches, landing, (chart, x), nfev)
+        ts.append(ts_seg[keep]); xs.append(xs_seg[:, keep].T); charts.append(np.full(keep.sum(), k))
+    return flight_from_states(np.concatenate(ts), np.vstack(xs), np.concatenate(charts), params, wind,
+                              laminar=laminar, switches=switches, landing_time=landing,
+                              final_state=(chart, x), nfev=nfev)

@@ -1,0 +1,45 @@
+"""Full-model flights with the embedded solvers (DOPRI54, ROW23, auto) — the toolkit's fast path.
+
+The same compiled solver as the Co-Simulation FMUs, called in-process. For
+the independent SciPy reference see ``beermat_fmi.model.scipy_flight``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from beermat_fmi.model import FullParameters, InitialConditions, initial_state
+from beermat_fmi.model.scipy_flight import Flight, flight_from_states
+from beermat_fmi.native import full_native
+
+
+def fly(params: FullParameters, t_end: float, initial: InitialConditions | tuple | None = None, *,
+        method: str = "auto", rtol: float = 1e-6, atol: float = 1e-9, t_eval=None,
+        floor: bool = False, laminar: str = "invariant", wind=(0.0, 0.0, 0.0),
+        log_steps: int = 0) -> Flight:
+    """Fly the full model to t_end (s) or, with ``floor``, to the landing (z = 0).
+
+    Samples at ``t_eval`` (default 2 ms apart, the paper's 500 fps) are
+    reached exactly, as a Co-Simulation master would. Stats and (with
+    ``log_steps``) the accepted steps are in ``flight.native``.
+    """
+    if not (math.isfinite(t_end) and t_end > 0):
+        raise ValueError(f"t_end must be a positive finite time in s, got {t_end!r}")
+    initial = InitialConditions() if initial is None else initial
+    chart, x0 = initial_state(initial) if isinstance(initial, InitialConditions) else initial
+    t_eval = np.arange(1, int(round(t_end / 0.002)) + 1) * 0.002 if t_eval is None else np.asarray(t_eval, float)
+    t_out = t_eval[t_eval > 0]
+    lib = full_native(laminar)
+    res = lib.simulate(x0, params.vector(), t_out, u=wind, chart=chart, method=method, rtol=rtol,
+                       atol=atol, stop_at_event=floor, log_steps=log_steps)
+    t = np.concatenate([[0.0], res.t]) if t_eval.size and t_eval[0] == 0 else res.t
+    X = np.vstack([x0, res.x]) if t.size > res.t.size else res.x
+    C = np.concatenate([[chart], res.chart]) if t.size > res.t.size else res.chart
+    if res.event_time is not None:
+        t, X, C = np.append(t, res.event_time), np.vstack([X, res.event_state]), np.append(C, res.event_chart)
+    flight = flight_from_states(t, X, C, params, wind, laminar=laminar, landing_time=res.event_time,
+                                final_state=(int(C[-1]), X[-1]), nfev=res.stats["nfev"])
+    flight.native = res
+    return flight

@@ -1,0 +1,182 @@
+"""The embedded solvers (DOPRI54, ROW23, auto) from Python, through ctypes.
+
+A model's CasADi Functions are code-generated, compiled together with the
+same ``solver.c`` that goes into the Co-Simulation FMUs, and loaded; the
+library is cached (``$BEERMAT_FMI_CACHE``, default ``~/.cache/beermat-fmi``)
+under a hash of every source it was made from.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import tempfile
+import threading
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import casadi as ca
+import numpy as np
+
+from beermat_fmi import fmu_build, model as _model_pkg
+from beermat_fmi.fmu_build import codegen, compiler
+
+METHODS = {"auto": 0, "ROW23": 1, "DOPRI54": 2}
+_STAT_NAMES = ("steps", "rejected", "nfev", "njev", "nlu", "nswitch", "steps_dopri", "steps_row")
+_DP = ctypes.POINTER(ctypes.c_double)
+_IP = ctypes.POINTER(ctypes.c_int)
+_LP = ctypes.POINTER(ctypes.c_long)
+_lock = threading.Lock()
+_loaded: dict[str, "NativeModel"] = {}
+
+
+class SolverError(RuntimeError):
+    """The embedded solver failed; the message says what and at which time."""
+
+
+def solver_method(name: str) -> int:
+    try:
+        return METHODS[name]
+    except KeyError:
+        raise ValueError(f"unknown solver {name!r}; valid: {', '.join(METHODS)}") from None
+
+
+@dataclass
+class NativeResult:
+    t: np.ndarray                 # output times reached
+    x: np.ndarray                 # states at t (rows), each in its chart
+    chart: np.ndarray
+    event_time: float | None      # floor reached (s), if stop_at_event
+    event_state: np.ndarray | None
+    event_chart: int | None
+    stats: dict
+    step_t: np.ndarray            # accepted steps: time after the step
+    step_h: np.ndarray            # and its size (s)
+    step_method: np.ndarray       # 1 ROW23, 2 DOPRI54
+
+
+def _source_key() -> str:
+    files = sorted(Path(_model_pkg.__file__).parent.glob("*.py")) + \
+        sorted(Path(fmu_build.__file__).parent.glob("*.py")) + sorted(codegen.C_DIR.glob("*"))
+    return compiler.digest([f for f in files if f.is_file()], ca.__version__, " ".join(compiler.CFLAGS))
+
+
+class NativeModel:
+    """A compiled model library: rhs, outputs and simulate through the embedded solvers."""
+
+    def __init__(self, path: Path, warnings: str = ""):
+        self.path = Path(path)
+        self.warnings = warnings
+        lib = ctypes.CDLL(str(self.path))
+        self._lib = lib
+        sizes = (ctypes.c_int * 6)()
+        lib.bm_sizes(sizes)
+        self.n_x, self.n_u, self.n_p, self.n_y, self.n_chart, self.event_index = list(sizes)
+        lib.bm_simulate.restype = ctypes.c_int
+        lib.bm_simulate.argtypes = [ctypes.c_int, ctypes.c_double, ctypes.c_double, ctypes.c_double,
+                                    ctypes.c_double, ctypes.c_int, _DP, _DP, _DP,
+                                    ctypes.c_int, _DP, _DP, _IP, ctypes.c_int, _DP, _LP,
+                                    _DP, _DP, _IP, ctypes.c_long, _LP, ctypes.c_char_p, ctypes.c_int]
+        for name in ("bm_rhs", "bm_outputs"):
+            getattr(lib, name).argtypes = [ctypes.c_int, ctypes.c_double, _DP, _DP, _DP, _DP]
+
+    @staticmethod
+    def _vec(v, n: int, what: str) -> np.ndarray:
+        a = np.ascontiguousarray(np.asarray(v, dtype=float).ravel())
+        if a.size != n:
+            raise ValueError(f"{what} must have {n} entries, got {a.size}")
+        return a
+
+    def _call(self, name: str, n_out: int, chart, t, x, u, p) -> np.ndarray:
+        x = self._vec(x, self.n_x, "x")
+        u = self._vec(np.zeros(self.n_u) if u is None else u, self.n_u, "u")
+        p = self._vec(p, self.n_p, "p")
+        out = np.empty(n_out)
+        if getattr(self._lib, name)(int(chart), float(t), x.ctypes.data_as(_DP), u.ctypes.data_as(_DP),
+                                    p.ctypes.data_as(_DP), out.ctypes.data_as(_DP)) != 0:
+            raise SolverError(f"{name} failed")
+        return out
+
+    def rhs(self, x, p, u=None, chart: int = 0, t: float = 0.0) -> np.ndarray:
+        return self._call("bm_rhs", self.n_x, chart, t, x, u, p)
+
+    def outputs(self, x, p, u=None, chart: int = 0, t: float = 0.0) -> np.ndarray:
+        return self._call("bm_outputs", self.n_y, chart, t, x, u, p)
+
+    def simulate(self, x0, p, t_out, *, u=None, t0: float = 0.0, chart: int = 0,
+                 method: str = "auto", rtol: float = 1e-6, atol: float = 1e-9, h_fixed: float = 0.0,
+                 stop_at_event: bool = False, log_steps: int = 0) -> NativeResult:
+        """Integrate from x0 at t0 through every output time (reached exactly, in order)."""
+        code = solver_method(method)
+        x0 = self._vec(x0, self.n_x, "x0")
+        p = self._vec(p, self.n_p, "p")
+        u = self._vec(np.zeros(self.n_u) if u is None else u, self.n_u, "u")
+        t_out = np.ascontiguousarray(np.asarray(t_out, dtype=float).ravel())
+        if t_out.size == 0 or not np.all(np.isfinite(t_out)) or np.any(np.diff(t_out) < 0) or t_out[0] < t0:
+            raise ValueError("t_out must be finite, ascending and not before t0")
+        if not 0 <= chart < self.n_chart:
+            raise ValueError(f"chart must be in 0..{self.n_chart - 1}, got {chart}")
+        n = t_out.size
+        x_out = np.empty((n, self.n_x))
+        chart_out = np.empty(n, dtype=np.intc)
+        result = np.empty(2 + self.n_x)
+        stats = np.zeros(8, dtype=np.int_)
+        cap = int(log_steps)
+        log_t, log_h = np.empty(max(cap, 1)), np.empty(max(cap, 1))
+        log_m = np.empty(max(cap, 1), dtype=np.intc)
+        log_n = ctypes.c_long(0)
+        msg = ctypes.create_string_buffer(512)
+        rows = self._lib.bm_simulate(
+            code, float(rtol), float(atol), float(h_fixed), float(t0), int(chart),
+            x0.ctypes.data_as(_DP), u.ctypes.data_as(_DP), p.ctypes.data_as(_DP),
+            n, t_out.ctypes.data_as(_DP), x_out.ctypes.data_as(_DP), chart_out.ctypes.data_as(_IP),
+            int(stop_at_event), result.ctypes.data_as(_DP), stats.ctypes.data_as(_LP),
+            log_t.ctypes.data_as(_DP), log_h.ctypes.data_as(_DP), log_m.ctypes.data_as(_IP),
+            cap, ctypes.byref(log_n), msg, len(msg))
+        if rows < 0:
+            raise SolverError(msg.value.decode())
+        hit = not np.isnan(result[0])
+        k = log_n.value
+        return NativeResult(t_out[:rows], x_out[:rows], chart_out[:rows].astype(int),
+                            float(result[0]) if hit else None,
+                            result[1:1 + self.n_x].copy() if hit else None,
+                            int(result[1 + self.n_x]) if hit else None,
+                            dict(zip(_STAT_NAMES, map(int, stats))),
+                            log_t[:k].copy(), log_h[:k].copy(), log_m[:k].astype(int))
+
+
+def build_native(spec: codegen.ModelSpec, output: Path) -> NativeModel:
+    """Generate, compile and load a model library (no cache)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        codegen.generate(spec, tmp)
+        sources = [tmp / f"{spec.identifier}_casadi.c", tmp / f"{spec.identifier}_model.c",
+                   codegen.C_DIR / "solver.c", codegen.C_DIR / "native.c"]
+        tmp_out = tmp / output.name
+        warnings = compiler.compile_shared(sources, tmp_out, [tmp, codegen.C_DIR])
+        output.parent.mkdir(parents=True, exist_ok=True)
+        tmp_out.replace(output)
+    return NativeModel(output, warnings)
+
+
+def native_model(key: str, make_spec: Callable[[], codegen.ModelSpec]) -> NativeModel:
+    """The compiled library for spec ``key`` (built on first use, then cached on disk)."""
+    with _lock:
+        if key in _loaded:
+            return _loaded[key]
+        path = compiler.cache_dir() / f"{key}-{_source_key()}{compiler.shared_library_suffix()}"
+        lib = NativeModel(path) if path.exists() else build_native(make_spec(), path)
+        _loaded[key] = lib
+        return lib
+
+
+def full_native(laminar: str = "invariant") -> NativeModel:
+    """The full model with the embedded solvers."""
+    from beermat_fmi.fmu_build.specs import full_spec
+    _model_pkg.full.laminar_form(laminar)
+    return native_model(f"BeerMat-{laminar}", lambda: full_spec(laminar))
+
+
+def effective_native() -> NativeModel:
+    from beermat_fmi.fmu_build.specs import effective_spec
+    return native_model("BeerMatEffective", effective_spec)

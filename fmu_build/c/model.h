@@ -1,0 +1,24 @@
+/* The model interface: implemented by the generated <model>_model.c of each
+ * model (from its CasADi Functions), used by the solver glue and the FMI layer.
+ * States x, inputs u, parameters p, outputs y; chart = coordinate chart
+ * (always 0 for a model without charts). SI units. */
+#ifndef BEERMAT_MODEL_H
+#define BEERMAT_MODEL_H
+
+#include "model_config.h"   /* MODEL_NX, MODEL_NU, MODEL_NP, MODEL_NY, MODEL_NCHART, ... */
+
+/* dx/dt; returns 0 on success */
+int model_rhs(int chart, double t, const double *x, const double *u, const double *p, double *xdot);
+/* J = df/dx (dense, column-major, written in full) and T = df/dt */
+int model_jac(int chart, double t, const double *x, const double *u, const double *p,
+              double *J, double *T);
+/* outputs y */
+int model_outputs(int chart, double t, const double *x, const double *u, const double *p, double *y);
+/* re-express x in a better chart if the current one nears its pole: 1 if changed */
+int model_chart_update(int *chart, double *x);
+
+/* columns of J that may be non-zero */
+extern const int model_jac_active[];
+extern const int model_n_jac_active;
+
+#endif

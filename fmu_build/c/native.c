@@ -1,0 +1,101 @@
+/* The Python toolkit's entry point into the embedded solvers (loaded with ctypes).
+ * Same solver.c and generated model code as the Co-Simulation FMUs. */
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+
+#include "model.h"
+#include "solver.h"
+
+#if defined(_WIN32)
+#define BM_EXPORT __declspec(dllexport)
+#else
+#define BM_EXPORT __attribute__((visibility("default")))
+#endif
+
+typedef struct {
+    int chart;
+    const double *u, *p;
+} Context;
+
+static int ctx_rhs(void *c, double t, const double *x, double *dx) {
+    Context *ctx = (Context *)c;
+    return model_rhs(ctx->chart, t, x, ctx->u, ctx->p, dx);
+}
+
+static int ctx_jac(void *c, double t, const double *x, double *J, double *T) {
+    Context *ctx = (Context *)c;
+    return model_jac(ctx->chart, t, x, ctx->u, ctx->p, J, T);
+}
+
+static int ctx_hook(void *c, double t, double *x) {
+    (void)t;
+    return model_chart_update(&((Context *)c)->chart, x);
+}
+
+static double ctx_event(void *c, double t, const double *x) {
+    (void)c; (void)t;
+    return MODEL_EVENT_INDEX >= 0 ? x[MODEL_EVENT_INDEX] : 1.0;
+}
+
+BM_EXPORT int bm_sizes(int *sizes) {
+    sizes[0] = MODEL_NX; sizes[1] = MODEL_NU; sizes[2] = MODEL_NP;
+    sizes[3] = MODEL_NY; sizes[4] = MODEL_NCHART; sizes[5] = MODEL_EVENT_INDEX;
+    return 0;
+}
+
+BM_EXPORT int bm_rhs(int chart, double t, const double *x, const double *u, const double *p, double *xdot) {
+    return model_rhs(chart, t, x, u, p, xdot);
+}
+
+BM_EXPORT int bm_outputs(int chart, double t, const double *x, const double *u, const double *p, double *y) {
+    return model_outputs(chart, t, x, u, p, y);
+}
+
+/* Integrate from (t0, chart, x0) through the output times t_out (ascending,
+ * each reached exactly, as a Co-Simulation master would), stopping at the
+ * floor event if stop_at_event. Writes x_out (n_out x NX), chart_out; returns
+ * the number of rows written, or -1 with msg. result[0] = event time (NaN if
+ * none), result[1..NX] = state at the event, then its chart. stats: steps,
+ * rejected, nfev, njev, nlu, nswitch, steps_dopri, steps_row. */
+BM_EXPORT int bm_simulate(int method, double rtol, double atol, double h_fixed,
+                          double t0, int chart, const double *x0, const double *u, const double *p,
+                          int n_out, const double *t_out, double *x_out, int *chart_out,
+                          int stop_at_event, double *result, long *stats,
+                          double *log_t, double *log_h, int *log_method, long log_cap, long *log_n,
+                          char *msg, int msg_len) {
+    Solver solver, *s = &solver;   /* on the stack: calls are independent and thread-safe */
+    Context ctx = {chart, u, p};
+    OdeProblem prob = {MODEL_NX, &ctx, ctx_rhs, ctx_jac, model_jac_active, model_n_jac_active,
+                       MODEL_NCHART > 1 ? ctx_hook : NULL,
+                       (stop_at_event && MODEL_EVENT_INDEX >= 0) ? ctx_event : NULL};
+    int rows = 0;
+    result[0] = NAN;
+    if (solver_init(s, &prob, (SolverMethod)method, rtol, atol, h_fixed, t0, x0) != 0) {
+        snprintf(msg, msg_len, "%s", solver_message(s));
+        return -1;
+    }
+    s->log_t = log_t; s->log_h = log_h; s->log_method = log_method; s->log_cap = log_cap;
+    for (int i = 0; i < n_out; i++) {
+        SolverStatus st = solver_advance(s, t_out[i]);
+        if (st == SOLVER_ERROR) {
+            snprintf(msg, msg_len, "%s (%s)", solver_message(s), solver_method_name(s->current));
+            rows = -1;
+            break;
+        }
+        if (st == SOLVER_EVENT) {
+            result[0] = s->t;
+            memcpy(result + 1, s->x, sizeof(double) * MODEL_NX);
+            result[1 + MODEL_NX] = ctx.chart;
+            break;
+        }
+        memcpy(x_out + (long)rows * MODEL_NX, s->x, sizeof(double) * MODEL_NX);
+        chart_out[rows] = ctx.chart;
+        rows++;
+    }
+    stats[0] = s->stats.steps; stats[1] = s->stats.rejected; stats[2] = s->stats.nfev;
+    stats[3] = s->stats.njev; stats[4] = s->stats.nlu; stats[5] = s->stats.nswitch;
+    stats[6] = s->stats.steps_dopri; stats[7] = s->stats.steps_row;
+    *log_n = s->log_n;
+    return rows;
+}

@@ -1,0 +1,508 @@
+/* Embedded ODE solvers DOPRI54, ROW23 and AUTO; see solver.h. */
+#include "solver.h"
+
+#include <float.h>
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+
+/* ---- Dormand-Prince 5(4) tableau (Hairer, Norsett, Wanner; dopri5) ---- */
+static const double C2 = 1.0 / 5, C3 = 3.0 / 10, C4 = 4.0 / 5, C5 = 8.0 / 9;
+static const double A21 = 1.0 / 5;
+static const double A31 = 3.0 / 40, A32 = 9.0 / 40;
+static const double A41 = 44.0 / 45, A42 = -56.0 / 15, A43 = 32.0 / 9;
+static const double A51 = 19372.0 / 6561, A52 = -25360.0 / 2187, A53 = 64448.0 / 6561,
+                    A54 = -212.0 / 729;
+static const double A61 = 9017.0 / 3168, A62 = -355.0 / 33, A63 = 46732.0 / 5247,
+                    A64 = 49.0 / 176, A65 = -5103.0 / 18656;
+static const double A71 = 35.0 / 384, A73 = 500.0 / 1113, A74 = 125.0 / 192,
+                    A75 = -2187.0 / 6784, A76 = 11.0 / 84;
+static const double E1 = 71.0 / 57600, E3 = -71.0 / 16695, E4 = 71.0 / 1920,
+                    E5 = -17253.0 / 339200, E6 = 22.0 / 525, E7 = -1.0 / 40;
+static const double D1 = -12715105075.0 / 11282082432.0, D3 = 87487479700.0 / 32700410799.0,
+                    D4 = -10690763975.0 / 1880347072.0, D5 = 701980252875.0 / 199316789632.0,
+                    D6 = -1453857185.0 / 822651844.0, D7 = 69997945.0 / 29380423.0;
+
+/* ---- ROW23 (ode23s) constants ---- */
+#define ROW_D (1.0 / (2.0 + 1.4142135623730951))
+#define ROW_E32 (6.0 + 1.4142135623730951)
+
+/* stiffness switching (Hairer's test for DOPRI54, spectral radius of J for ROW23) */
+#define STIFF_HRHO 3.25
+#define STIFF_STEPS 15
+#define NONSTIFF_RESET 6
+#define ROW_CHECK_EVERY 10
+#define ROW_RELAX_HRHO 1.0
+#define ROW_RELAX_CHECKS 3
+
+#define EVENT_TOL 1e-10
+
+static int fail(Solver *s, const char *what) {
+    snprintf(s->msg, sizeof s->msg, "%s at t = %.17g s", what, s->t);
+    return -1;
+}
+
+const char *solver_message(const Solver *s) { return s->msg; }
+
+const char *solver_method_name(int method) {
+    switch (method) {
+    case SOLVER_AUTO: return "auto";
+    case SOLVER_ROW23: return "ROW23";
+    case SOLVER_DOPRI54: return "DOPRI54";
+    default: return "unknown";
+    }
+}
+
+static int all_finite(const double *v, int n) {
+    for (int i = 0; i < n; i++)
+        if (!isfinite(v[i])) return 0;
+    return 1;
+}
+
+/* 0 ok, 1 non-finite result, -1 callback error */
+static int eval_f(Solver *s, double t, const double *x, double *dx) {
+    s->stats.nfev++;
+    if (s->prob.rhs(s->prob.ctx, t, x, dx) != 0) return -1;
+    return all_finite(dx, s->prob.n) ? 0 : 1;
+}
+
+static double err_norm(const Solver *s, const double *e, const double *y0, const double *y1) {
+    double sum = 0;
+    for (int i = 0; i < s->prob.n; i++) {
+        double sk = s->atol + s->rtol * fmax(fabs(y0[i]), fabs(y1[i]));
+        double q = e[i] / sk;
+        sum += q * q;
+    }
+    return sqrt(sum / s->prob.n);
+}
+
+static void partition_active(Solver *s) {
+    int n = s->prob.n, is_active[SOLVER_MAX_N];
+    for (int i = 0; i < n; i++) is_active[i] = s->prob.active ? 0 : 1;
+    if (s->prob.active)
+        for (int j = 0; j < s->prob.n_active; j++) is_active[s->prob.active[j]] = 1;
+    s->n_act = s->n_pas = 0;
+    for (int i = 0; i < n; i++) {
+        if (is_active[i]) s->act[s->n_act++] = i;
+        else s->passive[s->n_pas++] = i;
+    }
+}
+
+void solver_reset_state(Solver *s, double t, const double *x) {
+    s->t = t;
+    memcpy(s->x, x, sizeof(double) * s->prob.n);
+    s->f0_valid = s->J_valid = s->W_valid = 0;
+    s->last_rejected = 0;
+    s->facold = 1e-4;
+    s->dense_method = -1;
+    s->g_prev = s->prob.event ? s->prob.event(s->prob.ctx, t, x) : 0.0;
+}
+
+int solver_init(Solver *s, const OdeProblem *prob, SolverMethod method,
+                double rtol, double atol, double h_fixed, double t0, const double *x0) {
+    memset(s, 0, sizeof *s);
+    s->prob = *prob;
+    s->t = t0;
+    if (prob->n < 1 || prob->n > SOLVER_MAX_N) return fail(s, "number of states out of range");
+    if (!prob->rhs) return fail(s, "no right-hand side");
+    if (method != SOLVER_AUTO && method != SOLVER_ROW23 && method != SOLVER_DOPRI54)
+        return fail(s, "unknown solver method");
+    if (method != SOLVER_DOPRI54 && !prob->jac) return fail(s, "ROW23 needs a Jacobian");
+    if (!(rtol > 0) || !isfinite(rtol)) return fail(s, "rtol must be > 0");
+    if (!(atol > 0) || !isfinite(atol)) return fail(s, "atol must be > 0");
+    if (!(h_fixed >= 0) || !isfinite(h_fixed)) return fail(s, "fixed step must be >= 0");
+    if (!isfinite(t0)) return fail(s, "start time must be finite");
+    if (!all_finite(x0, prob->n)) return fail(s, "initial state is not finite");
+    s->method = method;
+    s->current = method == SOLVER_ROW23 ? SOLVER_ROW23 : SOLVER_DOPRI54;
+    s->rtol = rtol;
+    s->atol = atol;
+    s->h_fixed = h_fixed;
+    s->h_max = INFINITY;
+    s->max_steps = 10000000L;
+    s->h = 0;
+    partition_active(s);
+    solver_reset_state(s, t0, x0);
+    return 0;
+}
+
+/* Hairer's initial step size for a method of order `order`. */
+static int initial_step(Solver *s, int order, double *h_out) {
+    int n = s->prob.n;
+    double d0 = 0, d1 = 0, d2 = 0;
+    for (int i = 0; i < n; i++) {
+        double sk = s->atol + s->rtol * fabs(s->x[i]);
+        d0 += (s->x[i] / sk) * (s->x[i] / sk);
+        d1 += (s->f0[i] / sk) * (s->f0[i] / sk);
+    }
+    d0 = sqrt(d0 / n);
+    d1 = sqrt(d1 / n);
+    double h0 = (d0 < 1e-5 || d1 < 1e-5) ? 1e-6 : 0.01 * d0 / d1;
+    for (int i = 0; i < n; i++) s->ytmp[i] = s->x[i] + h0 * s->f0[i];
+    int r = eval_f(s, s->t + h0, s->ytmp, s->k[1]);
+    if (r < 0) return -1;
+    if (r == 0) {
+        for (int i = 0; i < n; i++) {
+            double sk = s->atol + s->rtol * fabs(s->x[i]);
+            double q = (s->k[1][i] - s->f0[i]) / sk;
+            d2 += q * q;
+        }
+        d2 = sqrt(d2 / n) / h0;
+    } else {
+        d2 = 1e10;
+    }
+    double dm = fmax(d1, d2);
+    double h1 = dm <= 1e-15 ? fmax(1e-6, h0 * 1e-3) : pow(0.01 / dm, 1.0 / (order + 1));
+    *h_out = fmin(100 * h0, h1);
+    return 0;
+}
+
+/* ---- linear algebra for ROW23: W = I - h d J on the active block, LU with pivoting ---- */
+static int factor_W(Solver *s, double h) {
+    int na = s->n_act, n = s->prob.n;
+    double *W = s->W;
+    for (int c = 0; c < na; c++)
+        for (int r = 0; r < na; r++)
+            W[r + c * na] = (r == c ? 1.0 : 0.0) - h * ROW_D * s->J[s->act[r] + s->act[c] * n];
+    for (int c = 0; c < na; c++) {
+        int p = c;
+        double best = fabs(W[c + c * na]);
+        for (int r = c + 1; r < na; r++)
+            if (fabs(W[r + c * na]) > best) { best = fabs(W[r + c * na]); p = r; }
+        s->piv[c] = p;
+        if (best == 0.0 || !isfinite(best)) return -1;
+        if (p != c)
+            for (int k = 0; k < na; k++) {
+                double tmp = W[c + k * na]; W[c + k * na] = W[p + k * na]; W[p + k * na] = tmp;
+            }
+        double inv = 1.0 / W[c + c * na];
+        for (int r = c + 1; r < na; r++) {
+            double l = W[r + c * na] * inv;
+            W[r + c * na] = l;
+            if (l != 0.0)
+                for (int k = c + 1; k < na; k++) W[r + k * na] -= l * W[c + k * na];
+        }
+    }
+    s->stats.nlu++;
+    s->W_h = h;
+    s->W_valid = 1;
+    return 0;
+}
+
+/* out = W^{-1} b, using W's block structure (passive columns are identity columns) */
+static void solve_W(const Solver *s, const double *b, double *out) {
+    int na = s->n_act, n = s->prob.n;
+    const double *W = s->W;
+    double z[SOLVER_MAX_N] = {0};
+    for (int r = 0; r < na; r++) z[r] = b[s->act[r]];
+    for (int c = 0; c < na; c++) {            /* P b: the row swaps of the factorisation, in order */
+        int p = s->piv[c];
+        if (p != c) { double tmp = z[c]; z[c] = z[p]; z[p] = tmp; }
+    }
+    for (int c = 0; c < na; c++)              /* L (unit lower) */
+        for (int r = c + 1; r < na; r++) z[r] -= W[r + c * na] * z[c];
+    for (int c = na - 1; c >= 0; c--) {
+        z[c] /= W[c + c * na];
+        for (int r = 0; r < c; r++) z[r] -= W[r + c * na] * z[c];
+    }
+    for (int r = 0; r < na; r++) out[s->act[r]] = z[r];
+    double hd = s->W_h * ROW_D;
+    for (int q = 0; q < s->n_pas; q++) {
+        int i = s->passive[q];
+        double acc = b[i];
+        for (int c = 0; c < na; c++) acc += hd * s->J[i + s->act[c] * n] * z[c];
+        out[i] = acc;
+    }
+}
+
+static int eval_jac(Solver *s) {
+    int n = s->prob.n;
+    memset(s->J, 0, sizeof(double) * n * n);
+    memset(s->T, 0, sizeof(double) * n);
+    s->stats.njev++;
+    if (s->prob.jac(s->prob.ctx, s->t, s->x, s->J, s->T) != 0) return -1;
+    if (!all_finite(s->J, n * n) || !all_finite(s->T, n)) return 1;
+    s->J_valid = 1;
+    s->W_valid = 0;
+    return 0;
+}
+
+/* spectral radius of J by power iteration (for switching ROW23 back to DOPRI54) */
+static double spectral_radius(const Solver *s) {
+    int n = s->prob.n;
+    double v[SOLVER_MAX_N], w[SOLVER_MAX_N], logsum = 0;
+    for (int i = 0; i < n; i++) v[i] = 1.0 + 0.1 * i;
+    double nv = 0;
+    for (int i = 0; i < n; i++) nv += v[i] * v[i];
+    nv = sqrt(nv);
+    for (int i = 0; i < n; i++) v[i] /= nv;
+    const int iters = 12;
+    for (int it = 0; it < iters; it++) {
+        double nw = 0;
+        for (int r = 0; r < n; r++) {
+            double acc = 0;
+            for (int c = 0; c < n; c++) acc += s->J[r + c * n] * v[c];
+            w[r] = acc;
+            nw += acc * acc;
+        }
+        nw = sqrt(nw);
+        if (nw == 0.0) return 0.0;
+        logsum += log(nw);
+        for (int i = 0; i < n; i++) v[i] = w[i] / nw;
+    }
+    return exp(logsum / iters);
+}
+
+/* ---- one attempted step of each method: 0 accepted, 1 rejected, -1 error ---- */
+static int step_dopri(Solver *s, double h, double *h_new) {
+    int n = s->prob.n, r;
+    double t = s->t, *x = s->x, *k1 = s->f0;
+    double *k2 = s->k[1], *k3 = s->k[2], *k4 = s->k[3], *k5 = s->k[4], *k6 = s->k[5], *k7 = s->k[6];
+    double *y = s->ytmp, ysti[SOLVER_MAX_N] = {0}, e[SOLVER_MAX_N] = {0};
+    for (int i = 0; i < n; i++) y[i] = x[i] + h * A21 * k1[i];
+    if ((r = eval_f(s, t + C2 * h, y, k2))) goto bad;
+    for (int i = 0; i < n; i++) y[i] = x[i] + h * (A31 * k1[i] + A32 * k2[i]);
+    if ((r = eval_f(s, t + C3 * h, y, k3))) goto bad;
+    for (int i = 0; i < n; i++) y[i] = x[i] + h * (A41 * k1[i] + A42 * k2[i] + A43 * k3[i]);
+    if ((r = eval_f(s, t + C4 * h, y, k4))) goto bad;
+    for (int i = 0; i < n; i++)
+        y[i] = x[i] + h * (A51 * k1[i] + A52 * k2[i] + A53 * k3[i] + A54 * k4[i]);
+    if ((r = eval_f(s, t + C5 * h, y, k5))) goto bad;
+    for (int i = 0; i < n; i++)
+        ysti[i] = x[i] + h * (A61 * k1[i] + A62 * k2[i] + A63 * k3[i] + A64 * k4[i] + A65 * k5[i]);
+    if ((r = eval_f(s, t + h, ysti, k6))) goto bad;
+    for (int i = 0; i < n; i++)
+        s->y1[i] = x[i] + h * (A71 * k1[i] + A73 * k3[i] + A74 * k4[i] + A75 * k5[i] + A76 * k6[i]);
+    if ((r = eval_f(s, t + h, s->y1, k7))) goto bad;
+    for (int i = 0; i < n; i++)
+        e[i] = h * (E1 * k1[i] + E3 * k3[i] + E4 * k4[i] + E5 * k5[i] + E6 * k6[i] + E7 * k7[i]);
+    double err = err_norm(s, e, x, s->y1);
+    if (s->h_fixed > 0) { *h_new = s->h_fixed; err = 0; }
+    else {
+        const double beta = 0.04, safe = 0.9, facc1 = 5.0, facc2 = 0.1;
+        double fac11 = pow(err, 0.2 - beta * 0.75);
+        double fac = fac11 / pow(s->facold, beta);
+        fac = fmax(facc2, fmin(facc1, fac / safe));
+        if (err > 1.0) {
+            *h_new = h / fmin(facc1, fac11 / safe);
+            return 1;
+        }
+        *h_new = h / fac;
+        s->facold = fmax(err, 1e-4);
+    }
+    /* accepted: dense output, stiffness test */
+    for (int i = 0; i < n; i++) {
+        double dy = s->y1[i] - x[i], bspl = h * k1[i] - dy;
+        s->cont[0][i] = x[i];
+        s->cont[1][i] = dy;
+        s->cont[2][i] = bspl;
+        s->cont[3][i] = dy - h * k7[i] - bspl;
+        s->cont[4][i] = h * (D1 * k1[i] + D3 * k3[i] + D4 * k4[i] + D5 * k5[i] + D6 * k6[i] + D7 * k7[i]);
+    }
+    s->dense_method = SOLVER_DOPRI54;
+    if (s->method == SOLVER_AUTO) {
+        double num = 0, den = 0;
+        for (int i = 0; i < n; i++) {
+            num += (k7[i] - k6[i]) * (k7[i] - k6[i]);
+            den += (s->y1[i] - ysti[i]) * (s->y1[i] - ysti[i]);
+        }
+        if (den > 0 && h * sqrt(num / den) > STIFF_HRHO) {
+            s->nonstiff_count = 0;
+            s->stiff_count++;
+        } else if (++s->nonstiff_count >= NONSTIFF_RESET) {
+            s->stiff_count = 0;
+        }
+    }
+    memcpy(s->f0, k7, sizeof(double) * n);   /* FSAL */
+    return 0;
+bad:
+    if (r < 0) return -1;
+    *h_new = 0.25 * h;                       /* non-finite stage: shrink */
+    return 1;
+}
+
+static int step_row(Solver *s, double h, double *h_new) {
+    int n = s->prob.n, r;
+    double t = s->t, *x = s->x, *F0 = s->f0;
+    double *k1 = s->k[0], *k2 = s->k[1], *k3 = s->k[2], *F1 = s->k[3], *F2 = s->k[4];
+    double b[SOLVER_MAX_N] = {0}, e[SOLVER_MAX_N] = {0};
+    if (!s->J_valid) {
+        r = eval_jac(s);
+        if (r < 0) return -1;
+        if (r > 0) return -2;
+    }
+    if (!s->W_valid || s->W_h != h) {
+        if (factor_W(s, h) != 0) { *h_new = 0.25 * h; return 1; }
+    }
+    double hdT = h * ROW_D;
+    for (int i = 0; i < n; i++) b[i] = F0[i] + hdT * s->T[i];
+    solve_W(s, b, k1);
+    for (int i = 0; i < n; i++) s->ytmp[i] = x[i] + 0.5 * h * k1[i];
+    if ((r = eval_f(s, t + 0.5 * h, s->ytmp, F1))) goto bad;
+    for (int i = 0; i < n; i++) b[i] = F1[i] - k1[i];
+    solve_W(s, b, k2);
+    for (int i = 0; i < n; i++) { k2[i] += k1[i]; s->y1[i] = x[i] + h * k2[i]; }
+    if ((r = eval_f(s, t + h, s->y1, F2))) goto bad;
+    for (int i = 0; i < n; i++)
+        b[i] = F2[i] - ROW_E32 * (k2[i] - F1[i]) - 2.0 * (k1[i] - F0[i]) + hdT * s->T[i];
+    solve_W(s, b, k3);
+    for (int i = 0; i < n; i++) e[i] = h / 6.0 * (k1[i] - 2.0 * k2[i] + k3[i]);
+    double err = err_norm(s, e, x, s->y1);
+    if (s->h_fixed > 0) *h_new = s->h_fixed;
+    else {
+        /* ode23s: grow by 0.8 err^(-1/3) up to 5x; on failure shrink, at most halving */
+        double fac = err == 0.0 ? 5.0 : 0.8 * pow(err, -1.0 / 3.0);
+        if (err > 1.0) { *h_new = h * fmax(0.5, fac); return 1; }
+        *h_new = h * fmin(5.0, fac);
+    }
+    for (int i = 0; i < n; i++) {
+        s->cont[0][i] = x[i];
+        s->cont[1][i] = k1[i];
+        s->cont[2][i] = k2[i];
+    }
+    s->dense_method = SOLVER_ROW23;
+    if (s->method == SOLVER_AUTO && (s->stats.steps_row + 1) % ROW_CHECK_EVERY == 0) {
+        double rho = spectral_radius(s);
+        s->row_checks_ok = (*h_new * rho < ROW_RELAX_HRHO) ? s->row_checks_ok + 1 : 0;
+    }
+    memcpy(s->f0, F2, sizeof(double) * n);   /* F2 is the next F0 */
+    s->J_valid = 0;
+    return 0;
+bad:
+    if (r < 0) return -1;
+    *h_new = 0.25 * h;
+    return 1;
+}
+
+int solver_dense(const Solver *s, double t, double *x) {
+    int n = s->prob.n;
+    if (s->dense_method < 0) {
+        if (t == s->t) { memcpy(x, s->x, sizeof(double) * n); return 0; }
+        return -1;
+    }
+    double th = (t - s->t_prev) / s->h_prev;
+    if (s->dense_method == SOLVER_DOPRI54) {
+        double th1 = 1.0 - th;
+        for (int i = 0; i < n; i++)
+            x[i] = s->cont[0][i] + th * (s->cont[1][i] + th1 * (s->cont[2][i]
+                   + th * (s->cont[3][i] + th1 * s->cont[4][i])));
+    } else {
+        double a = th * (1.0 - th) / (1.0 - 2.0 * ROW_D), b = th * (th - 2.0 * ROW_D) / (1.0 - 2.0 * ROW_D);
+        for (int i = 0; i < n; i++) x[i] = s->cont[0][i] + s->h_prev * (a * s->cont[1][i] + b * s->cont[2][i]);
+    }
+    return 0;
+}
+
+/* root of the event function inside the last step (Illinois); sets t, x */
+static void locate_event(Solver *s, double g_a, double g_b) {
+    double a = s->t_prev, b = s->t, xm[SOLVER_MAX_N];
+    int side = 0;
+    while (b - a > EVENT_TOL) {
+        double m = b - g_b * (b - a) / (g_b - g_a);
+        if (!(m > a && m < b)) m = 0.5 * (a + b);
+        solver_dense(s, m, xm);
+        double gm = s->prob.event(s->prob.ctx, m, xm);
+        if (gm > 0) {
+            a = m; g_a = gm;
+            if (side == -1) g_b *= 0.5;
+            side = -1;
+        } else {
+            b = m; g_b = gm;
+            if (side == 1) g_a *= 0.5;
+            side = 1;
+        }
+    }
+    solver_dense(s, b, xm);
+    s->t = b;
+    memcpy(s->x, xm, sizeof(double) * s->prob.n);
+    s->g_prev = g_b;
+    s->f0_valid = s->J_valid = s->W_valid = 0;
+}
+
+static void log_step(Solver *s, double h) {
+    if (s->log_n < s->log_cap) {
+        s->log_t[s->log_n] = s->t;
+        s->log_h[s->log_n] = h;
+        if (s->log_method) s->log_method[s->log_n] = s->current;
+        s->log_n++;
+    }
+}
+
+SolverStatus solver_advance(Solver *s, double t_target) {
+    int n = s->prob.n;
+    long steps = 0;
+    if (!isfinite(t_target)) { fail(s, "target time is not finite"); return SOLVER_ERROR; }
+    if (t_target < s->t) { fail(s, "target time lies before the current time"); return SOLVER_ERROR; }
+    while (s->t < t_target) {
+        if (++steps > s->max_steps) { fail(s, "too many steps"); return SOLVER_ERROR; }
+        if (!s->f0_valid) {
+            int r = eval_f(s, s->t, s->x, s->f0);
+            if (r < 0) { fail(s, "right-hand side failed"); return SOLVER_ERROR; }
+            if (r > 0) { fail(s, "non-finite derivative"); return SOLVER_ERROR; }
+            s->f0_valid = 1;
+        }
+        if (s->h_fixed > 0) s->h = s->h_fixed;
+        else if (s->h <= 0) {
+            if (initial_step(s, s->current == SOLVER_ROW23 ? 2 : 5, &s->h) != 0) {
+                fail(s, "right-hand side failed"); return SOLVER_ERROR;
+            }
+        }
+        double h = fmin(s->h, s->h_max), remaining = t_target - s->t;
+        int last = 0;
+        if (s->t + 1.01 * h >= t_target) { h = remaining; last = 1; }
+        double h_min = 16.0 * DBL_EPSILON * fmax(1.0, fabs(s->t));
+        if (h < h_min && !last) { fail(s, "step size underflow"); return SOLVER_ERROR; }
+        double h_new = h;
+        int r = s->current == SOLVER_ROW23 ? step_row(s, h, &h_new) : step_dopri(s, h, &h_new);
+        if (r == -1) { fail(s, "right-hand side failed"); return SOLVER_ERROR; }
+        if (r == -2) { fail(s, "non-finite Jacobian"); return SOLVER_ERROR; }
+        if (r == 1) {
+            s->stats.rejected++;
+            s->last_rejected = 1;
+            s->h = h_new;
+            if (s->h < h_min) { fail(s, "step size underflow"); return SOLVER_ERROR; }
+            continue;
+        }
+        /* accepted */
+        if (s->last_rejected && h_new > h) h_new = h;
+        s->last_rejected = 0;
+        s->stats.steps++;
+        if (s->current == SOLVER_ROW23) s->stats.steps_row++; else s->stats.steps_dopri++;
+        s->t_prev = s->t;
+        s->h_prev = h;
+        s->t = last ? t_target : s->t + h;
+        memcpy(s->x, s->y1, sizeof(double) * n);
+        /* a step shortened to hit t_target keeps the longer proposal unless it was hard */
+        if (!(last && h < s->h && h_new >= h)) s->h = h_new;
+        log_step(s, h);
+        if (!all_finite(s->x, n)) { fail(s, "non-finite state"); return SOLVER_ERROR; }
+        if (s->prob.event) {
+            double g = s->prob.event(s->prob.ctx, s->t, s->x);
+            if (s->g_prev > 0 && g <= 0) {
+                locate_event(s, s->g_prev, g);
+                return SOLVER_EVENT;
+            }
+            s->g_prev = g;
+        }
+        if (s->prob.step_hook) {
+            int hr = s->prob.step_hook(s->prob.ctx, s->t, s->x);
+            if (hr < 0) { fail(s, "step hook failed"); return SOLVER_ERROR; }
+            if (hr > 0) s->f0_valid = s->J_valid = s->W_valid = 0;
+        }
+        /* stiffness switching */
+        if (s->method == SOLVER_AUTO) {
+            if (s->current == SOLVER_DOPRI54 && s->stiff_count >= STIFF_STEPS) {
+                s->current = SOLVER_ROW23;
+                s->stiff_count = s->nonstiff_count = s->row_checks_ok = 0;
+                s->J_valid = s->W_valid = 0;
+                s->stats.nswitch++;
+            } else if (s->current == SOLVER_ROW23 && s->row_checks_ok >= ROW_RELAX_CHECKS) {
+                s->current = SOLVER_DOPRI54;
+                s->row_checks_ok = s->stiff_count = s->nonstiff_count = 0;
+                s->facold = 1e-4;
+                s->stats.nswitch++;
+            }
+        }
+    }
+    return SOLVER_OK;
+}

@@ -1,0 +1,59 @@
+"""The system C compiler: building shared libraries from generated and shared C sources."""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+#: flags every FMU and native library is built with (warnings on, only chosen symbols exported)
+CFLAGS = ["-O2", "-std=c99", "-Wall", "-Wextra", "-fPIC", "-fvisibility=hidden"]
+
+
+class CompileError(RuntimeError):
+    """The C compiler failed (or is missing); the message holds its output."""
+
+
+def compiler() -> str:
+    """The C compiler: $CC, else cc or gcc on PATH."""
+    for candidate in (os.environ.get("CC"), "cc", "gcc", "clang"):
+        if candidate and shutil.which(candidate):
+            return candidate
+    raise CompileError("no C compiler found: install gcc (or set CC) to build native code")
+
+
+def shared_library_suffix() -> str:
+    return {"win32": ".dll", "darwin": ".dylib"}.get(sys.platform, ".so")
+
+
+def compile_shared(sources: list[Path], output: Path, include_dirs: list[Path],
+                   extra_flags: list[str] | None = None) -> str:
+    """Compile sources into a shared library; return the compiler's warnings (empty if none)."""
+    cmd = [compiler(), *CFLAGS, *(extra_flags or []), "-shared",
+           *(f"-I{d}" for d in include_dirs), *map(str, sources), "-o", str(output), "-lm"]
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise CompileError(f"{' '.join(cmd)}\n{proc.stderr}")
+    return proc.stderr
+
+
+def cache_dir() -> Path:
+    """Where compiled native libraries are kept ($BEERMAT_FMI_CACHE or ~/.cache/beermat-fmi)."""
+    root = os.environ.get("BEERMAT_FMI_CACHE") or Path.home() / ".cache" / "beermat-fmi"
+    path = Path(root)
+    path.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+def digest(paths: list[Path], *extra: str) -> str:
+    """A hash of files' contents and extra strings (for cache keys)."""
+    h = hashlib.sha256()
+    for p in sorted(paths, key=lambda p: p.name):
+        h.update(p.name.encode())
+        h.update(p.read_bytes())
+    for e in extra:
+        h.update(e.encode())
+    return h.hexdigest()[:16]

@@ -1,0 +1,45 @@
+"""Test ODEs as CasADi expressions, compiled with the embedded solvers."""
+
+import casadi as ca
+
+from beermat_fmi.fmu_build.specs import ode_spec
+from beermat_fmi.native import native_model
+
+
+def _sym(n_x, n_p):
+    return ca.SX.sym("t"), ca.SX.sym("x", n_x), ca.SX.sym("p", n_p)
+
+
+def van_der_pol():
+    """y1' = y2, y2' = mu (1 - y1^2) y2 - y1 (MATLAB's vdp form; mu = p)."""
+    t, x, p = _sym(2, 1)
+    return native_model("test-vanderpol", lambda: ode_spec(
+        "vdp", t, x, p, ca.vertcat(x[1], p[0] * (1 - x[0] ** 2) * x[1] - x[0])))
+
+
+def robertson():
+    t, y, p = _sym(3, 0)
+    return native_model("test-robertson", lambda: ode_spec("rober", t, y, p, ca.vertcat(
+        -0.04 * y[0] + 1e4 * y[1] * y[2],
+        0.04 * y[0] - 1e4 * y[1] * y[2] - 3e7 * y[1] ** 2,
+        3e7 * y[1] ** 2)))
+
+
+def limit_cycle():
+    """r' = r (1 - r^2), angle' = 1: r(t) = 1/sqrt(1 + (1/r0^2 - 1) e^(-2t))."""
+    t, x, p = _sym(2, 0)
+    q = 1 - x[0] ** 2 - x[1] ** 2
+    return native_model("test-limitcycle", lambda: ode_spec(
+        "cyc", t, x, p, ca.vertcat(-x[1] + x[0] * q, x[0] + x[1] * q)))
+
+
+def time_dependent():
+    """y' = cos(t) y: y = exp(sin t) (non-autonomous: tests df/dt in ROW23)."""
+    t, x, p = _sym(1, 0)
+    return native_model("test-expsin-1d", lambda: ode_spec("expsin", t, x, p, ca.cos(t) * x[0]))
+
+
+def blow_up():
+    """y' = y^2, y(0) = 1: y = 1/(1 - t), singular at t = 1."""
+    t, x, p = _sym(1, 0)
+    return native_model("test-blowup", lambda: ode_spec("blow", t, x, p, x[0] ** 2))

@@ -1,0 +1,168 @@
+"""The embedded solvers (one C implementation): orders, stiffness, events, failures."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from beermat_fmi.integrate import fly
+from beermat_fmi.model import FullParameters, InitialConditions
+from beermat_fmi.model.scipy_flight import fly as scipy_fly
+from beermat_fmi.native import SolverError, full_native
+from solver_problems import blow_up, limit_cycle, robertson, time_dependent, van_der_pol
+
+
+def _slope(hs, errs):
+    return np.polyfit(np.log(hs), np.log(errs), 1)[0]
+
+
+def _cycle_exact(t, r0=0.5):
+    r = 1 / math.sqrt(1 + (1 / r0 ** 2 - 1) * math.exp(-2 * t))
+    return np.array([r * math.cos(t), r * math.sin(t)])
+
+
+def test_convergence_order_fixed_step():
+    """Global error at t = 4 of y' = cos(t) y (y = exp(sin t)) and of the limit cycle."""
+    expsin, cycle = time_dependent(), limit_cycle()
+    exact = math.exp(math.sin(4.0))
+    for method, order, hs in (("ROW23", 2, [0.04, 0.02, 0.01, 0.005]), ("DOPRI54", 5, [0.1, 0.05, 0.025])):
+        errs = [abs(expsin.simulate([1.0], [], [4.0], method=method, h_fixed=h).x[-1][0] - exact) for h in hs]
+        assert _slope(hs, errs) == pytest.approx(order, abs=0.2), method
+    # the limit cycle: ROW23 order 2; (DOPRI5's small 5th-order error constants make it look like 6 here)
+    hs = [0.04, 0.02, 0.01, 0.005]
+    errs = [np.linalg.norm(cycle.simulate([0.5, 0], [], [2.0], method="ROW23", h_fixed=h).x[-1]
+                           - _cycle_exact(2.0)) for h in hs]
+    assert _slope(hs, errs) == pytest.approx(2, abs=0.2)
+
+
+@pytest.mark.parametrize("method", ["DOPRI54", "ROW23"])
+def test_tolerance_proportionality(method):
+    lib = limit_cycle()
+    rtols = [1e-4, 1e-5, 1e-6, 1e-7, 1e-8]
+    errs = [np.linalg.norm(lib.simulate([0.5, 0], [], [5.0], method=method, rtol=r, atol=r * 1e-2).x[-1]
+                           - _cycle_exact(5.0)) for r in rtols]
+    assert all(b < a for a, b in zip(errs, errs[1:]))
+    assert 0.6 < _slope(rtols, errs) < 1.3
+
+
+def test_van_der_pol_stiff():
+    lib = van_der_pol()
+    ref = solve_ivp(lambda t, y: [y[1], 1000 * (1 - y[0] ** 2) * y[1] - y[0]], (0, 3000), [2, 0],
+                    method="Radau", rtol=1e-10, atol=1e-10, dense_output=True)
+    runs = {m: lib.simulate([2, 0], [1000.0], [3000.0], method=m, rtol=1e-8, atol=1e-8, log_steps=10 ** 6)
+            for m in ("ROW23", "DOPRI54", "auto")}
+    assert runs["ROW23"].stats["steps"] * 50 < runs["DOPRI54"].stats["steps"]
+    for m, r in runs.items():
+        assert r.x[-1][0] == pytest.approx(ref.y[0, -1], rel=1e-4), m
+    auto = runs["auto"]
+    assert auto.stats["steps"] * 50 < runs["DOPRI54"].stats["steps"]
+    # switch points: auto leaves ROW23 for the fast jumps of y1 (where |y2| is large) and returns
+    switch_t = auto.step_t[np.nonzero(np.diff(auto.step_method))[0]]
+    assert auto.step_method[0] == 2 and len(switch_t) >= 5
+    jumps = [t for t in np.linspace(1, 3000, 300000) if abs(ref.sol(t)[1]) > 10]
+    jump_starts = [jumps[0]] + [b for a, b in zip(jumps, jumps[1:]) if b - a > 1]
+    to_dopri = switch_t[1::2]
+    for tj in jump_starts:       # a DOPRI54 phase starts at each jump (period 1614 s; within 5 s)
+        assert np.min(np.abs(to_dopri - tj)) < 5.0
+    assert len(to_dopri) == len(jump_starts)
+
+
+def test_robertson_stiff():
+    lib = robertson()
+    f = lambda t, y: [-0.04 * y[0] + 1e4 * y[1] * y[2], 0.04 * y[0] - 1e4 * y[1] * y[2] - 3e7 * y[1] ** 2, 3e7 * y[1] ** 2]
+    ref = solve_ivp(f, (0, 40), [1, 0, 0], method="Radau", rtol=1e-10, atol=1e-14).y[:, -1]
+    row = lib.simulate([1, 0, 0], [], [40.0], method="ROW23", rtol=1e-7, atol=1e-12)
+    dop = lib.simulate([1, 0, 0], [], [40.0], method="DOPRI54", rtol=1e-7, atol=1e-12)
+    auto = lib.simulate([1, 0, 0], [], [40.0], method="auto", rtol=1e-7, atol=1e-12)
+    assert row.stats["steps"] * 10 < dop.stats["steps"] and auto.stats["nswitch"] >= 1
+    for r in (row, dop, auto):
+        assert r.x[-1] == pytest.approx(ref, rel=1e-5, abs=1e-11)
+
+
+def _stiff_beer_mat():
+    return FullParameters().replace(c_dyn=2e4)    # laminar damping rate ~ 4e5 /s
+
+
+def test_stiff_beer_mat_switches_to_row23_and_matches_radau():
+    params = _stiff_beer_mat()
+    t_eval = np.array([0.0, 0.25, 0.5])
+    ref = scipy_fly(params, 0.5, t_eval=t_eval, method="Radau", rtol=1e-10, atol=1e-12)
+    runs = {m: fly(params, 0.5, t_eval=t_eval, method=m, rtol=1e-8, atol=1e-10) for m in ("ROW23", "DOPRI54", "auto")}
+    loose = {m: fly(params, 0.5, t_eval=t_eval, method=m, rtol=1e-5, atol=1e-8) for m in ("ROW23", "DOPRI54")}
+    assert loose["ROW23"].native.stats["steps"] * 10 < loose["DOPRI54"].native.stats["steps"]
+    assert runs["auto"].native.stats["nswitch"] >= 1 and runs["auto"].native.stats["steps_row"] > 0
+    for m, r in runs.items():
+        assert np.abs(r.position - ref.position).max() < 1e-6, m
+
+
+def test_auto_stays_on_dopri_for_the_papers_throw():
+    r = fly(FullParameters(), 1.0, method="auto", floor=True)
+    assert r.native.stats["nswitch"] == 0 and r.native.stats["steps_row"] == 0
+
+
+def test_floor_event_time_matches_tight_reference():
+    params = FullParameters()
+    ref = scipy_fly(params, 2.0, floor=True, rtol=1e-13, atol=1e-15)
+    for method in ("DOPRI54", "auto", "ROW23"):
+        r = fly(params, 2.0, floor=True, method=method, rtol=1e-11 if method != "ROW23" else 1e-12, atol=1e-13)
+        assert abs(r.landing_time - ref.landing_time) < 1e-9, method
+        assert abs(r.position[-1, 2]) < 1e-8
+
+
+def test_embedded_solvers_agree_with_dop853_through_chart_switches():
+    params, t_eval = FullParameters(), np.linspace(0, 6, 61)
+    ref = scipy_fly(params, 6.0, t_eval=t_eval, rtol=1e-12, atol=1e-13)
+    for method in ("auto", "DOPRI54"):
+        r = fly(params, 6.0, t_eval=t_eval, method=method, rtol=1e-11, atol=1e-13)
+        assert set(r.chart) == {0, 2}                      # the switch happened
+        assert np.abs(r.position - ref.position).max() < 1e-7
+        assert np.abs(r.axis - ref.axis).max() < 1e-8
+
+
+def test_chart_invariance_on_the_embedded_solver():
+    from beermat_fmi.model.charts import state_from_axis
+    params, t_eval = FullParameters(), np.linspace(0, 3, 31)
+    a = fly(params, 3.0, t_eval=t_eval, rtol=1e-11, atol=1e-13)
+    # the same start carried by chart y instead of x
+    ic = InitialConditions()
+    x_y = state_from_axis([0, 0, ic.z0], [ic.vx0, ic.vy0, ic.vz0], [0, 0, 1.0], [0, 0, ic.dpsi0], 1)
+    b = fly(params, 3.0, (1, x_y), t_eval=t_eval, rtol=1e-11, atol=1e-13)
+    assert np.abs(a.position - b.position).max() < 1e-8 and np.abs(a.axis - b.axis).max() < 1e-8
+
+
+def test_targets_are_reached_exactly_and_stats_are_counted():
+    r = limit_cycle().simulate([0.5, 0], [], [0.1, 0.3, 0.7], method="DOPRI54")
+    assert list(r.t) == [0.1, 0.3, 0.7]
+    assert r.stats["nfev"] >= 6 * r.stats["steps"] and r.stats["njev"] == 0
+    r = limit_cycle().simulate([0.5, 0], [], [1.0], method="ROW23")
+    assert r.stats["njev"] == r.stats["steps"] and r.stats["nlu"] >= r.stats["steps"]
+
+
+def test_blow_up_fails_with_the_time():
+    with pytest.raises(SolverError, match=r"(underflow|non-finite).* at t = (0\.99|1\.0)"):
+        blow_up().simulate([1.0], [], [2.0], method="DOPRI54")
+
+
+@pytest.mark.parametrize("kwargs, words", [
+    (dict(rtol=0.0), "rtol must be > 0"), (dict(atol=-1.0), "atol must be > 0"),
+    (dict(rtol=float("nan")), "rtol must be > 0"), (dict(method="RK4"), "unknown solver 'RK4'"),
+])
+def test_bad_solver_settings(kwargs, words):
+    with pytest.raises((SolverError, ValueError), match=words):
+        limit_cycle().simulate([0.5, 0], [], [1.0], **kwargs)
+
+
+def test_bad_state_and_times():
+    lib = full_native()
+    p = FullParameters().vector()
+    with pytest.raises(SolverError, match="initial state is not finite"):
+        lib.simulate([np.nan] + [0.0] * 11, p, [1.0])
+    with pytest.raises(ValueError, match="x0 must have 12 entries"):
+        lib.simulate([0.0] * 3, p, [1.0])
+    with pytest.raises(ValueError, match="ascending"):
+        lib.simulate([0.0] * 12, p, [1.0, 0.5])
+
+
+def test_native_library_compiles_warning_free():
+    assert full_native().warnings == ""
