@@ -122,6 +122,7 @@ def generate(spec: ModelSpec, out_dir: Path) -> list[Path]:
 #define MODEL_NCHART {spec.n_chart}
 #define MODEL_EVENT_INDEX {-1 if spec.event_index is None else spec.event_index}
 #define MODEL_SWITCH_THRESHOLD {spec.switch_threshold!r}
+#define MODEL_THETA_INDEX {spec.theta_index}
 #endif
 """
     (out_dir / "model_config.h").write_text(config)

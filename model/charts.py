@@ -118,17 +118,40 @@ def state_from_axis(position, velocity, D, omega, chart: int | str, psi: float =
     return np.concatenate([position, [theta, phi, psi], velocity, [pth, pph, pps]]).astype(float)
 
 
+IC_NAMES = ("x0", "y0", "z0", "vx0", "vy0", "vz0", "theta0", "phi0", "dtheta0", "dphi0", "dpsi0")
+
+
+def _initial_axis_and_omega(ic):
+    """D and omega from the initial conditions (axis angles and rates in the z chart)."""
+    th, ph, dth, dph, dps = (ic[IC_NAMES.index(n)] for n in ("theta0", "phi0", "dtheta0", "dphi0", "dpsi0"))
+    D, _, D_ph, e_z = axis_frame(th, ph, "z")
+    return D, dth * D_ph + dph * e_z + dps * D
+
+
+@functools.lru_cache(maxsize=None)
+def initial_state_function(chart: int | str) -> ca.Function:
+    """CasADi Function ic -> (D, x in chart k), ic ordered as IC_NAMES (SI)."""
+    k = chart_index(chart)
+    ic = ca.SX.sym("ic", len(IC_NAMES))
+    D, omega = _initial_axis_and_omega(ic)
+    theta, phi = angles_of_axis(D, k)
+    _, D_th, D_ph, _ = axis_frame(theta, phi, k)
+    D_dot = ca.cross(omega, D)
+    pph = ca.dot(D_dot, D_ph) / ca.sin(theta)
+    x = ca.vertcat(ic[0:3], theta, phi, 0, ic[3:6], ca.dot(D_dot, D_th), pph,
+                   ca.dot(omega, D) - ca.cos(theta) * pph)
+    return ca.Function(f"initial_state_{'xyz'[k]}", [ic], [D, x], ["ic"], ["D", "x"])
+
+
 def initial_state(ic, chart: int | str | None = None):
     """(chart, state) of :class:`InitialConditions` (axis given in the z chart).
 
     The axis is re-expressed in ``chart`` or, by default, the best chart, so
     that theta0 = 0 (D = e_z, singular in the z chart) is a regular start.
     """
-    st, ct = math.sin(ic.theta0), math.cos(ic.theta0)
-    sp, cp = math.sin(ic.phi0), math.cos(ic.phi0)
-    D = np.array([st * cp, st * sp, ct])
-    D_ph = np.array([-sp, cp, 0.0])
-    omega = ic.dtheta0 * D_ph + ic.dphi0 * np.array([0, 0, 1.0]) + ic.dpsi0 * D
-    k = best_chart(D) if chart is None else chart_index(chart)
-    x = state_from_axis([ic.x0, ic.y0, ic.z0], [ic.vx0, ic.vy0, ic.vz0], D, omega, k)
-    return k, x
+    vector = [getattr(ic, n) for n in IC_NAMES]
+    if chart is None:
+        D = np.array(initial_state_function(0)(vector)[0]).ravel()
+        chart = best_chart(D)
+    k = chart_index(chart)
+    return k, np.array(initial_state_function(k)(vector)[1]).ravel()

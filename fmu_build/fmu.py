@@ -1,0 +1,477 @@
+"""Building FMUs: generated C + the shared FMI layer, compiled and packed with modelDescription.xml.
+
+``build_fmu(model, fmi_version, out_dir)`` writes ``<Id>-fmi<v>.fmu`` holding
+Model Exchange and Co-Simulation, ``binaries/`` for this platform,
+``sources/`` (everything needed to rebuild, plus ``buildDescription.xml`` for
+FMI 3) and ``documentation/index.html``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import html
+import shutil
+import tempfile
+import zipfile
+from pathlib import Path
+from xml.sax.saxutils import quoteattr
+
+import casadi as ca
+import fmpy
+
+from . import codegen, compiler
+from .interface import LAMINAR, SOLVERS, FmuInterface, Variable, effective_interface, full_interface
+
+MODELS = {"full": full_interface, "effective": effective_interface}
+FMI_HEADERS = {2: ["fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"],
+               3: ["fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h"]}
+SHARED_C = ["solver.c", "solver.h", "model.h", "fmu_common.c", "fmu_common.h", "fmu_types.h"]
+BASE_UNITS = {"m": {"m": 1}, "kg": {"kg": 1}, "s": {"s": 1}, "m/s": {"m": 1, "s": -1},
+              "m/s2": {"m": 1, "s": -2}, "rad": {"rad": 1}, "rad/s": {"rad": 1, "s": -1},
+              "rad/s2": {"rad": 1, "s": -2}, "kg/m3": {"kg": 1, "m": -3},
+              "Pa.s": {"kg": 1, "m": -1, "s": -1}, "N.m": {"kg": 1, "m": 2, "s": -2}, "1/s": {"s": -1}}
+
+
+class BuildError(RuntimeError):
+    """Building an FMU failed."""
+
+
+def fmu_filename(interface: FmuInterface, fmi_version: int) -> str:
+    return f"{interface.identifier}-fmi{fmi_version}.fmu"
+
+
+def _with_event_variable(itf: FmuInterface) -> FmuInterface:
+    if not any(v.kind == "event" for v in itf.variables) and itf.spec.event_index is not None:
+        itf.variables.append(Variable("floor_indicator", "Float64", "local", "continuous", "event", 0, None, "m",
+                                      "event indicator of the floor: the height z while flying, 1 once landed",
+                                      initial="calculated"))
+        itf.__post_init__()
+    return itf
+
+
+def load_interface(model: str) -> FmuInterface:
+    if model not in MODELS:
+        raise ValueError(f"unknown model {model!r}; valid: {', '.join(MODELS)}")
+    return _with_event_variable(MODELS[model]())
+
+
+def token(itf: FmuInterface) -> str:
+    h = hashlib.sha256(repr([(v.name, v.type, v.causality, v.kind, v.index, v.start) for v in itf.variables]).encode()
+                       + itf.identifier.encode()).hexdigest()
+    return "{" + f"{h[:8]}-{h[8:12]}-{h[12:16]}-{h[16:20]}-{h[20:32]}" + "}"
+
+
+# ---- derivative and initialisation Functions -------------------------------
+
+def _fmu_functions(itf: FmuInterface) -> tuple[list, list, list]:
+    spec = itf.spec
+    dd, ad = [], []
+    for k, (f, y) in enumerate(zip(spec.rhs, spec.outputs)):
+        t, x, u, p = (ca.SX.sym(n, f.size1_in(i)) for i, n in enumerate("txup"))
+        F = ca.vertcat(f(t, x, u, p), y(t, x, u, p))
+        xu = ca.vertcat(x, u)
+        sx, su = ca.SX.sym("sx", spec.n_x), ca.SX.sym("su", spec.n_u)
+        d = ca.jtimes(F, xu, ca.vertcat(sx, su))
+        dd.append(ca.Function(f"{spec.identifier}_dd{k}", [t, x, u, p, sx, su],
+                              [d[:spec.n_x], d[spec.n_x:]]))
+        bf, by = ca.SX.sym("bf", spec.n_x), ca.SX.sym("by", spec.n_y)
+        b = ca.jtimes(F, xu, ca.vertcat(bf, by), True)
+        ad.append(ca.Function(f"{spec.identifier}_ad{k}", [t, x, u, p, bf, by],
+                              [b[:spec.n_x], b[spec.n_x:]]))
+    init = []
+    for k, fn in enumerate(itf.init):
+        ic = ca.SX.sym("ic", fn.size1_in(0))
+        outs = fn(ic)
+        init.append(ca.Function(f"{spec.identifier}_init{k}", [ic], list(outs) if fn.n_out() > 1 else [outs]))
+    return dd, ad, init
+
+
+def _c_number(x: float) -> str:
+    return repr(float(x)) if x == x and abs(x) != float("inf") else "0.0"
+
+
+def _fmu_c(itf: FmuInterface, dd, ad, init) -> tuple[str, str]:
+    """fmu_model.h and <Id>_fmu.c: the variable table and the generated FMU functions."""
+    spec = itf.spec
+    kinds = {"time": "K_TIME", "param": "K_PARAM", "ic": "K_IC", "input": "K_INPUT", "state": "K_STATE",
+             "der": "K_DER", "output": "K_OUTPUT", "setting": "K_SETTING", "event": "K_EVENT"}
+    types = {"Float64": "T_FLOAT64", "Boolean": "T_BOOLEAN", "String": "T_STRING", "Int32": "T_INT32"}
+    caus = {"independent": "C_INDEPENDENT", "parameter": "C_PARAMETER", "input": "C_INPUT",
+            "output": "C_OUTPUT", "local": "C_LOCAL"}
+    has_laminar = any(v.name == "laminar" for v in itf.variables)
+    rows = []
+    for v in itf.variables:
+        if v.type == "String":
+            start = (SOLVERS if v.name == "solver" else LAMINAR).index(v.start)
+        elif v.type == "Boolean":
+            start = int(bool(v.start))
+        else:
+            start = 0.0 if v.start is None else v.start
+        rows.append(f'    {{"{v.name}", {types[v.type]}, {kinds[v.kind]}, {v.index}, {caus[v.causality]}, '
+                    f'{_c_number(start)}, {_c_number(v.low or 0.0)}, {_c_number(v.high or 0.0)}, '
+                    f'{int(v.low is not None)}, {int(v.low_open)}, {int(v.high is not None)}}},')
+    state_out = [-1] * spec.n_x
+    out_names = [None] * spec.n_y
+    from beermat_fmi.model import effective, full
+    names_y = full.OUTPUT_NAMES if spec.n_chart > 1 else effective.OUTPUT_NAMES
+    names_x = full.STATE_NAMES if spec.n_chart > 1 else effective.STATE_NAMES
+    for i, n in enumerate(names_x):
+        if n in names_y:
+            state_out[i] = names_y.index(n)
+    del out_names
+    nominals = [v.nominal or 1.0 for v in itf.by_kind("state")]
+    header = f"""/* generated by beermat_fmi.fmu_build.fmu for {itf.identifier} */
+#ifndef FMU_MODEL_H
+#define FMU_MODEL_H
+#include "fmu_types.h"
+#include "model_config.h"
+#define FMU_NVARS {len(itf.variables)}
+#define FMU_NIC {len(itf.ic_names)}
+#define FMU_NEVENT {0 if spec.event_index is None else 1}
+#define FMU_TOKEN "{token(itf)}"
+#define FMU_HAS_LAMINAR {int(has_laminar)}
+#define FMU_N_SOLVERS {len(SOLVERS)}
+#define FMU_N_LAMINAR {len(LAMINAR)}
+static const char *const fmu_solver_names[FMU_N_SOLVERS] = {{{", ".join(f'"{s}"' for s in SOLVERS)}}};
+static const char *const fmu_laminar_names[FMU_N_LAMINAR] = {{{", ".join(f'"{s}"' for s in LAMINAR)}}};
+extern const FmuVar fmu_vars[FMU_NVARS];
+extern const double fmu_nominals[MODEL_NX];
+extern const int fmu_state_output_index[MODEL_NX];
+int fmu_model_initial_state(const double *ic, int *chart, double *x);
+int fmu_model_directional(int chart, double t, const double *x, const double *u, const double *p,
+                          const double *sx, const double *su, double *dxdot, double *dy);
+int fmu_model_adjoint(int chart, double t, const double *x, const double *u, const double *p,
+                      const double *bxdot, const double *by, double *bx, double *bu);
+#endif
+"""
+    charted = spec.n_chart > 1
+    init_code = (f"""
+int fmu_model_initial_state(const double *ic, int *chart, double *x) {{
+    double D[3], xk[MODEL_NX];
+    const double *arg[1] = {{ic}};
+    double *res[2] = {{D, xk}};
+    int best = 0;
+    if (call_{init[0].name()}(arg, res)) return -1;
+    for (int i = 1; i < 3; i++)
+        if (fabs(D[i]) < fabs(D[best])) best = i;
+    switch (best) {{
+{"".join(f"    case {k}: if (call_{f.name()}(arg, res)) return -1; break;{chr(10)}" for k, f in enumerate(init))}    default: return -1;
+    }}
+    memcpy(x, xk, sizeof xk);
+    *chart = best;
+    return 0;
+}}
+""" if charted else f"""
+int fmu_model_initial_state(const double *ic, int *chart, double *x) {{
+    const double *arg[1] = {{ic}};
+    double *res[1] = {{x}};
+    *chart = 0;
+    return call_{init[0].name()}(arg, res);
+}}
+""")
+    cases_dd = "".join(f"    case {k}: return call_{f.name()}(arg, res);\n" for k, f in enumerate(dd))
+    cases_ad = "".join(f"    case {k}: return call_{f.name()}(arg, res);\n" for k, f in enumerate(ad))
+    body = f"""/* generated by beermat_fmi.fmu_build.fmu: variables and FMU functions of {itf.identifier} */
+#include <math.h>
+#include <string.h>
+#include "fmu_model.h"
+#include "{spec.identifier}_casadi.h"
+{"".join(codegen._caller(f) for f in [*dd, *ad, *init])}
+const FmuVar fmu_vars[FMU_NVARS] = {{
+{chr(10).join(rows)}
+}};
+const double fmu_nominals[MODEL_NX] = {{{", ".join(_c_number(n) for n in nominals)}}};
+const int fmu_state_output_index[MODEL_NX] = {{{", ".join(map(str, state_out))}}};
+{init_code}
+int fmu_model_directional(int chart, double t, const double *x, const double *u, const double *p,
+                          const double *sx, const double *su, double *dxdot, double *dy) {{
+    const double *arg[6] = {{&t, x, u, p, sx, su}};
+    double *res[2] = {{dxdot, dy}};
+    switch (chart) {{
+{cases_dd}    default: return -1;
+    }}
+}}
+
+int fmu_model_adjoint(int chart, double t, const double *x, const double *u, const double *p,
+                      const double *bxdot, const double *by, double *bx, double *bu) {{
+    const double *arg[6] = {{&t, x, u, p, bxdot, by}};
+    double *res[2] = {{bx, bu}};
+    switch (chart) {{
+{cases_ad}    default: return -1;
+    }}
+}}
+"""
+    return header, body
+
+
+# ---- model structure ------------------------------------------------------------
+
+def _dependencies(itf: FmuInterface) -> dict:
+    """Structural dependencies: outputs/derivatives on (x, u); initial unknowns on (ic, p, u)."""
+    spec = itf.spec
+    t = ca.SX.sym("t")
+    x, u, p = ca.SX.sym("x", spec.n_x), ca.SX.sym("u", spec.n_u), ca.SX.sym("p", spec.n_p)
+    ic = ca.SX.sym("ic", len(itf.ic_names))
+    dx_xu, dy_xu, dx0, dy0, x0d = set(), set(), set(), set(), set()
+    known_init = ca.vertcat(ic, p, u)
+    for k in range(spec.n_chart):
+        f, y = spec.rhs[k](t, x, u, p), spec.outputs[k](t, x, u, p)
+        xu = ca.vertcat(x, u)
+        for S, target in ((ca.jacobian(f, xu).sparsity(), dx_xu), (ca.jacobian(y, xu).sparsity(), dy_xu)):
+            target.update(zip(S.get_triplet()[0], S.get_triplet()[1]))
+        fn = itf.init[k]
+        xk = fn(ic)[1] if fn.n_out() > 1 else fn(ic)
+        f0, y0 = spec.rhs[k](t, xk, u, p), spec.outputs[k](t, xk, u, p)
+        for expr, target in ((f0, dx0), (y0, dy0), (xk, x0d)):
+            S = ca.jacobian(expr, known_init).sparsity()
+            target.update(zip(S.get_triplet()[0], S.get_triplet()[1]))
+    return dict(dx_xu=dx_xu, dy_xu=dy_xu, dx0=dx0, dy0=dy0, x0=x0d,
+                n_ic=len(itf.ic_names), n_p=spec.n_p, n_x=spec.n_x)
+
+
+def _structure(itf: FmuInterface):
+    """(outputs, derivatives, initial unknowns): lists of (variable, [known variables])."""
+    dep = _dependencies(itf)
+    n_x, n_ic, n_p = dep["n_x"], dep["n_ic"], dep["n_p"]
+    state = {v.index: v for v in itf.by_kind("state")}
+    inp = {v.index: v for v in itf.by_kind("input")}
+    icv = {v.index: v for v in itf.by_kind("ic")}
+    par = {v.index: v for v in itf.by_kind("param")}
+
+    def xu_var(j):
+        return state[j] if j < n_x else inp[j - n_x]
+
+    def init_var(j):
+        if j < n_ic:
+            return icv[j]
+        if j < n_ic + n_p:
+            return par.get(j - n_ic)      # None: the hidden laminar flag (a String setting)
+        return inp[j - n_ic - n_p]
+
+    def deps(pairs, row, conv):
+        return sorted({conv(j).vr: conv(j) for i, j in pairs if i == row and conv(j) is not None}.values(),
+                      key=lambda v: v.vr)
+
+    y_of_state = {}
+    outputs = []
+    for v in itf.variables:
+        if v.causality != "output":
+            continue
+        if v.kind == "output":
+            outputs.append((v, deps(dep["dy_xu"], v.index, xu_var)))
+        elif v.kind == "state":
+            outputs.append((v, [v]))
+            y_of_state[v.index] = True
+        else:       # the discrete chart: no direct dependence on current knowns
+            outputs.append((v, []))
+    derivatives = [(v, deps(dep["dx_xu"], v.index, xu_var)) for v in itf.by_kind("der")]
+    initial = []
+    for v in itf.variables:
+        if v.kind == "state":
+            initial.append((v, deps(dep["x0"], v.index, init_var)))
+        elif v.kind == "der":
+            initial.append((v, deps(dep["dx0"], v.index, init_var)))
+        elif v.kind == "output":
+            initial.append((v, deps(dep["dy0"], v.index, init_var)))
+        elif v.kind == "setting" and v.causality == "output":
+            initial.append((v, [w for w in itf.by_kind("ic") if w.name in ("theta0", "phi0")]))
+    return outputs, derivatives, sorted(initial, key=lambda e: e[0].vr)
+
+
+# ---- modelDescription.xml -----------------------------------------------------------
+
+def _attrs(**kw) -> str:
+    return "".join(f" {k}={quoteattr(str(v))}" for k, v in kw.items() if v is not None)
+
+
+def _fmt(x) -> str:
+    return "true" if x is True else "false" if x is False else repr(float(x)) if isinstance(x, (int, float)) else str(x)
+
+
+def _units_xml(itf: FmuInterface) -> str:
+    used = sorted({v.unit for v in itf.variables if v.unit})
+    items = "".join(f'    <Unit name="{u}"><BaseUnit{_attrs(**BASE_UNITS[u])}/></Unit>\n' for u in used)
+    return f"  <UnitDefinitions>\n{items}  </UnitDefinitions>\n"
+
+
+def _bounds(v: Variable) -> dict:
+    out = {}
+    if v.low is not None and not v.low_open:
+        out["min"] = _fmt(v.low)
+    if v.high is not None:
+        out["max"] = _fmt(v.high)
+    return out
+
+
+def _start_allowed(v: Variable) -> bool:
+    return v.start is not None and v.initial != "calculated" and v.causality != "independent"
+
+
+def model_description(itf: FmuInterface, fmi_version: int, sources: list[str]) -> str:
+    ident = itf.identifier
+    outputs, derivatives, initial = _structure(itf)
+    common = dict(canGetAndSetFMUstate="true", canSerializeFMUstate="true")
+    src = "".join(f'      <File name="{s}"/>\n' for s in sources if s.endswith(".c"))
+    cats = ('  <LogCategories>\n    <Category name="logEvents" description="events: initialization, chart changes, landing"/>\n'
+            '    <Category name="logStatusError" description="errors"/>\n  </LogCategories>\n')
+    default = '  <DefaultExperiment startTime="0" stopTime="2" tolerance="1e-06" stepSize="0.002"/>\n'
+    n_event = 0 if itf.spec.event_index is None else 1
+    if fmi_version == 2:
+        head = (f'<?xml version="1.0" encoding="UTF-8"?>\n<fmiModelDescription fmiVersion="2.0"'
+                f'{_attrs(modelName=ident, guid=token(itf), description=itf.description, generationTool="beermat-fmi", variableNamingConvention="flat", numberOfEventIndicators=n_event)}>\n'
+                f'  <ModelExchange{_attrs(modelIdentifier=ident, completedIntegratorStepNotNeeded="false", canNotUseMemoryManagementFunctions="true", providesDirectionalDerivative="true", **common)}>\n'
+                f'    <SourceFiles>\n{src}    </SourceFiles>\n  </ModelExchange>\n'
+                f'  <CoSimulation{_attrs(modelIdentifier=ident, canHandleVariableCommunicationStepSize="true", canInterpolateInputs="false", maxOutputDerivativeOrder="0", canNotUseMemoryManagementFunctions="true", providesDirectionalDerivative="true", **common)}>\n'
+                f'    <SourceFiles>\n{src}    </SourceFiles>\n  </CoSimulation>\n')
+        body = [head, _units_xml(itf), cats, default, "  <ModelVariables>\n"]
+        for v in itf.variables:
+            a = dict(name=v.name, valueReference=v.vr, description=v.description or None,
+                     causality=v.causality, variability=v.variability)
+            if v.initial and v.causality not in ("input", "independent"):
+                a["initial"] = v.initial
+            t = {"Float64": "Real", "Int32": "Integer"}.get(v.type, v.type)
+            inner = {}
+            if v.type == "Float64":
+                inner.update(unit=v.unit or None, **_bounds(v))
+                if v.derivative_of is not None:
+                    inner["derivative"] = itf.by_kind("state")[v.derivative_of].vr + 1
+                if v.nominal:
+                    inner["nominal"] = _fmt(v.nominal)
+            if _start_allowed(v):
+                inner["start"] = _fmt(v.start)
+            body.append(f"    <ScalarVariable{_attrs(**a)}>\n      <{t}{_attrs(**inner)}/>\n    </ScalarVariable>\n")
+        body.append("  </ModelVariables>\n  <ModelStructure>\n")
+
+        def unknowns(tag, entries):
+            if not entries:
+                return ""
+            rows = "".join(f'      <Unknown index="{v.vr + 1}" dependencies="{" ".join(str(d.vr + 1) for d in deps)}"/>\n'
+                           for v, deps in entries)
+            return f"    <{tag}>\n{rows}    </{tag}>\n"
+        body += [unknowns("Outputs", outputs), unknowns("Derivatives", derivatives),
+                 unknowns("InitialUnknowns", initial), "  </ModelStructure>\n</fmiModelDescription>\n"]
+        return "".join(body)
+    # FMI 3.0
+    common3 = dict(canGetAndSetFMUState="true", canSerializeFMUState="true", providesDirectionalDerivatives="true",
+                   providesAdjointDerivatives="true")
+    head = (f'<?xml version="1.0" encoding="UTF-8"?>\n<fmiModelDescription fmiVersion="3.0"'
+            f'{_attrs(modelName=ident, instantiationToken=token(itf), description=itf.description, generationTool="beermat-fmi", variableNamingConvention="flat")}>\n'
+            f'  <ModelExchange{_attrs(modelIdentifier=ident, needsCompletedIntegratorStep="true", **common3)}/>\n'
+            f'  <CoSimulation{_attrs(modelIdentifier=ident, canHandleVariableCommunicationStepSize="true", mightReturnEarlyFromDoStep="true", canReturnEarlyAfterIntermediateUpdate="false", hasEventMode="false", **common3)}/>\n')
+    body = [head, _units_xml(itf), cats, default, "  <ModelVariables>\n"]
+    for v in itf.variables:
+        a = dict(name=v.name, valueReference=v.vr, description=v.description or None,
+                 causality=v.causality, variability=v.variability)
+        if v.initial and v.causality not in ("input", "independent"):
+            a["initial"] = v.initial
+        if v.type == "Float64":
+            a.update(unit=v.unit or None, **_bounds(v))
+            if v.derivative_of is not None:
+                a["derivative"] = itf.by_kind("state")[v.derivative_of].vr
+            if v.nominal:
+                a["nominal"] = _fmt(v.nominal)
+        if v.type == "String":
+            inner = f'<Start value={quoteattr(v.start)}/>' if _start_allowed(v) else ""
+            body.append(f"    <String{_attrs(**a)}>{inner}</String>\n")
+            continue
+        if _start_allowed(v):
+            a["start"] = _fmt(v.start)
+        body.append(f"    <{v.type}{_attrs(**a)}/>\n")
+    body.append("  </ModelVariables>\n  <ModelStructure>\n")
+    for tag, entries in (("Output", outputs), ("ContinuousStateDerivative", derivatives)):
+        for v, deps in entries:
+            body.append(f'    <{tag} valueReference="{v.vr}" dependencies="{" ".join(str(d.vr) for d in deps)}"/>\n')
+    for v, deps in initial:
+        if v.causality == "output" or v.kind in ("state", "der"):
+            body.append(f'    <InitialUnknown valueReference="{v.vr}" dependencies="{" ".join(str(d.vr) for d in deps)}"/>\n')
+    for v in itf.by_kind("event"):
+        body.append(f'    <EventIndicator valueReference="{v.vr}"/>\n')
+    body.append("  </ModelStructure>\n</fmiModelDescription>\n")
+    return "".join(body)
+
+
+def build_description(itf: FmuInterface, sources: list[str]) -> str:
+    files = "".join(f'      <SourceFile name="{s}"/>\n' for s in sources if s.endswith(".c"))
+    return ('<?xml version="1.0" encoding="UTF-8"?>\n<fmiBuildDescription fmiVersion="3.0">\n'
+            f'  <BuildConfiguration modelIdentifier="{itf.identifier}">\n    <SourceFileSet language="C99">\n'
+            f'{files}    </SourceFileSet>\n  </BuildConfiguration>\n</fmiBuildDescription>\n')
+
+
+def documentation(itf: FmuInterface, fmi_version: int) -> str:
+    rows = "".join(f"<tr><td>{html.escape(v.name)}</td><td>{v.vr}</td><td>{v.causality}</td><td>{v.type}</td>"
+                   f"<td>{'' if v.start is None else html.escape(_fmt(v.start))}</td><td>{html.escape(v.unit)}</td>"
+                   f"<td>{html.escape(v.description)}</td></tr>\n" for v in itf.variables)
+    return (f"<!DOCTYPE html>\n<html><head><meta charset='utf-8'><title>{itf.identifier}</title></head><body>\n"
+            f"<h1>{itf.identifier} (FMI {fmi_version}.0, Model Exchange and Co-Simulation)</h1>\n"
+            f"<p>{html.escape(itf.description)}. Built by beermat-fmi. SI units. The Co-Simulation interface "
+            "integrates with embedded solvers: <code>solver</code> = auto (DOPRI54 switching to ROW23 when the "
+            "problem turns stiff), ROW23 (analytic Jacobian) or DOPRI54, tolerances <code>rtol</code>, "
+            "<code>atol</code>. The floor z = 0 is a state event: afterwards the disk rests (outputs frozen) "
+            "or, with <code>terminate_on_landing</code>, the simulation ends.</p>\n"
+            "<table border='1'><tr><th>name</th><th>value reference</th><th>causality</th><th>type</th>"
+            f"<th>start</th><th>unit</th><th>description</th></tr>\n{rows}</table>\n</body></html>\n")
+
+
+# ---- build ----------------------------------------------------------------
+
+def write_sources(itf: FmuInterface, fmi_version: int, dest: Path) -> list[str]:
+    """All C sources of the FMU into dest; returns their names."""
+    dd, ad, init = _fmu_functions(itf)
+    spec = itf.spec
+    spec.extra = [*dd, *ad, *init]
+    codegen.generate(spec, dest)
+    header, body = _fmu_c(itf, dd, ad, init)
+    (dest / "fmu_model.h").write_text(header)
+    (dest / f"{itf.identifier}_fmu.c").write_text(body)
+    for name in SHARED_C + [f"fmi{fmi_version}Functions.c"]:
+        shutil.copy(codegen.C_DIR / name, dest / name)
+    headers = Path(fmpy.__file__).parent / "c-code"
+    for name in FMI_HEADERS[fmi_version]:
+        shutil.copy(headers / name, dest / name)
+    c_files = [f"{itf.identifier}_casadi.c", f"{itf.identifier}_model.c", f"{itf.identifier}_fmu.c",
+               "solver.c", "fmu_common.c", f"fmi{fmi_version}Functions.c"]
+    others = sorted(p.name for p in dest.iterdir() if p.name not in c_files)
+    return c_files + others
+
+
+def platform_dir(fmi_version: int) -> str:
+    return fmpy.platform if fmi_version == 2 else fmpy.platform_tuple
+
+
+def build_fmu(model: str, fmi_version: int, out_dir: Path | str = "build", extra_cflags=None) -> Path:
+    """Build one FMU; returns its path. Compiler warnings fail the build."""
+    if fmi_version not in (2, 3):
+        raise ValueError(f"unknown FMI version {fmi_version!r}; valid: 2, 3")
+    itf = load_interface(model)
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory() as tmp:
+        root = Path(tmp) / "fmu"
+        src = root / "sources"
+        src.mkdir(parents=True)
+        names = write_sources(itf, fmi_version, src)
+        bindir = root / "binaries" / platform_dir(fmi_version)
+        bindir.mkdir(parents=True)
+        binary = bindir / f"{itf.identifier}{compiler.shared_library_suffix()}"
+        warnings = compiler.compile_shared([src / n for n in names if n.endswith(".c")], binary, [src],
+                                           extra_cflags)
+        if warnings.strip():
+            raise BuildError(f"compiler warnings building {itf.identifier} (FMI {fmi_version}):\n{warnings}")
+        (root / "modelDescription.xml").write_text(model_description(itf, fmi_version, names))
+        if fmi_version == 3:
+            (src / "buildDescription.xml").write_text(build_description(itf, names))
+        (root / "documentation").mkdir()
+        (root / "documentation" / "index.html").write_text(documentation(itf, fmi_version))
+        target = out_dir / fmu_filename(itf, fmi_version)
+        tmp_zip = Path(tmp) / target.name
+        with zipfile.ZipFile(tmp_zip, "w", zipfile.ZIP_DEFLATED) as z:
+            for path in sorted(root.rglob("*")):
+                if path.is_file():
+                    z.write(path, path.relative_to(root).as_posix())
+        shutil.move(str(tmp_zip), target)
+    return target
+
+
+def build_all(out_dir: Path | str = "build", models=("full", "effective"), versions=(2, 3)) -> list[Path]:
+    """Build every requested FMU (default: all four) into out_dir."""
+    return [build_fmu(m, v, out_dir) for m in models for v in versions]

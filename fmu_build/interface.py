@@ -1,0 +1,207 @@
+"""The FMU interface of each model: its variables, from the models' own metadata.
+
+Every variable carries its value reference (globally unique, = its index),
+type, causality, variability, start, unit, description and bounds, and its
+*kind* — what it is inside the generated C (a parameter p[i], an initial
+condition ic[i], an input u[i], a state x[i], a derivative, an output y[i],
+or a solver setting). The modelDescription.xml of both FMI versions and the
+C variable table are written from this one list.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import casadi as ca
+
+from beermat_fmi.model import charts, effective, full
+from beermat_fmi.model.parameters import (Aerodynamics, Disk, EffectiveConstants,
+                                          EffectiveInitialConditions, Environment, InitialConditions,
+                                          Torque)
+
+from .codegen import ModelSpec
+from .specs import effective_spec, full_spec
+
+SOLVERS = ("auto", "ROW23", "DOPRI54")
+LAMINAR = full.LAMINAR_FORMS
+
+
+@dataclass
+class Variable:
+    name: str
+    type: str                   # Float64, Boolean, String, Int32
+    causality: str              # independent, parameter, input, output, local
+    variability: str            # fixed, continuous, discrete
+    kind: str                   # time, param, ic, input, state, der, output, setting
+    index: int = 0              # into p, ic, u, x or y (or setting code)
+    start: object = None
+    unit: str = ""
+    description: str = ""
+    low: float | None = None
+    low_open: bool = False
+    high: float | None = None
+    initial: str | None = None  # exact, calculated
+    derivative_of: int | None = None   # vr of the state (derivatives)
+    nominal: float | None = None
+    vr: int = -1
+
+
+@dataclass
+class FmuInterface:
+    identifier: str
+    description: str
+    spec: ModelSpec
+    variables: list[Variable]
+    ic_names: tuple
+    init: list                  # per chart: ic -> (D, x)  (charted) or ic -> x
+    settings: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        for vr, v in enumerate(self.variables):
+            v.vr = vr
+
+    def by_kind(self, kind: str) -> list[Variable]:
+        return [v for v in self.variables if v.kind == kind]
+
+    def variable(self, name: str) -> Variable:
+        for v in self.variables:
+            if v.name == name:
+                return v
+        raise KeyError(name)
+
+
+def _meta_vars(groups, kind: str, names=None) -> list[Variable]:
+    out = []
+    for cls in groups:
+        for name in cls.field_names():
+            m = cls.field_info(name)
+            default = getattr(cls(), name)
+            out.append(Variable(name, "Float64", "parameter", "fixed", kind, 0, default,
+                                "" if m["unit"] == "1" else m["unit"], m["description"],
+                                m.get("low"), bool(m.get("low_open")), m.get("high"), "exact"))
+    for i, v in enumerate(out):
+        v.index = i if names is None else names.index(v.name)
+    return out
+
+
+def _common_settings() -> list[Variable]:
+    return [
+        Variable("rtol", "Float64", "parameter", "fixed", "setting", 0, 1e-6, "",
+                 "relative tolerance of the Co-Simulation solver", 0.0, True, None, "exact"),
+        Variable("atol", "Float64", "parameter", "fixed", "setting", 1, 1e-9, "",
+                 "absolute tolerance of the Co-Simulation solver", 0.0, True, None, "exact"),
+        Variable("floor", "Boolean", "parameter", "fixed", "setting", 2, True, "",
+                 "the floor z = 0 ends the flight (false: fly through it)", initial="exact"),
+        Variable("terminate_on_landing", "Boolean", "parameter", "fixed", "setting", 3, False, "",
+                 "on landing terminate the simulation (false: the disk rests on the floor, outputs frozen)",
+                 initial="exact"),
+        Variable("solver", "String", "parameter", "fixed", "setting", 4, "auto", "",
+                 "Co-Simulation solver: auto (DOPRI54, switching to ROW23 when stiff), ROW23 or DOPRI54",
+                 initial="exact"),
+    ]
+
+
+_UNITS = {"x": "m", "y": "m", "z": "m", "theta": "rad", "phi": "rad", "psi": "rad",
+          "vx": "m/s", "vy": "m/s", "vz": "m/s", "p_theta": "rad/s", "p_phi": "rad/s", "p_psi": "rad/s",
+          "vartheta": "rad", "dvartheta": "rad/s"}
+_STATE_TEXT = {"x": "position x (initial flight direction)", "y": "position y (sideways)",
+               "z": "height", "theta": "polar angle of the axis D in the current chart",
+               "phi": "azimuth of D in the current chart", "psi": "rotation angle about D",
+               "vx": "velocity x", "vy": "velocity y", "vz": "velocity z",
+               "p_theta": "rate of theta", "p_phi": "rate of phi", "p_psi": "rate of psi",
+               "vartheta": "tilt: 0 sidespin, -pi/2 backspin, +pi/2 topspin", "dvartheta": "tilt rate"}
+_NOMINAL = {"p_psi": 50.0, "p_theta": 10.0, "p_phi": 10.0, "vx": 5.0, "vy": 1.0, "vz": 1.0}
+
+
+def _states_and_derivatives(names, outputs_also) -> list[Variable]:
+    states = [Variable(n, "Float64", "output" if n in outputs_also else "local", "continuous", "state", i,
+                       None, _UNITS[n], _STATE_TEXT[n], initial="calculated", nominal=_NOMINAL.get(n))
+              for i, n in enumerate(names)]
+    ders = []
+    for i, n in enumerate(names):
+        unit = _UNITS[n]
+        du = {"m": "m/s", "rad": "rad/s", "m/s": "m/s2", "rad/s": "rad/s2"}[unit]
+        ders.append(Variable(f"der({n})", "Float64", "local", "continuous", "der", i, None, du,
+                             f"time derivative of {n}", initial="calculated", derivative_of=i))
+    return states + ders
+
+
+def full_interface() -> FmuInterface:
+    """BeerMat: the full model (DESIGN.md's interface contract)."""
+    spec = full_spec_with_laminar_option()
+    params = _meta_vars((Disk, Environment, Aerodynamics, Torque), "param", list(full.PARAMETER_NAMES))
+    ics = _meta_vars((InitialConditions,), "ic", list(charts.IC_NAMES))
+    inputs = [Variable(f"wind_{c}", "Float64", "input", "continuous", "input", i, 0.0, "m/s",
+                       f"air velocity {c} (wind)") for i, c in enumerate("xyz")]
+    outputs_also = ("x", "y", "z", "vx", "vy", "vz")
+    states = _states_and_derivatives(full.STATE_NAMES, outputs_also)
+    out_text = {"Dx": ("1", "symmetry axis D, x"), "Dy": ("1", "symmetry axis D, y"),
+                "Dz": ("1", "symmetry axis D, z"), "spin": ("rad/s", "angular velocity about D"),
+                "alpha": ("rad", "angle of attack (0 .. pi/2)"),
+                "backspin_angle": ("rad", "angle between the spin axis and the backspin axis -e_z x v_h")}
+    outputs = [Variable(n, "Float64", "output", "continuous", "output", full.OUTPUT_NAMES.index(n), None,
+                        "" if out_text[n][0] == "1" else out_text[n][0], out_text[n][1], initial="calculated")
+               for n in out_text]
+    settings = _common_settings() + [
+        Variable("laminar", "String", "parameter", "fixed", "setting", 5, "invariant", "",
+                 "laminar damping: invariant (torque, chart-free; default) or paper (the appendix literally)",
+                 initial="exact"),
+        Variable("chart", "Int32", "output", "discrete", "setting", 6, None, "",
+                 "coordinate chart of the angles: 0 x, 1 y, 2 z", initial="calculated")]
+    time = [Variable("time", "Float64", "independent", "continuous", "time", 0, None, "s", "simulation time")]
+    init = [charts.initial_state_function(k) for k in range(3)]
+    return FmuInterface("BeerMat", "Flying spinning thin disk: the full 12-state rigid-body model of "
+                        "Ostmeyer, Schuermann, Urbach, Eur. Phys. J. Plus 136, 769 (2021)",
+                        spec, time + params + ics + [v for v in settings if v.type == "Float64"] + inputs
+                        + states + outputs + [v for v in settings if v.type != "Float64"],
+                        charts.IC_NAMES, init)
+
+
+def effective_interface() -> FmuInterface:
+    """BeerMatEffective: the effective theory (8 states)."""
+    spec = effective_spec()
+    phys = [Variable(n, "Float64", "parameter", "fixed", "param", i, None) for i, n in
+            enumerate(("m", "r", "rho", "g", "omega0"))]
+    src = {"m": Disk, "r": Disk, "rho": Environment, "g": Environment}
+    for v in phys:
+        if v.name == "omega0":
+            v.start, v.unit, v.description, v.low, v.low_open = 49.4, "rad/s", "spin omega0 (constant)", 0.0, True
+        else:
+            m = src[v.name].field_info(v.name)
+            v.start, v.unit, v.description = getattr(src[v.name](), v.name), m["unit"], m["description"]
+            v.low, v.low_open, v.high = m.get("low"), bool(m.get("low_open")), m.get("high")
+        v.initial = "exact"
+    consts = _meta_vars((EffectiveConstants,), "param", list(effective.PARAMETER_NAMES))
+    ic_names = effective.STATE_NAMES
+    ics = _meta_vars((EffectiveInitialConditions,), "ic", [f"{n}0" for n in ic_names])
+    states = _states_and_derivatives(effective.STATE_NAMES, ("x", "y", "z", "vx", "vy", "vz", "vartheta"))
+    outputs = [Variable("lambda", "Float64", "output", "continuous", "output", 7, None, "1/s",
+                        "decay rate of the tilt linearised about backspin at the current speed",
+                        initial="calculated")]
+    time = [Variable("time", "Float64", "independent", "continuous", "time", 0, None, "s", "simulation time")]
+    settings = _common_settings()
+    ic = ca.SX.sym("ic", len(ic_names))
+    init = [ca.Function("initial_state_effective", [ic], [ic], ["ic"], ["x"])]
+    return FmuInterface("BeerMatEffective", "Effective theory of a flying spinning thin disk "
+                        "(Ostmeyer, Schuermann, Urbach, Eur. Phys. J. Plus 136, 769 (2021))",
+                        spec, time + phys + consts + ics + [v for v in settings if v.type == "Float64"]
+                        + states + outputs + [v for v in settings if v.type != "Float64"],
+                        tuple(f"{n}0" for n in ic_names), init)
+
+
+def full_spec_with_laminar_option() -> ModelSpec:
+    """The full model with the laminar form chosen at run time by a last parameter (0 invariant, 1 paper)."""
+    inv, pap = full_spec("invariant"), full_spec("paper")
+    n_p = inv.n_p + 1
+    rhs = []
+    for k in range(3):
+        t, x, u, p = ca.SX.sym("t"), ca.SX.sym("x", inv.n_x), ca.SX.sym("u", inv.n_u), ca.SX.sym("p", n_p)
+        pp = p[:inv.n_p]
+        f = ca.if_else(p[inv.n_p] > 0.5, pap.rhs[k](t, x, u, pp), inv.rhs[k](t, x, u, pp))
+        rhs.append(ca.Function(f"BeerMat_rhs{k}", [t, x, u, p], [f]))
+    outputs = []
+    for k in range(3):
+        t, x, u, p = ca.SX.sym("t"), ca.SX.sym("x", inv.n_x), ca.SX.sym("u", inv.n_u), ca.SX.sym("p", n_p)
+        outputs.append(ca.Function(f"BeerMat_out{k}", [t, x, u, p], [inv.outputs[k](t, x, u, p[:inv.n_p])]))
+    inv.rhs, inv.outputs, inv.n_p = rhs, outputs, n_p
+    return inv
