@@ -29,7 +29,7 @@ def fly(params: FullParameters, t_end: float, initial: InitialConditions | tuple
         raise ValueError(f"t_end must be a positive finite time in s, got {t_end!r}")
     initial = InitialConditions() if initial is None else initial
     chart, x0 = initial_state(initial) if isinstance(initial, InitialConditions) else initial
-    t_eval = np.arange(1, int(round(t_end / 0.002)) + 1) * 0.002 if t_eval is None else np.asarray(t_eval, float)
+    t_eval = np.arange(int(round(t_end / 0.002)) + 1) * 0.002 if t_eval is None else np.asarray(t_eval, float)
     t_out = t_eval[t_eval > 0]
     lib = full_native(laminar)
     res = lib.simulate(x0, params.vector(), t_out, u=wind, chart=chart, method=method, rtol=rtol,

@@ -46,13 +46,7 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fm
     CHECK_NULL(c);
     (void)stopTimeDefined; (void)stopTime;
     if (fmu_check_mode(INST, MODE_INSTANTIATED, "fmi2SetupExperiment")) return fmi2Error;
-    if (toleranceDefined && INST->cosim) {
-        for (unsigned vr = 0; vr < FMU_NVARS; vr++)
-            if (fmu_vars[vr].kind == K_SETTING && fmu_vars[vr].index == S_RTOL) {
-                if (fmu_set_float64(INST, &vr, 1, &tolerance)) return fmi2Error;
-                fmu_logf(INST, ST_OK, "logEvents", "rtol = %g from fmi2SetupExperiment", tolerance);
-            }
-    }
+    if (toleranceDefined && fmu_importer_tolerance(INST, tolerance)) return fmi2Error;
     INST->time = INST->t_start = startTime;
     return fmi2OK;
 }

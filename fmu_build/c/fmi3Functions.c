@@ -95,11 +95,8 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean tolera
                                        fmi3Float64 startTime, fmi3Boolean stopTimeDefined, fmi3Float64 stopTime) {
     CHECK_NULL(instance);
     (void)stopTimeDefined; (void)stopTime;
-    if (toleranceDefined && INST->cosim && INST->mode == MODE_INSTANTIATED) {
-        for (unsigned vr = 0; vr < FMU_NVARS; vr++)
-            if (fmu_vars[vr].kind == K_SETTING && fmu_vars[vr].index == S_RTOL)
-                if (fmu_set_float64(INST, &vr, 1, &tolerance)) return fmi3Error;
-    }
+    if (toleranceDefined && INST->mode == MODE_INSTANTIATED && fmu_importer_tolerance(INST, tolerance))
+        return fmi3Error;
     return (fmi3Status)fmu_enter_initialization(INST, startTime);
 }
 

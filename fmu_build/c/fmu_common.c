@@ -59,7 +59,7 @@ static void apply_start_values(Instance *inst) {
         if (v->kind == K_INPUT) inst->u[v->index] = v->start;
     }
     inst->chart = 0;
-    inst->landed = inst->terminated = inst->derived_valid = inst->solver_ready = 0;
+    inst->landed = inst->terminated = inst->derived_valid = inst->solver_ready = inst->rtol_user_set = 0;
     inst->time = inst->t_start = inst->last_successful_time = 0.0;
     memset(inst->x, 0, sizeof inst->x);
 }
@@ -312,8 +312,19 @@ int fmu_set_float64(Instance *inst, const unsigned *vr, size_t n, const double *
             }
         } else {
             inst->real[vr[i]] = value[i];
+            if (v->kind == K_SETTING && v->index == S_RTOL) inst->rtol_user_set = 1;
         }
     }
+    return ST_OK;
+}
+
+int fmu_importer_tolerance(Instance *inst, double tolerance) {
+    if (!inst->cosim || inst->rtol_user_set) return ST_OK;
+    if (!(tolerance > 0) || !isfinite(tolerance))
+        return error(inst, "the importer's tolerance must be > 0, got %g", tolerance);
+    for (int vr = 0; vr < FMU_NVARS; vr++)
+        if (fmu_vars[vr].kind == K_SETTING && fmu_vars[vr].index == S_RTOL) inst->real[vr] = tolerance;
+    fmu_logf(inst, ST_OK, "logEvents", "rtol = %g from the importer's tolerance", tolerance);
     return ST_OK;
 }
 

@@ -44,6 +44,7 @@ struct Instance {
     double x[MODEL_NX], xdot[MODEL_NX], y[MODEL_NY];
     double p[MODEL_NP > 0 ? MODEL_NP : 1], u[MODEL_NU > 0 ? MODEL_NU : 1];
     int chart, derived_valid, landed, terminated;
+    int rtol_user_set;          /* rtol set by SetReal: an importer's tolerance does not override it */
     double last_successful_time;
     SolverContext ctx;
     Solver solver;
@@ -60,6 +61,8 @@ int fmu_reset(Instance *inst);
 int fmu_enter_initialization(Instance *inst, double start_time);
 int fmu_exit_initialization(Instance *inst);
 int fmu_terminate(Instance *inst);
+/* an importer's tolerance (fmi2SetupExperiment, fmi3EnterInitializationMode) for rtol, unless set explicitly */
+int fmu_importer_tolerance(Instance *inst, double tolerance);
 
 int fmu_get_float64(Instance *inst, const unsigned *vr, size_t n, double *value);
 int fmu_set_float64(Instance *inst, const unsigned *vr, size_t n, const double *value);

@@ -1,0 +1,16 @@
+import sys
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).parent))   # test helper modules
+
+
+@pytest.fixture(scope="session")
+def fmus(tmp_path_factory):
+    """All four FMUs, built once per test session: {(model, version): path}."""
+    from beermat_fmi.fmu_build.fmu import build_all
+    out = tmp_path_factory.mktemp("fmus")
+    paths = build_all(out)
+    keys = [(m, v) for m in ("full", "effective") for v in (2, 3)]
+    return dict(zip(keys, paths))

@@ -1,0 +1,98 @@
+"""Driving an FMU through FMPy's low-level API, with its log messages captured."""
+
+from ctypes import byref
+
+from fmpy import extract, read_model_description
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import (FMU2Model, FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+from fmpy.fmi3 import FMU3Model, FMU3Slave
+from fmpy.logging import addLoggerProxy
+from fmpy import calloc, free
+
+
+class Opened:
+    """An instance with its model description, value references by name and captured log."""
+
+    def __init__(self, path, version, kind="cs", name="instance", instantiate=True, **kwargs):
+        self.md = read_model_description(path)
+        self.dir = extract(path)
+        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
+        self.log = []
+        ident = (self.md.coSimulation if kind == "cs" else self.md.modelExchange).modelIdentifier
+        token = self.md.guid
+        cls = {(2, "cs"): FMU2Slave, (2, "me"): FMU2Model, (3, "cs"): FMU3Slave, (3, "me"): FMU3Model}[(version, kind)]
+        self.fmu = cls(guid=token, unzipDirectory=self.dir, modelIdentifier=ident, instanceName=name)
+        self.version, self.kind = version, kind
+        if instantiate:
+            self.instantiate(**kwargs)
+
+    def _log2(self, env, name, status, category, message):
+        self.log.append((status, category.decode(), message.decode()))
+
+    def _log3(self, env, status, category, message):
+        self.log.append((status, category.decode(), message.decode()))
+
+    def instantiate(self, **kwargs):
+        if self.version == 2:
+            cb = fmi2CallbackFunctions()
+            cb.logger = fmi2CallbackLoggerTYPE(self._log2)
+            cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+            cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+            addLoggerProxy(byref(cb))
+            self._cb = cb
+            self.fmu.instantiate(callbacks=cb, loggingOn=kwargs.get("loggingOn", False))
+        else:
+            self.fmu.instantiate(logMessage=self._log3, **kwargs)
+        return self
+
+    def messages(self):
+        return " | ".join(m for _, _, m in self.log)
+
+    def init(self, start_time=0.0, **values):
+        f = self.fmu
+        if self.version == 2:
+            f.setupExperiment(startTime=start_time)
+        self.set(**values)
+        if self.version == 2:
+            f.enterInitializationMode()
+        else:
+            f.enterInitializationMode(startTime=start_time)
+        f.exitInitializationMode()
+        return self
+
+    def set(self, **values):
+        for name, value in values.items():
+            vr = [self.vr[name]]
+            var = next(v for v in self.md.modelVariables if v.name == name)
+            if var.type in ("Real", "Float64"):
+                (self.fmu.setReal if self.version == 2 else self.fmu.setFloat64)(vr, [value])
+            elif var.type == "Boolean":
+                self.fmu.setBoolean(vr, [value])
+            elif var.type == "String":
+                self.fmu.setString(vr, [value])
+            else:
+                (self.fmu.setInteger if self.version == 2 else self.fmu.setInt32)(vr, [value])
+
+    def get(self, *names):
+        vrs = [self.vr[n] for n in names]
+        return (self.fmu.getReal if self.version == 2 else self.fmu.getFloat64)(vrs)
+
+    def do_step(self, t, h):
+        if self.version == 2:
+            return self.fmu.doStep(t, h)
+        return self.fmu.doStep(t, h)
+
+    def free(self):
+        self.fmu.freeInstance()
+
+
+def expect_error(call, *args, **kwargs):
+    """Call an FMI function that must return an error status; return the status."""
+    try:
+        call(*args, **kwargs)
+    except FMICallException as err:
+        return err.status
+    except Exception as err:   # FMPy raises plain Exception for failed instantiation
+        return str(err)
+    raise AssertionError(f"{call} did not fail")
