@@ -80,6 +80,36 @@ class NativeModel:
         for name in ("bm_rhs", "bm_outputs"):
             getattr(lib, name).argtypes = [ctypes.c_int, ctypes.c_double, _DP, _DP, _DP, _DP]
 
+    def time_flight(self, x0, p, t_end: float, *, u=None, chart: int = 0, method: str = "auto",
+                    rtol: float = 1e-6, atol: float = 1e-9, stop_at_event: bool = False,
+                    repeats: int = 100) -> tuple[float, np.ndarray, dict]:
+        """(seconds per flight, final state, stats), the flight repeated in C (benchmarks)."""
+        lib = self._lib
+        lib.bm_time_flight.restype = ctypes.c_double
+        lib.bm_time_flight.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.c_double, ctypes.c_double, ctypes.c_int,
+                                       _DP, _DP, _DP, ctypes.c_double, ctypes.c_int, _DP, _LP]
+        x0, p = self._vec(x0, self.n_x, "x0"), self._vec(p, self.n_p, "p")
+        u = self._vec(np.zeros(self.n_u) if u is None else u, self.n_u, "u")
+        x_end, stats = np.empty(self.n_x), np.zeros(8, dtype=np.int_)
+        sec = lib.bm_time_flight(int(repeats), solver_method(method), rtol, atol, int(chart),
+                                 x0.ctypes.data_as(_DP), u.ctypes.data_as(_DP), p.ctypes.data_as(_DP),
+                                 float(t_end), int(stop_at_event), x_end.ctypes.data_as(_DP),
+                                 stats.ctypes.data_as(_LP))
+        if sec < 0:
+            raise SolverError("benchmark flight failed")
+        return sec, x_end, dict(zip(_STAT_NAMES, map(int, stats)))
+
+    def time_functions(self, x, p, *, u=None, chart: int = 0, repeats: int = 100000) -> tuple[float, float]:
+        """Seconds per call of the compiled right-hand side and Jacobian."""
+        lib = self._lib
+        lib.bm_time_functions.argtypes = [ctypes.c_int, ctypes.c_int, _DP, _DP, _DP, _DP]
+        x, p = self._vec(x, self.n_x, "x"), self._vec(p, self.n_p, "p")
+        u = self._vec(np.zeros(self.n_u) if u is None else u, self.n_u, "u")
+        times = np.empty(2)
+        lib.bm_time_functions(int(repeats), int(chart), x.ctypes.data_as(_DP), u.ctypes.data_as(_DP),
+                              p.ctypes.data_as(_DP), times.ctypes.data_as(_DP))
+        return float(times[0]), float(times[1])
+
     @staticmethod
     def _vec(v, n: int, what: str) -> np.ndarray:
         a = np.ascontiguousarray(np.asarray(v, dtype=float).ravel())

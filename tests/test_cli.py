@@ -25,3 +25,17 @@ def test_help_and_unknown_command(tmp_path):
     assert out.returncode == 0 and "check" in out.stdout
     bad = run("fly-away")
     assert bad.returncode == 2 and "invalid choice" in bad.stderr
+
+
+def test_build_command_writes_valid_fmus(tmp_path):
+    from fmpy.validation import validate_fmu
+    proc = subprocess.run([sys.executable, "-m", "beermat_fmi", "build", "--out", str(tmp_path / "out"),
+                           "--model", "effective", "--fmi-version", "3", "--json"],
+                          capture_output=True, text=True, cwd=tmp_path, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    paths = json.loads(proc.stdout)["fmus"]
+    assert [p.split("/")[-1] for p in paths] == ["BeerMatEffective-fmi3.fmu"]
+    assert validate_fmu(paths[0]) == []
+    bad = subprocess.run([sys.executable, "-m", "beermat_fmi", "build", "--fmi-version", "4"],
+                         capture_output=True, text=True, cwd=tmp_path)
+    assert bad.returncode == 2 and "invalid choice: '4'" in bad.stderr

@@ -1,6 +1,8 @@
 /* The Python toolkit's entry point into the embedded solvers (loaded with ctypes).
  * Same solver.c and generated model code as the Co-Simulation FMUs. */
+#define _POSIX_C_SOURCE 199309L
 #include <math.h>
+#include <time.h>
 #include <stdio.h>
 #include <string.h>
 
@@ -98,4 +100,46 @@ BM_EXPORT int bm_simulate(int method, double rtol, double atol, double h_fixed,
     stats[6] = s->stats.steps_dopri; stats[7] = s->stats.steps_row;
     *log_n = s->log_n;
     return rows;
+}
+
+static double now(void) {
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return ts.tv_sec + 1e-9 * ts.tv_nsec;
+}
+
+/* Benchmark support: seconds per flight from t0 to t_end (repeated in C, no Python in
+ * the loop), with the solver's statistics of one flight; -1 on failure. */
+BM_EXPORT double bm_time_flight(int repeats, int method, double rtol, double atol, int chart,
+                                const double *x0, const double *u, const double *p, double t_end,
+                                int stop_at_event, double *x_end, long *stats) {
+    Solver solver, *s = &solver;
+    double start = now();
+    for (int r = 0; r < repeats; r++) {
+        Context ctx = {chart, u, p};
+        OdeProblem prob = {MODEL_NX, &ctx, ctx_rhs, ctx_jac, model_jac_active, model_n_jac_active,
+                           MODEL_NCHART > 1 ? ctx_hook : NULL,
+                           (stop_at_event && MODEL_EVENT_INDEX >= 0) ? ctx_event : NULL};
+        if (solver_init(s, &prob, (SolverMethod)method, rtol, atol, 0.0, 0.0, x0) != 0) return -1;
+        if (solver_advance(s, t_end) == SOLVER_ERROR) return -1;
+    }
+    double elapsed = (now() - start) / repeats;
+    memcpy(x_end, s->x, sizeof(double) * MODEL_NX);
+    stats[0] = s->stats.steps; stats[1] = s->stats.rejected; stats[2] = s->stats.nfev;
+    stats[3] = s->stats.njev; stats[4] = s->stats.nlu; stats[5] = s->stats.nswitch;
+    stats[6] = s->stats.steps_dopri; stats[7] = s->stats.steps_row;
+    return elapsed;
+}
+
+/* seconds per call of the right-hand side (times[0]) and of the Jacobian (times[1]) */
+BM_EXPORT int bm_time_functions(int repeats, int chart, const double *x, const double *u, const double *p,
+                                double *times) {
+    double dx[MODEL_NX], J[MODEL_NX * MODEL_NX], T[MODEL_NX], sink = 0;
+    double start = now();
+    for (int r = 0; r < repeats; r++) { model_rhs(chart, 0.0, x, u, p, dx); sink += dx[0]; }
+    times[0] = (now() - start) / repeats;
+    start = now();
+    for (int r = 0; r < repeats; r++) { model_jac(chart, 0.0, x, u, p, J, T); sink += J[0]; }
+    times[1] = (now() - start) / repeats;
+    return sink == sink ? 0 : 1;
 }

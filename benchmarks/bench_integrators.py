@@ -1,0 +1,191 @@
+"""Integrator benchmark: the embedded solvers against SciPy and CasADi's CVODES, at equal accuracy.
+
+Run: python3 benchmarks/bench_integrators.py   (about two minutes)
+
+For each problem every method runs at the loosest tolerance (rtol from 1e-3
+down to 1e-12, atol = rtol/1000) whose final state is within TARGET of a
+DOP853 rtol 1e-12 reference; it prints wall time per flight, the ratio to the
+compiled default (auto), f/J evaluations, LU factorisations and, for the
+compiled solvers, the share of time spent outside the f and J evaluations.
+All times are measured in the same run: compare the ratios, not the seconds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import casadi as ca
+import numpy as np
+
+from beermat_fmi.integrate import fly as toolkit_fly
+from beermat_fmi.model import FullParameters, InitialConditions, full_model, initial_state
+from beermat_fmi.model.charts import SWITCH_THRESHOLD, axis_of, best_chart, change_chart
+from beermat_fmi.model.scipy_flight import fly as scipy_fly
+from beermat_fmi.native import full_native
+
+TARGET = 1e-6        # m: position error at the end, against the reference
+RTOLS = [10.0 ** -k for k in range(3, 13)]
+
+
+def timed(fn, min_time=0.3, max_repeats=200):
+    """(seconds per call, result): the median of repeated calls."""
+    times, result = [], None
+    start = time.perf_counter()
+    while len(times) < max_repeats and (time.perf_counter() - start < min_time or len(times) < 3):
+        t0 = time.perf_counter()
+        result = fn()
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times)), result
+
+
+class Problem:
+    def __init__(self, name, params, t_end):
+        self.name, self.params, self.t_end = name, params, t_end
+        self.chart, self.x0 = initial_state(InitialConditions())
+        self.p = params.vector()
+        ref = scipy_fly(params, t_end, t_eval=np.array([0.0, t_end]), rtol=1e-12, atol=1e-14)
+        self.ref = ref.position[-1]
+
+    def error(self, position) -> float:
+        return float(np.max(np.abs(np.asarray(position) - self.ref)))
+
+
+def compiled(problem, method):
+    lib = full_native()
+    for rtol in RTOLS:
+        sec, x_end, stats = lib.time_flight(problem.x0, problem.p, problem.t_end, chart=problem.chart,
+                                            method=method, rtol=rtol, atol=rtol * 1e-3, repeats=1)
+        if problem.error(x_end[0:3]) <= TARGET:
+            reps = max(1, int(0.3 / max(sec, 1e-6)))
+            sec, x_end, stats = lib.time_flight(problem.x0, problem.p, problem.t_end, chart=problem.chart,
+                                                method=method, rtol=rtol, atol=rtol * 1e-3, repeats=reps)
+            t_f, t_j = lib.time_functions(problem.x0, problem.p, chart=problem.chart)
+            inside = stats["nfev"] * t_f + stats["njev"] * t_j
+            return dict(rtol=rtol, sec=sec, err=problem.error(x_end[0:3]), nfev=stats["nfev"],
+                        njev=stats["njev"], nlu=stats["nlu"], outside=max(0.0, 1 - inside / sec),
+                        note=f"{stats['nswitch']} switches" if method == "auto" else "")
+    return None
+
+
+def toolkit(problem, method):
+    for rtol in RTOLS:
+        f = toolkit_fly(problem.params, problem.t_end, t_eval=np.array([0.0, problem.t_end]),
+                        method=method, rtol=rtol, atol=rtol * 1e-3)
+        if problem.error(f.position[-1]) <= TARGET:
+            sec, f = timed(lambda: toolkit_fly(problem.params, problem.t_end, t_eval=np.array([0.0, problem.t_end]),
+                                               method=method, rtol=rtol, atol=rtol * 1e-3))
+            s = f.native.stats
+            return dict(rtol=rtol, sec=sec, err=problem.error(f.position[-1]), nfev=s["nfev"], njev=s["njev"],
+                        nlu=s["nlu"], outside=None, note="")
+    return None
+
+
+def scipy_method(problem, method):
+    for rtol in RTOLS[:8]:
+        t0 = time.perf_counter()
+        f = scipy_fly(problem.params, problem.t_end, t_eval=np.array([0.0, problem.t_end]), method=method,
+                      rtol=rtol, atol=rtol * 1e-3)
+        if problem.error(f.position[-1]) <= TARGET:
+            sec = time.perf_counter() - t0
+            if sec < 2.0:
+                sec, f = timed(lambda: scipy_fly(problem.params, problem.t_end, t_eval=np.array([0.0, problem.t_end]),
+                                                 method=method, rtol=rtol, atol=rtol * 1e-3), min_time=1.0, max_repeats=5)
+            return dict(rtol=rtol, sec=sec, err=problem.error(f.position[-1]), nfev=f.nfev, njev=None, nlu=None,
+                        outside=None, note="")
+        if time.perf_counter() - t0 > 60:
+            break
+    return None
+
+
+def _cvodes_integrators(rtol, chunk):
+    out = []
+    for k in range(3):
+        m = full_model(k)
+        x, p = ca.SX.sym("x", 12), ca.SX.sym("p", len(FullParameters.names()))
+        ode = m.rhs(x, ca.DM.zeros(3), p)
+        out.append(ca.integrator(f"cv{k}", "cvodes", {"x": x, "p": p, "ode": ode}, 0.0, chunk,
+                                 {"abstol": rtol * 1e-3, "reltol": rtol, "max_num_steps": 10 ** 6}))
+    return out
+
+
+def cvodes_flight(problem, integrators, chunk):
+    """CVODES in chunks, the chart checked between chunks (as a Co-Simulation master would)."""
+    chart, x, t, stats = problem.chart, problem.x0.copy(), 0.0, {"nfev": 0, "njev": 0, "nlu": 0}
+    while t < problem.t_end - 1e-12:
+        if abs(np.cos(x[3])) > SWITCH_THRESHOLD:
+            new = best_chart(axis_of(x, chart))
+            x, chart = change_chart(x, chart, new), new
+        I = integrators[chart]
+        x = np.array(I(x0=x, p=problem.p)["xf"]).ravel()
+        st = I.stats()
+        stats["nfev"] += st.get("nfevals", 0)
+        stats["njev"] += st.get("njevals", 0) or st.get("nsetups", 0)
+        stats["nlu"] += st.get("nlinsetups", 0)
+        t += chunk
+    return x, stats
+
+
+def cvodes(problem):
+    chunk = problem.t_end if problem.t_end <= 1.0 else 0.1
+    for rtol in RTOLS:
+        integrators = _cvodes_integrators(rtol, chunk)
+        x, stats = cvodes_flight(problem, integrators, chunk)
+        if problem.error(x[0:3]) <= TARGET:
+            sec, (x, stats) = timed(lambda: cvodes_flight(problem, integrators, chunk))
+            return dict(rtol=rtol, sec=sec, err=problem.error(x[0:3]), nfev=stats["nfev"], njev=stats["njev"],
+                        nlu=stats["nlu"], outside=None, note=f"chunks of {chunk:g} s")
+    return None
+
+
+def report(problem, rows):
+    base = rows["compiled auto"]["sec"]
+    print(f"\n== {problem.name}: end-state position error <= {TARGET:g} m against DOP853 rtol 1e-12")
+    print(f"{'method':<22}{'rtol':>8}{'time/flight':>14}{'x auto':>10}{'error m':>10}{'f evals':>9}"
+          f"{'J evals':>9}{'LU':>8}{'outside f,J':>13}  note")
+    for name, r in rows.items():
+        if r is None:
+            print(f"{name:<22}  (no tolerance reached the target)")
+            continue
+        out = "" if r["outside"] is None else f"{100 * r['outside']:.0f} %"
+        fmt = lambda v: "" if v is None else str(v)
+        print(f"{name:<22}{r['rtol']:>8.0e}{r['sec'] * 1e3:>11.3f} ms{r['sec'] / base:>10.1f}{r['err']:>10.1e}"
+              f"{fmt(r['nfev']):>9}{fmt(r['njev']):>9}{fmt(r['nlu']):>8}{out:>13}  {r['note']}")
+    return rows
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="compiled solvers and CVODES only")
+    args = parser.parse_args()
+    problems = [Problem("paper's throw, 1.0 s", FullParameters(), 1.0),
+                Problem("paper's throw, 6 s, floor ignored", FullParameters(), 6.0),
+                Problem("stiff: c_dyn = 2e4 (laminar rate ~4e5 /s), 0.5 s", FullParameters().replace(c_dyn=2e4), 0.5)]
+    summary = {}
+    for prob in problems:
+        rows = {f"compiled {m}": compiled(prob, m) for m in ("auto", "ROW23", "DOPRI54")}
+        rows["toolkit (ctypes) auto"] = toolkit(prob, "auto")
+        rows["CasADi cvodes"] = cvodes(prob)
+        if not args.quick:
+            for m in ("Radau", "BDF", "LSODA"):
+                rows[f"scipy {m}"] = scipy_method(prob, m)
+        summary[prob.name] = report(prob, rows)
+    print("\n== targets (ratios measured in this run)")
+    throw = summary[problems[0].name]
+    stiff = summary[problems[2].name]
+
+    def ratio(rows, a, b):
+        return rows[a]["sec"] / rows[b]["sec"] if rows.get(a) and rows.get(b) else float("nan")
+    lines = [("paper's throw: cvodes / compiled auto", ratio(throw, "CasADi cvodes", "compiled auto"), 5),
+             ("paper's throw: scipy Radau / compiled auto", ratio(throw, "scipy Radau", "compiled auto"), 500),
+             ("stiff: compiled DOPRI54 / compiled ROW23", ratio(stiff, "compiled DOPRI54", "compiled ROW23"), 10),
+             ("stiff: cvodes / compiled ROW23", ratio(stiff, "CasADi cvodes", "compiled ROW23"), 1)]
+    for text, value, target in lines:
+        print(f"{text:<48}{value:>9.1f}x   target >= {target}x   {'met' if value >= target else 'NOT met'}")
+    share = throw["compiled auto"]["outside"]
+    print(f"{'paper throw: time outside f and J (compiled auto)':<48}{100 * share:>8.0f} %   target <= 50 %   "
+          f"{'met' if share <= 0.5 else 'NOT met'}")
+
+
+if __name__ == "__main__":
+    main()
