@@ -35,6 +35,120 @@ def _build(args: argparse.Namespace) -> int:
     return 0
 
 
+def _parse_set(items: list[str]) -> dict:
+    values = {}
+    for item in items or []:
+        name, sep, value = item.partition("=")
+        if not sep or not name:
+            raise ValueError(f"--set takes NAME=VALUE, got {item!r}")
+        values[name.strip()] = value.strip()
+    return values
+
+
+def _triple(text: str, what: str) -> tuple:
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        values = ()
+    if len(values) != 3:
+        raise ValueError(f"{what} takes three numbers X,Y,Z, got {text!r}")
+    return values
+
+
+def _simulate(args: argparse.Namespace) -> int:
+    from beermat_fmi.simulate import simulate
+    from beermat_fmi.throws import parse_rpm
+    result = simulate(args.fmu, interface=args.interface, fmi_version=int(args.fmi_version), preset=args.preset,
+                      values=_parse_set(args.set), stop_time=args.stop_time, output_interval=args.output_interval,
+                      wind=_triple(args.wind, "--wind") if args.wind else None,
+                      rpm=parse_rpm(args.rpm) if args.rpm else None)
+    if args.csv:
+        result.to_csv(args.csv)
+    if args.plot:
+        result.plot(args.plot)
+    summary = result.summary()
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        for k, v in summary.items():
+            print(f"{k:>14}: {v}")
+    return 0
+
+
+def _predict(args: argparse.Namespace) -> int:
+    from beermat_fmi.model import Disk, preset
+    from beermat_fmi.predict import prediction, prediction_table
+    if args.all:
+        rows = prediction_table(args.lambda0, args.rho)
+        if args.json:
+            print(json.dumps({"predictions": rows}))
+        else:
+            print(f"{'disk':<14}{'m / kg':>10}{'r / m':>9}{'tau_max / s':>13}")
+            for row in rows:
+                print(f"{row['disk']:<14}{row['m']:>10.4g}{row['r']:>9.4g}{row['tau_max']:>13.3f}")
+        return 0
+    if args.mass is not None or args.radius is not None:
+        if args.mass is None or args.radius is None:
+            raise ValueError("give both --mass and --radius (or a --preset)")
+        disk, name = Disk(m=args.mass, r=args.radius), "custom"
+    else:
+        disk, name = preset(args.preset).disk, args.preset
+    row = prediction(disk, name, args.v0, args.omega0, args.lambda0, args.lambda1, args.rho)
+    if args.json:
+        print(json.dumps(row))
+    else:
+        for k, v in row.items():
+            print(f"{k:>8}: {v}")
+    return 0
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    import numpy as np
+    from beermat_fmi.sweep import grid_throws, orientation_throws, sweep, write_table
+    if args.grid:
+        try:
+            (v_lo, v_hi, nv), (w_lo, w_hi, nw) = ([float(x) for x in part.split(":")] for part in args.grid.split(","))
+        except ValueError:
+            raise ValueError(f"--grid takes V0MIN:V0MAX:N,W0MIN:W0MAX:N, got {args.grid!r}") from None
+        throws = grid_throws(np.linspace(v_lo, v_hi, int(nv)), np.linspace(w_lo, w_hi, int(nw)))
+    else:
+        throws = orientation_throws(args.orientations, args.seed)
+    common = _parse_set(args.set)
+    if args.no_floor:
+        common["floor"] = "false"
+    rows = sweep(throws, args.fmu, fmi_version=int(args.fmi_version), stop_time=args.stop_time,
+                 output_interval=args.output_interval, common=common, scheduler=args.scheduler,
+                 n_workers=args.workers, progress=not args.json)
+    if args.out:
+        write_table(rows, args.out)
+    failed = [r for r in rows if r["error"]]
+    tilt = [r["final_tilt"] for r in rows if not r["error"]]
+    summary = {"throws": len(rows), "failed": len(failed), "out": args.out,
+               "backspin_fraction": sum(t < np.radians(10) for t in tilt) / max(1, len(tilt)),
+               "errors": sorted({r["error"] for r in failed})[:5]}
+    print(json.dumps(summary) if args.json else "\n".join(f"{k}: {v}" for k, v in summary.items()))
+    return 0
+
+
+def _identify(args: argparse.Namespace) -> int:
+    from beermat_fmi.identify import fit_lambda, paper_flights
+    ratio, lam, err = paper_flights(args.v0_source)
+    fit = fit_lambda(ratio, lam, err, weighted=args.weighted)
+    if args.json:
+        print(json.dumps(fit.as_dict()))
+    else:
+        print(f"lambda0 = {fit.lambda0:.3f} +- {fit.lambda0_err:.3f} 1/s")
+        print(f"lambda1 = {fit.lambda1:.3f} +- {fit.lambda1_err:.3f} 1/s  ({fit.n} flights, rms {fit.rms:.3f} 1/s)")
+    return 0
+
+
+def _demo(args: argparse.Namespace) -> int:
+    from beermat_fmi.demo import run_demo
+    report = run_demo(args.out, build_dir=args.build)
+    print(json.dumps(report) if args.json else report["text"])
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="beermat-fmi",
@@ -55,6 +169,73 @@ def build_parser() -> argparse.ArgumentParser:
     build.add_argument("--fmi-version", choices=("2", "3", "all"), default="all")
     build.add_argument("--json", action="store_true", help="print the paths as one JSON object")
     build.set_defaults(func=_build)
+
+    sim = sub.add_parser("simulate", help="fly an FMU through FMPy (CS or ME)",
+                         description="Simulate an FMU (a .fmu path, or 'full' / 'effective', built on demand) "
+                                     "with a preset, start values and wind; print the landing and tau.")
+    sim.add_argument("fmu", nargs="?", default="full", help="a .fmu file, or full / effective (default: full)")
+    sim.add_argument("--interface", choices=("cs", "me"), default="cs")
+    sim.add_argument("--fmi-version", choices=("2", "3"), default="3")
+    sim.add_argument("--preset", help="disk preset: beer_mat, playing_card, cd, frisbee, discus")
+    sim.add_argument("--set", action="append", metavar="NAME=VALUE", help="a parameter or start value (repeatable)")
+    sim.add_argument("--stop-time", type=float, default=2.0, help="s (default 2)")
+    sim.add_argument("--output-interval", type=float, default=0.002, help="s (default 0.002: 500 fps)")
+    sim.add_argument("--wind", metavar="WX,WY,WZ", help="constant wind, m/s")
+    sim.add_argument("--rpm", metavar="UL,UR", help="treadmill settings of the shooting apparatus, rpm")
+    sim.add_argument("--csv", metavar="FILE", help="write the samples")
+    sim.add_argument("--plot", metavar="FILE.png", help="plot x, y, z and the backspin angle")
+    sim.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    sim.set_defaults(func=_simulate)
+
+    pred = sub.add_parser("predict", help="maximal stable flight time of a disk (effective theory)",
+                          description="tau_max = log 2 / lambda(v0/omega0 -> 0) from lambda0, and tau of a throw.")
+    pred.add_argument("--preset", default="beer_mat")
+    pred.add_argument("--mass", type=float, help="kg (with --radius, instead of a preset)")
+    pred.add_argument("--radius", type=float, help="m")
+    pred.add_argument("--v0", type=float, help="m/s: also lambda and tau of this throw (with --omega0)")
+    pred.add_argument("--omega0", type=float, help="rad/s")
+    pred.add_argument("--lambda0", type=float, default=12.4, help="1/s (default: the paper's 12.4)")
+    pred.add_argument("--lambda1", type=float, default=10.7, help="1/s (default: the paper's 10.7)")
+    pred.add_argument("--rho", type=float, default=1.25, help="air density, kg/m3")
+    pred.add_argument("--all", action="store_true", help="table of every preset")
+    pred.add_argument("--json", action="store_true")
+    pred.set_defaults(func=_predict)
+
+    sw = sub.add_parser("sweep", help="many throws in parallel (Dask), one row per throw",
+                        description="Random orientations (D uniform on the sphere) or a (v0, omega0) grid, "
+                                    "flown by the CS FMU on a local Dask cluster or --scheduler.")
+    sw.add_argument("--fmu", default="full")
+    sw.add_argument("--fmi-version", choices=("2", "3"), default="3")
+    sw.add_argument("--orientations", type=int, default=1000, help="number of random orientations")
+    sw.add_argument("--seed", type=int, default=0)
+    sw.add_argument("--grid", metavar="V0MIN:V0MAX:N,W0MIN:W0MAX:N", help="a grid over (v0, omega0) instead")
+    sw.add_argument("--set", action="append", metavar="NAME=VALUE", help="common start value (repeatable)")
+    sw.add_argument("--no-floor", action="store_true", help="fly through z = 0")
+    sw.add_argument("--stop-time", type=float, default=2.0)
+    sw.add_argument("--output-interval", type=float, default=None, help="s: sample to find tau (slower)")
+    sw.add_argument("--workers", type=int, default=None, help="local workers (default: all cores)")
+    sw.add_argument("--scheduler", help="tcp://HOST:PORT of a running Dask scheduler, or serial")
+    sw.add_argument("--out", metavar="FILE", help="results table, .csv or .parquet")
+    sw.add_argument("--json", action="store_true")
+    sw.set_defaults(func=_sweep)
+
+    ident = sub.add_parser("identify", help="identify constants from flight data",
+                           description="identify lambda: lambda0, lambda1 from the paper's tables.")
+    isub = ident.add_subparsers(dest="what", required=True, metavar="WHAT")
+    lam = isub.add_parser("lambda", help="lambda0, lambda1 from the per-flight lambda of the paper's tables")
+    lam.add_argument("--v0-source", choices=("rpm", "table"), default="rpm",
+                     help="v0, omega0 from the treadmill rpm (default; reproduces the paper) or the rounded table")
+    lam.add_argument("--weighted", action="store_true", help="weight by the per-flight errors")
+    lam.add_argument("--json", action="store_true")
+    lam.set_defaults(func=_identify)
+
+    demo = sub.add_parser("demo", help="the main job: build, fly the paper's beer mat (ME and CS), fit, plot",
+                          description="Build the FMUs if needed, fly set 1 through FMPy in ME and CS, identify "
+                                      "lambda0 and lambda1 from the paper's tables, write plots into --out.")
+    demo.add_argument("--out", default="out", help="folder for the plots (default: out)")
+    demo.add_argument("--build", default="build", help="folder of the FMUs (default: build)")
+    demo.add_argument("--json", action="store_true")
+    demo.set_defaults(func=_demo)
     return parser
 
 

@@ -273,8 +273,9 @@ def _structure(itf: FmuInterface):
             initial.append((v, deps(dep["dx0"], v.index, init_var)))
         elif v.kind == "output":
             initial.append((v, deps(dep["dy0"], v.index, init_var)))
-        elif v.kind == "setting" and v.causality == "output":
-            initial.append((v, [w for w in itf.by_kind("ic") if w.name in ("theta0", "phi0")]))
+        elif v.kind == "setting" and v.causality == "output":   # chart: from the initial axis; landing: none
+            initial.append((v, [w for w in itf.by_kind("ic") if w.name in ("theta0", "phi0")]
+                            if v.name == "chart" else []))
     return outputs, derivatives, sorted(initial, key=lambda e: e[0].vr)
 
 

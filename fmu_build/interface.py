@@ -86,6 +86,10 @@ def _meta_vars(groups, kind: str, names=None) -> list[Variable]:
 
 def _common_settings() -> list[Variable]:
     return [
+        Variable("t_landing", "Float64", "output", "discrete", "setting", 7, None, "s",
+                 "time of the landing on the floor (0 while flying)", initial="calculated"),
+        Variable("landed", "Boolean", "output", "discrete", "setting", 8, None, "",
+                 "the disk has landed on the floor", initial="calculated"),
         Variable("rtol", "Float64", "parameter", "fixed", "setting", 0, 1e-6, "",
                  "relative tolerance of the Co-Simulation solver", 0.0, True, None, "exact"),
         Variable("atol", "Float64", "parameter", "fixed", "setting", 1, 1e-9, "",

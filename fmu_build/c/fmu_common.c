@@ -60,7 +60,7 @@ static void apply_start_values(Instance *inst) {
     }
     inst->chart = 0;
     inst->landed = inst->terminated = inst->derived_valid = inst->solver_ready = inst->rtol_user_set = 0;
-    inst->time = inst->t_start = inst->last_successful_time = 0.0;
+    inst->time = inst->t_start = inst->last_successful_time = inst->t_landing = 0.0;
     memset(inst->x, 0, sizeof inst->x);
 }
 
@@ -279,6 +279,9 @@ int fmu_get_float64(Instance *inst, const unsigned *vr, size_t n, double *value)
             value[i] = inst->y[v->index];
             break;
         case K_INPUT: value[i] = inst->u[v->index]; break;
+        case K_SETTING:
+            value[i] = v->index == S_T_LANDING ? inst->t_landing : inst->real[vr[i]];
+            break;
         case K_EVENT:
             if (fmu_get_event_indicators(inst, &value[i], 1)) return ST_ERROR;
             break;
@@ -334,7 +337,8 @@ int fmu_get_int(Instance *inst, int type, const unsigned *vr, size_t n, int *val
     for (size_t i = 0; i < n; i++) {
         if (bad_vr(inst, vr[i], type, "GetBoolean/GetInteger")) return ST_ERROR;
         const FmuVar *v = &fmu_vars[vr[i]];
-        value[i] = (v->kind == K_SETTING && v->index == S_CHART) ? inst->chart : inst->ival[vr[i]];
+        value[i] = v->kind != K_SETTING ? inst->ival[vr[i]] : v->index == S_CHART ? inst->chart
+                   : v->index == S_LANDED ? inst->landed : inst->ival[vr[i]];
     }
     return ST_OK;
 }
@@ -472,6 +476,7 @@ int fmu_update_discrete_states(Instance *inst, int *states_changed, int *termina
     if (!inst->landed && setting_int(inst, S_FLOOR) && MODEL_EVENT_INDEX >= 0 &&
         inst->x[MODEL_EVENT_INDEX] <= 0 && inst->time > inst->t_start) {
         inst->landed = 1;
+        inst->t_landing = inst->time;
         inst->derived_valid = 0;
         *states_changed = 1;
         fmu_logf(inst, ST_OK, "logEvents", "landed at t = %.17g s", inst->time);
@@ -518,6 +523,7 @@ int fmu_do_step(Instance *inst, double t, double h, int *terminate, int *returne
     }
     if (st == SOLVER_EVENT) {
         inst->landed = 1;
+        inst->t_landing = inst->time;
         inst->last_successful_time = inst->time;
         fmu_logf(inst, ST_OK, "logEvents", "landed at t = %.17g s", inst->time);
         if (setting_int(inst, S_TERMINATE)) {

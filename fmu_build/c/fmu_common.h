@@ -45,7 +45,7 @@ struct Instance {
     double p[MODEL_NP > 0 ? MODEL_NP : 1], u[MODEL_NU > 0 ? MODEL_NU : 1];
     int chart, derived_valid, landed, terminated;
     int rtol_user_set;          /* rtol set by SetReal: an importer's tolerance does not override it */
-    double last_successful_time;
+    double last_successful_time, t_landing;
     SolverContext ctx;
     Solver solver;
     int solver_ready;

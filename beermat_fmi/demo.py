@@ -1,0 +1,86 @@
+"""The main job: build the FMUs, fly the paper's beer mat through FMPy (ME and CS), fit lambda, plot."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from beermat_fmi.identify import fit_paper_lambda, paper_flights
+from beermat_fmi.predict import prediction_table
+from beermat_fmi.simulate import simulate
+
+#: the paper's set 1 (Tab. "sets"): v0 = 2.6 m/s, omega0 = 49.4 rad/s from h = 0.98 m
+SET1 = {"z0": 0.98, "vx0": 2.6, "vz0": 0.0, "dpsi0": 49.4}
+
+
+def _plot_flights(results: dict, path: Path) -> Path:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(2, 2, figsize=(10, 6), sharex=True)
+    for (label, r), style in zip(results.items(), ("-", "--")):
+        t = r["time"]
+        for ax, n in zip(axes.flat[:3], ("x", "y", "z")):
+            ax.plot(t, r[n], style, label=label)
+            ax.set_ylabel(f"{n} / m")
+        axes.flat[3].plot(t, np.degrees(r["backspin_angle"]), style, label=label)
+    axes.flat[3].set_ylabel("backspin angle / deg")
+    for ax in axes[1]:
+        ax.set_xlabel("t / s")
+    axes.flat[0].legend()
+    fig.suptitle("The paper's beer mat, set 1 (v0 = 2.6 m/s, omega0 = 49.4 rad/s, h = 0.98 m)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def _plot_lambda(fit, path: Path) -> Path:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    ratio, lam, err = paper_flights("rpm")
+    rho, r, m = 1.25, 0.053, 0.0059
+    x = np.linspace(0, 1.1 * (ratio ** 2).max(), 50)
+    fig, ax = plt.subplots(figsize=(6, 4))
+    ax.errorbar(ratio ** 2, lam, yerr=err, fmt="o", label="paper's flights")
+    ax.plot(x, rho * r / m * (fit.lambda1 * x + fit.lambda0 * np.pi * r ** 2),
+            label=f"fit: lambda0 = {fit.lambda0:.1f}({10 * fit.lambda0_err:.0f}), "
+                  f"lambda1 = {fit.lambda1:.1f}({10 * fit.lambda1_err:.0f}) /s")
+    ax.set_xlabel("(v0/omega0)^2 / m^2")
+    ax.set_ylabel("lambda / (1/s)")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def run_demo(out: str | Path = "out", build_dir: str | Path = "build") -> dict:
+    """Run the main job; returns the numbers and a printable summary."""
+    from beermat_fmi.fmu_build.fmu import build_all, fmu_filename, load_interface
+    out, build_dir = Path(out), Path(build_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    wanted = [build_dir / fmu_filename(load_interface(m), v) for m in ("full", "effective") for v in (2, 3)]
+    if not all(p.exists() for p in wanted):
+        build_all(build_dir)
+    fmu = build_dir / "BeerMat-fmi3.fmu"
+    flights = {name: simulate(fmu, interface=name.lower(), values=SET1, stop_time=1.5) for name in ("CS", "ME")}
+    fit = fit_paper_lambda()
+    plots = [str(_plot_flights(flights, out / "beer_mat_set1.png")), str(_plot_lambda(fit, out / "lambda_fit.png"))]
+    for name, r in flights.items():
+        plots.append(str(r.plot(out / f"beer_mat_set1_{name.lower()}.png")))
+    table = prediction_table(fit.lambda0)
+    summary = {name: r.summary() for name, r in flights.items()}
+    lines = ["beermat-fmi demo: the paper's beer mat, set 1 (v0 = 2.6 m/s, omega0 = 49.4 rad/s, h = 0.98 m)",
+             f"  FMUs: {', '.join(p.name for p in wanted)} in {build_dir}/"]
+    for name, s in summary.items():
+        lines.append(f"  {name}: lands at t = {s['landing_time']:.4f} s, (x, y) = ({s['landing_x']:.3f}, "
+                     f"{s['landing_y']:.3f}) m; backspin angle halved at {s['tau']:.3f} s")
+    lines.append(f"  lambda0 = {fit.lambda0:.1f} +- {fit.lambda0_err:.1f} /s, lambda1 = {fit.lambda1:.1f} +- "
+                 f"{fit.lambda1_err:.1f} /s from the paper's 13 flights (paper: 12.4 +- 1.5, 10.7 +- 0.7)")
+    lines.append("  longest stable flights tau_max: " + ", ".join(f"{r['disk']} {r['tau_max']:.2f} s" for r in table))
+    lines.append(f"  plots: {', '.join(plots)}")
+    return {"flights": summary, "lambda": fit.as_dict(), "predictions": table, "plots": plots,
+            "text": "\n".join(lines)}

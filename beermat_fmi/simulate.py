@@ -1,0 +1,181 @@
+"""Simulating an FMU through FMPy: presets, start values by name, wind, the treadmill throw."""
+
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from fmpy import read_model_description, simulate_fmu
+
+from beermat_fmi.fmus import fmu_path
+from beermat_fmi.model import preset as disk_preset
+from beermat_fmi.throws import LAUNCH_HEIGHT, rpm_to_throw
+
+INTERFACES = {"cs": "CoSimulation", "me": "ModelExchange"}
+
+
+@dataclass
+class SimulationResult:
+    """Samples of one flight (named columns, SI units) and its landing."""
+    columns: dict
+    fmu: Path
+    interface: str
+    start_values: dict = field(default_factory=dict)
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        try:
+            return self.columns[name]
+        except KeyError:
+            raise KeyError(f"no column {name!r}; columns: {', '.join(self.columns)}") from None
+
+    @property
+    def landing_time(self) -> float | None:
+        if "landed" in self.columns and bool(self.columns["landed"][-1]):
+            return float(self.columns["t_landing"][-1])
+        return None
+
+    @property
+    def landing_point(self) -> tuple | None:
+        return (float(self["x"][-1]), float(self["y"][-1])) if self.landing_time is not None else None
+
+    def tilt(self) -> np.ndarray:
+        """Angle from backspin (rad): the backspin angle, or |vartheta + pi/2| (effective theory)."""
+        if "backspin_angle" in self.columns:
+            return self["backspin_angle"]
+        return np.abs(self["vartheta"] + math.pi / 2)
+
+    def stable_time(self) -> float | None:
+        """tau: the first time the tilt from backspin has halved (s), None if it never does."""
+        t, a = self["time"], self.tilt()
+        below = np.nonzero(a <= a[0] / 2)[0]
+        if a[0] <= 0 or not below.size:
+            return None
+        i = below[0]
+        if i == 0:
+            return float(t[0])
+        return float(np.interp(a[0] / 2, [a[i], a[i - 1]], [t[i], t[i - 1]]))
+
+    def summary(self) -> dict:
+        point = self.landing_point
+        return {"fmu": self.fmu.name, "interface": self.interface, "landing_time": self.landing_time,
+                "landing_x": None if point is None else point[0], "landing_y": None if point is None else point[1],
+                "tau": self.stable_time(), "final_tilt": float(self.tilt()[-1]), "stop_time": float(self["time"][-1])}
+
+    def to_csv(self, path: str | Path) -> Path:
+        path = Path(path)
+        names = list(self.columns)
+        with open(path, "w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(names)
+            for row in zip(*(self.columns[n] for n in names)):
+                w.writerow([float(v) if not isinstance(v, (bool, np.bool_)) else int(v) for v in row])
+        return path
+
+    def plot(self, path: str | Path) -> Path:
+        """x, y, z against t and the tilt from backspin against t, as a PNG."""
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+        t = self["time"]
+        fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+        for n in ("x", "y", "z"):
+            ax1.plot(t, self[n], label=n)
+        ax1.set_ylabel("position / m")
+        ax1.legend()
+        ax2.plot(t, np.degrees(self.tilt()), color="k")
+        ax2.set_ylabel("backspin angle / deg" if "backspin_angle" in self.columns else "|vartheta + pi/2| / deg")
+        ax2.set_xlabel("t / s")
+        if self.landing_time is not None:
+            for ax in (ax1, ax2):
+                ax.axvline(self.landing_time, ls=":", color="grey")
+        fig.suptitle(f"{self.fmu.name} ({self.interface})")
+        fig.tight_layout()
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        return Path(path)
+
+
+def _variables(md) -> dict:
+    return {v.name: v for v in md.modelVariables}
+
+
+def coerce(var, value):
+    """A start value of the variable's type (from Python values or CLI strings)."""
+    if var.type == "Boolean":
+        if isinstance(value, str):
+            if value.lower() not in ("true", "false", "1", "0"):
+                raise ValueError(f"{var.name} is Boolean: give true or false, got {value!r}")
+            return value.lower() in ("true", "1")
+        return bool(value)
+    if var.type == "String":
+        return str(value)
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{var.name} takes a number, got {value!r}") from None
+    return int(number) if var.type in ("Integer", "Int32") else number
+
+
+def start_values(md, preset: str | None = None, values: dict | None = None, rpm=None) -> dict:
+    """Validated start values by name: preset disk, then the throw of rpm, then explicit values."""
+    variables = _variables(md)
+    settable = sorted(n for n, v in variables.items() if v.causality == "parameter")
+    out: dict = {}
+    if preset is not None:
+        d = disk_preset(preset).disk
+        out.update({k: getattr(d, k) for k in ("m", "r", "d") if k in variables})
+    values = dict(values or {})
+    for name in values:
+        if name not in variables or variables[name].causality != "parameter":
+            raise ValueError(f"unknown parameter {name!r}; valid: {', '.join(settable)}")
+    if rpm is not None:
+        radius = float(values.get("r", out.get("r", variables["r"].start)))
+        v0, omega0 = rpm_to_throw(rpm[0], rpm[1], disk_radius=radius)
+        throw = {"z0": LAUNCH_HEIGHT, "vx0": v0, "vz0": 0.0}
+        throw.update({"dpsi0": omega0} if "dpsi0" in variables else {"omega0": abs(omega0)})
+        out.update(throw)
+    out.update({k: coerce(variables[k], v) for k, v in values.items()})
+    return out
+
+
+def wind_input(wind, stop_time: float):
+    """An FMPy input signal: constant (wx, wy, wz) or rows (t, wx, wy, wz)."""
+    if wind is None:
+        return None
+    arr = np.asarray(wind, dtype=float)
+    if arr.shape == (3,):
+        arr = np.array([[0.0, *arr], [stop_time, *arr]])
+    if arr.ndim != 2 or arr.shape[1] != 4 or not np.all(np.isfinite(arr)):
+        raise ValueError("wind must be (wx, wy, wz) or rows (t, wx, wy, wz), finite, in m/s")
+    signal = np.zeros(arr.shape[0], dtype=[("time", float), ("wind_x", float), ("wind_y", float), ("wind_z", float)])
+    for i, n in enumerate(signal.dtype.names):
+        signal[n] = arr[:, i]
+    return signal
+
+
+def simulate(fmu: str | Path = "full", *, interface: str = "cs", fmi_version: int = 3, preset: str | None = None,
+             values: dict | None = None, stop_time: float = 2.0, output_interval: float = 0.002, wind=None,
+             rpm=None, outputs=None) -> SimulationResult:
+    """Fly an FMU (a path, or 'full' / 'effective', built on demand) through FMPy."""
+    if interface.lower() not in INTERFACES:
+        raise ValueError(f"unknown interface {interface!r}; valid: cs, me")
+    for name, v in (("stop_time", stop_time), ("output_interval", output_interval)):
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            raise ValueError(f"{name} must be a positive time in s, got {v!r}")
+    path = fmu_path(fmu, fmi_version)
+    md = read_model_description(str(path))
+    variables = _variables(md)
+    sv = start_values(md, preset, values, rpm)
+    if wind is not None and "wind_x" not in variables:
+        raise ValueError(f"{path.name} has no wind input")
+    names = outputs or [v.name for v in md.modelVariables if v.causality == "output"]
+    unknown = [n for n in names if n not in variables]
+    if unknown:
+        raise ValueError(f"unknown output(s) {', '.join(unknown)}; valid: {', '.join(variables)}")
+    result = simulate_fmu(str(path), fmi_type=INTERFACES[interface.lower()], start_values=sv, stop_time=stop_time,
+                          output_interval=output_interval, input=wind_input(wind, stop_time), output=names)
+    columns = {n: np.asarray(result[n]) for n in result.dtype.names}
+    return SimulationResult(columns, path, INTERFACES[interface.lower()], sv)
