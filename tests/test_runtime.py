@@ -201,3 +201,12 @@ def test_readme_variables_table_is_current(fmus):
     readme = Path(__file__).parent.parent / "README.md"
     assert section(readme) == variables_markdown([fmus[("full", 3)], fmus[("effective", 3)]]).strip(), \
         "the README's FMU variables are stale: run python3 -m beermat_fmi.docs README.md"
+
+
+def test_sweep_on_an_existing_scheduler(build_dir):
+    from dask.distributed import LocalCluster
+    throws = orientation_throws(12, seed=7)
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        remote = sweep(throws, stop_time=1.0, scheduler=cluster.scheduler_address, batch_size=5)
+    assert cluster.scheduler_address.startswith("tcp://")
+    assert remote == sweep(throws, stop_time=1.0, scheduler="serial")

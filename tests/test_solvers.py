@@ -166,3 +166,14 @@ def test_bad_state_and_times():
 
 def test_native_library_compiles_warning_free():
     assert full_native().warnings == ""
+
+
+@pytest.mark.parametrize("experiment", ["all_forces", "no_lever", "no_magnus_no_drag0"])
+def test_papers_experiments_on_the_embedded_solvers_agree_with_dop853(experiment):
+    from beermat_fmi.model.experiments import EXPERIMENTS, run_experiment
+    ref = run_experiment(experiment, rtol=1e-12, atol=1e-13)
+    params = FullParameters().replace(**EXPERIMENTS[experiment])
+    r = fly(params, 6.0, t_eval=ref.flight.t, method="auto", rtol=1e-11, atol=1e-13)
+    assert np.abs(r.position - ref.flight.position).max() < 1e-6
+    assert np.abs(r.axis - ref.flight.axis).max() < 1e-7
+    assert np.degrees(r["backspin_angle"][-1]) == pytest.approx(ref.backspin_deg[-1], abs=1e-4)
