@@ -119,6 +119,20 @@ def coerce(var, value):
     return int(number) if var.type in ("Integer", "Int32") else number
 
 
+def set_value(fmu, fmi_version: int, var, value) -> None:
+    """Set one variable of an FMPy low-level FMU instance by its type (FMI 2 or 3)."""
+    value = coerce(var, value)
+    vr = [var.valueReference]
+    if var.type in ("Real", "Float64"):
+        (fmu.setReal if fmi_version == 2 else fmu.setFloat64)(vr, [value])
+    elif var.type == "Boolean":
+        fmu.setBoolean(vr, [value])
+    elif var.type == "String":
+        fmu.setString(vr, [value])
+    else:
+        (fmu.setInteger if fmi_version == 2 else fmu.setInt32)(vr, [value])
+
+
 def start_values(md, preset: str | None = None, values: dict | None = None, rpm=None) -> dict:
     """Validated start values by name: preset disk, then the throw of rpm, then explicit values."""
     variables = _variables(md)

@@ -60,20 +60,10 @@ class ThrowRunner:
         self._fresh = True
 
     def _set(self, name: str, value) -> None:
-        from beermat_fmi.simulate import coerce
+        from beermat_fmi.simulate import set_value
         if name not in self.vars or self.vars[name].causality != "parameter":
             raise ValueError(f"unknown parameter {name!r}")
-        var = self.vars[name]
-        value = coerce(var, value)
-        vr = [var.valueReference]
-        if var.type in ("Real", "Float64"):
-            (self.fmu.setReal if self.version == 2 else self.fmu.setFloat64)(vr, [value])
-        elif var.type == "Boolean":
-            self.fmu.setBoolean(vr, [value])
-        elif var.type == "String":
-            self.fmu.setString(vr, [value])
-        else:
-            (self.fmu.setInteger if self.version == 2 else self.fmu.setInt32)(vr, [value])
+        set_value(self.fmu, self.version, self.vars[name], value)
 
     def _get(self, *names) -> list:
         vrs = [self.vars[n].valueReference for n in names]

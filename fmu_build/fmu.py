@@ -25,7 +25,8 @@ from .interface import LAMINAR, SOLVERS, FmuInterface, Variable, effective_inter
 MODELS = {"full": full_interface, "effective": effective_interface}
 FMI_HEADERS = {2: ["fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"],
                3: ["fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h"]}
-SHARED_C = ["solver.c", "solver.h", "model.h", "fmu_common.c", "fmu_common.h", "fmu_types.h"]
+SHARED_C = ["solver.c", "solver.h", "model.h", "model_problem.c", "model_problem.h", "fmu_common.c",
+            "fmu_common.h", "fmu_types.h"]
 BASE_UNITS = {"m": {"m": 1}, "kg": {"kg": 1}, "s": {"s": 1}, "m/s": {"m": 1, "s": -1},
               "m/s2": {"m": 1, "s": -2}, "rad": {"rad": 1}, "rad/s": {"rad": 1, "s": -1},
               "rad/s2": {"rad": 1, "s": -2}, "kg/m3": {"kg": 1, "m": -3},
@@ -430,7 +431,7 @@ def write_sources(itf: FmuInterface, fmi_version: int, dest: Path) -> list[str]:
     for name in FMI_HEADERS[fmi_version]:
         shutil.copy(headers / name, dest / name)
     c_files = [f"{itf.identifier}_casadi.c", f"{itf.identifier}_model.c", f"{itf.identifier}_fmu.c",
-               "solver.c", "fmu_common.c", f"fmi{fmi_version}Functions.c"]
+               "solver.c", "model_problem.c", "fmu_common.c", f"fmi{fmi_version}Functions.c"]
     others = sorted(p.name for p in dest.iterdir() if p.name not in c_files)
     return c_files + others
 

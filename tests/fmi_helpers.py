@@ -62,17 +62,10 @@ class Opened:
         return self
 
     def set(self, **values):
+        from beermat_fmi.simulate import set_value
         for name, value in values.items():
-            vr = [self.vr[name]]
             var = next(v for v in self.md.modelVariables if v.name == name)
-            if var.type in ("Real", "Float64"):
-                (self.fmu.setReal if self.version == 2 else self.fmu.setFloat64)(vr, [value])
-            elif var.type == "Boolean":
-                self.fmu.setBoolean(vr, [value])
-            elif var.type == "String":
-                self.fmu.setString(vr, [value])
-            else:
-                (self.fmu.setInteger if self.version == 2 else self.fmu.setInt32)(vr, [value])
+            set_value(self.fmu, self.version, var, value)
 
     def get(self, *names):
         vrs = [self.vr[n] for n in names]

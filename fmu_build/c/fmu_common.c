@@ -161,26 +161,6 @@ static int update_derived(Instance *inst) {
 }
 
 /* ---- solver glue (Co-Simulation) ---- */
-static int ctx_rhs(void *c, double t, const double *x, double *dx) {
-    SolverContext *ctx = (SolverContext *)c;
-    return model_rhs(ctx->chart, t, x, ctx->u, ctx->p, dx);
-}
-
-static int ctx_jac(void *c, double t, const double *x, double *J, double *T) {
-    SolverContext *ctx = (SolverContext *)c;
-    return model_jac(ctx->chart, t, x, ctx->u, ctx->p, J, T);
-}
-
-static int ctx_hook(void *c, double t, double *x) {
-    (void)t;
-    return model_chart_update(&((SolverContext *)c)->chart, x);
-}
-
-static double ctx_event(void *c, double t, const double *x) {
-    (void)t;
-    return ((SolverContext *)c)->floor && MODEL_EVENT_INDEX >= 0 ? x[MODEL_EVENT_INDEX] : 1.0;
-}
-
 static void bind_solver(Instance *inst) {
     inst->ctx.u = inst->u;
     inst->ctx.p = inst->p;
@@ -191,11 +171,11 @@ static void bind_solver(Instance *inst) {
 }
 
 static int start_solver(Instance *inst) {
-    OdeProblem prob = {MODEL_NX, &inst->ctx, ctx_rhs, ctx_jac, model_jac_active, model_n_jac_active,
-                       MODEL_NCHART > 1 ? ctx_hook : NULL, ctx_event};
+    OdeProblem prob;
     inst->ctx.chart = inst->chart;
     inst->ctx.floor = setting_int(inst, S_FLOOR);
     bind_solver(inst);
+    prob = model_problem(&inst->ctx);
     if (solver_init(&inst->solver, &prob, (SolverMethod)setting_int(inst, S_SOLVER),
                     setting_real(inst, S_RTOL), setting_real(inst, S_ATOL), 0.0, inst->time, inst->x) != 0)
         return error(inst, "solver: %s", solver_message(&inst->solver));

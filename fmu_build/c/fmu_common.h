@@ -8,6 +8,7 @@
 
 #include "fmu_model.h"
 #include "model.h"
+#include "model_problem.h"
 #include "solver.h"
 
 /* statuses (identical numbering in FMI 2 and FMI 3) */
@@ -23,12 +24,6 @@ typedef enum {
 
 typedef struct Instance Instance;
 typedef void (*LogFn)(Instance *inst, int status, const char *category, const char *message);
-
-typedef struct {
-    int chart;
-    const double *u, *p;
-    int floor;
-} SolverContext;
 
 struct Instance {
     /* --- identity and callbacks (kept across FMU-state restores) --- */

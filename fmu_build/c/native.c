@@ -7,6 +7,7 @@
 #include <string.h>
 
 #include "model.h"
+#include "model_problem.h"
 #include "solver.h"
 
 #if defined(_WIN32)
@@ -14,31 +15,6 @@
 #else
 #define BM_EXPORT __attribute__((visibility("default")))
 #endif
-
-typedef struct {
-    int chart;
-    const double *u, *p;
-} Context;
-
-static int ctx_rhs(void *c, double t, const double *x, double *dx) {
-    Context *ctx = (Context *)c;
-    return model_rhs(ctx->chart, t, x, ctx->u, ctx->p, dx);
-}
-
-static int ctx_jac(void *c, double t, const double *x, double *J, double *T) {
-    Context *ctx = (Context *)c;
-    return model_jac(ctx->chart, t, x, ctx->u, ctx->p, J, T);
-}
-
-static int ctx_hook(void *c, double t, double *x) {
-    (void)t;
-    return model_chart_update(&((Context *)c)->chart, x);
-}
-
-static double ctx_event(void *c, double t, const double *x) {
-    (void)c; (void)t;
-    return MODEL_EVENT_INDEX >= 0 ? x[MODEL_EVENT_INDEX] : 1.0;
-}
 
 BM_EXPORT int bm_sizes(int *sizes) {
     sizes[0] = MODEL_NX; sizes[1] = MODEL_NU; sizes[2] = MODEL_NP;
@@ -67,10 +43,8 @@ BM_EXPORT int bm_simulate(int method, double rtol, double atol, double h_fixed,
                           double *log_t, double *log_h, int *log_method, long log_cap, long *log_n,
                           char *msg, int msg_len) {
     Solver solver, *s = &solver;   /* on the stack: calls are independent and thread-safe */
-    Context ctx = {chart, u, p};
-    OdeProblem prob = {MODEL_NX, &ctx, ctx_rhs, ctx_jac, model_jac_active, model_n_jac_active,
-                       MODEL_NCHART > 1 ? ctx_hook : NULL,
-                       (stop_at_event && MODEL_EVENT_INDEX >= 0) ? ctx_event : NULL};
+    SolverContext ctx = {chart, u, p, stop_at_event};
+    OdeProblem prob = model_problem(&ctx);
     int rows = 0;
     result[0] = NAN;
     if (solver_init(s, &prob, (SolverMethod)method, rtol, atol, h_fixed, t0, x0) != 0) {
@@ -116,10 +90,8 @@ BM_EXPORT double bm_time_flight(int repeats, int method, double rtol, double ato
     Solver solver, *s = &solver;
     double start = now();
     for (int r = 0; r < repeats; r++) {
-        Context ctx = {chart, u, p};
-        OdeProblem prob = {MODEL_NX, &ctx, ctx_rhs, ctx_jac, model_jac_active, model_n_jac_active,
-                           MODEL_NCHART > 1 ? ctx_hook : NULL,
-                           (stop_at_event && MODEL_EVENT_INDEX >= 0) ? ctx_event : NULL};
+        SolverContext ctx = {chart, u, p, stop_at_event};
+        OdeProblem prob = model_problem(&ctx);
         if (solver_init(s, &prob, (SolverMethod)method, rtol, atol, 0.0, 0.0, x0) != 0) return -1;
         if (solver_advance(s, t_end) == SOLVER_ERROR) return -1;
     }

@@ -1,0 +1,19 @@
+/* The ODE problem of a model for the embedded solvers: the model's rhs and
+ * Jacobian, its chart update after each step, and the floor as the event.
+ * Shared by the Co-Simulation FMUs and the Python toolkit's native library. */
+#ifndef BEERMAT_MODEL_PROBLEM_H
+#define BEERMAT_MODEL_PROBLEM_H
+
+#include "model.h"
+#include "solver.h"
+
+typedef struct {
+    int chart;              /* current chart, updated by the step hook */
+    const double *u, *p;    /* inputs and parameters */
+    int floor;              /* the floor z = 0 is an event */
+} SolverContext;
+
+/* The problem over ctx (which must outlive it). */
+OdeProblem model_problem(SolverContext *ctx);
+
+#endif
