@@ -309,6 +309,24 @@ def _start_allowed(v: Variable) -> bool:
     return v.start is not None and v.initial != "calculated" and v.causality != "independent"
 
 
+def _scalar_attrs(v: Variable) -> dict:
+    a = dict(name=v.name, valueReference=v.vr, description=v.description or None,
+             causality=v.causality, variability=v.variability)
+    if v.initial and v.causality not in ("input", "independent"):
+        a["initial"] = v.initial
+    return a
+
+
+def _float_attrs(itf: FmuInterface, v: Variable, reference_offset: int) -> dict:
+    """unit, bounds, nominal and derivative (by index + 1 in FMI 2, by value reference in FMI 3)."""
+    a = dict(unit=v.unit or None, **_bounds(v))
+    if v.derivative_of is not None:
+        a["derivative"] = itf.by_kind("state")[v.derivative_of].vr + reference_offset
+    if v.nominal:
+        a["nominal"] = _fmt(v.nominal)
+    return a
+
+
 def model_description(itf: FmuInterface, fmi_version: int, sources: list[str]) -> str:
     ident = itf.identifier
     outputs, derivatives, initial = _structure(itf)
@@ -327,18 +345,9 @@ def model_description(itf: FmuInterface, fmi_version: int, sources: list[str]) -
                 f'    <SourceFiles>\n{src}    </SourceFiles>\n  </CoSimulation>\n')
         body = [head, _units_xml(itf), cats, default, "  <ModelVariables>\n"]
         for v in itf.variables:
-            a = dict(name=v.name, valueReference=v.vr, description=v.description or None,
-                     causality=v.causality, variability=v.variability)
-            if v.initial and v.causality not in ("input", "independent"):
-                a["initial"] = v.initial
+            a = _scalar_attrs(v)
             t = {"Float64": "Real", "Int32": "Integer"}.get(v.type, v.type)
-            inner = {}
-            if v.type == "Float64":
-                inner.update(unit=v.unit or None, **_bounds(v))
-                if v.derivative_of is not None:
-                    inner["derivative"] = itf.by_kind("state")[v.derivative_of].vr + 1
-                if v.nominal:
-                    inner["nominal"] = _fmt(v.nominal)
+            inner = _float_attrs(itf, v, 1) if v.type == "Float64" else {}
             if _start_allowed(v):
                 inner["start"] = _fmt(v.start)
             body.append(f"    <ScalarVariable{_attrs(**a)}>\n      <{t}{_attrs(**inner)}/>\n    </ScalarVariable>\n")
@@ -362,16 +371,9 @@ def model_description(itf: FmuInterface, fmi_version: int, sources: list[str]) -
             f'  <CoSimulation{_attrs(modelIdentifier=ident, canHandleVariableCommunicationStepSize="true", mightReturnEarlyFromDoStep="true", canReturnEarlyAfterIntermediateUpdate="false", hasEventMode="false", **common3)}/>\n')
     body = [head, _units_xml(itf), cats, default, "  <ModelVariables>\n"]
     for v in itf.variables:
-        a = dict(name=v.name, valueReference=v.vr, description=v.description or None,
-                 causality=v.causality, variability=v.variability)
-        if v.initial and v.causality not in ("input", "independent"):
-            a["initial"] = v.initial
+        a = _scalar_attrs(v)
         if v.type == "Float64":
-            a.update(unit=v.unit or None, **_bounds(v))
-            if v.derivative_of is not None:
-                a["derivative"] = itf.by_kind("state")[v.derivative_of].vr
-            if v.nominal:
-                a["nominal"] = _fmt(v.nominal)
+            a.update(_float_attrs(itf, v, 0))
         if v.type == "String":
             inner = f'<Start value={quoteattr(v.start)}/>' if _start_allowed(v) else ""
             body.append(f"    <String{_attrs(**a)}>{inner}</String>\n")
