@@ -137,8 +137,10 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate state, fmi2Byte b
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size_t size, fmi2FMUstate *state) {
     CHECK_NULL(c);
     if (!state) return fmi2Error;
-    *state = fmu_deserialize(INST, bytes, size);
-    return *state ? fmi2OK : fmi2Error;
+    void *result = fmu_deserialize(INST, bytes, size, *state);
+    if (!result) return fmi2Error;     /* *state is left as it was */
+    *state = result;
+    return fmi2OK;
 }
 
 fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown_ref[], size_t nUnknown,
@@ -151,7 +153,8 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
 /* ---- Model Exchange ---- */
 fmi2Status fmi2EnterEventMode(fmi2Component c) {
     CHECK_NULL(c);
-    if (fmu_check_mode(INST, MODE_EVENT | MODE_CONT, "fmi2EnterEventMode")) return fmi2Error;
+    if (INST->cosim) { fmu_logf(INST, ST_ERROR, "logStatusError", "fmi2EnterEventMode: not in Co-Simulation"); return fmi2Error; }
+    if (fmu_check_mode(INST, MODE_CONT, "fmi2EnterEventMode")) return fmi2Error;
     INST->mode = MODE_EVENT;
     return fmi2OK;
 }
@@ -172,6 +175,7 @@ fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *info) {
 
 fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c) {
     CHECK_NULL(c);
+    if (INST->cosim) { fmu_logf(INST, ST_ERROR, "logStatusError", "fmi2EnterContinuousTimeMode: not in Co-Simulation"); return fmi2Error; }
     if (fmu_check_mode(INST, MODE_EVENT, "fmi2EnterContinuousTimeMode")) return fmi2Error;
     INST->mode = MODE_CONT;
     return fmi2OK;

@@ -104,8 +104,8 @@ fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) { CHECK_NULL(instan
 
 fmi3Status fmi3EnterEventMode(fmi3Instance instance) {
     CHECK_NULL(instance);
-    if (fmu_check_mode(INST, MODE_EVENT | MODE_CONT, "fmi3EnterEventMode")) return fmi3Error;
     if (INST->cosim) return unsupported(instance, "fmi3EnterEventMode in Co-Simulation");
+    if (fmu_check_mode(INST, MODE_CONT, "fmi3EnterEventMode")) return fmi3Error;
     INST->mode = MODE_EVENT;
     return fmi3OK;
 }
@@ -273,8 +273,10 @@ fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte seriali
                                    fmi3FMUState *state) {
     CHECK_NULL(instance);
     if (!state) return fmi3Error;
-    *state = fmu_deserialize(INST, (const char *)serializedState, size);
-    return *state ? fmi3OK : fmi3Error;
+    void *result = fmu_deserialize(INST, (const char *)serializedState, size, *state);
+    if (!result) return fmi3Error;     /* *state is left as it was */
+    *state = result;
+    return fmi3OK;
 }
 
 /* ---- derivatives ---- */
@@ -378,6 +380,7 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discrete
 /* ---- Model Exchange ---- */
 fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance instance) {
     CHECK_NULL(instance);
+    if (INST->cosim) return unsupported(instance, "fmi3EnterContinuousTimeMode in Co-Simulation");
     if (fmu_check_mode(INST, MODE_EVENT, "fmi3EnterContinuousTimeMode")) return fmi3Error;
     INST->mode = MODE_CONT;
     return fmi3OK;

@@ -2,6 +2,7 @@
 #include "fmu_common.h"
 
 #include <math.h>
+#include <stddef.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -41,6 +42,11 @@ static int error(Instance *inst, const char *fmt, ...) {
     va_end(ap);
     if (inst->log) inst->log(inst, ST_ERROR, "logStatusError", msg);
     return ST_ERROR;
+}
+
+static int wrong_interface(Instance *inst, const char *function) {
+    return error(inst, "%s is a %s function; this instance is %s", function,
+                 inst->cosim ? "Model Exchange" : "Co-Simulation", inst->cosim ? "Co-Simulation" : "Model Exchange");
 }
 
 int fmu_check_mode(Instance *inst, int allowed, const char *function) {
@@ -179,6 +185,7 @@ static int start_solver(Instance *inst) {
     if (solver_init(&inst->solver, &prob, (SolverMethod)setting_int(inst, S_SOLVER),
                     setting_real(inst, S_RTOL), setting_real(inst, S_ATOL), 0.0, inst->time, inst->x) != 0)
         return error(inst, "solver: %s", solver_message(&inst->solver));
+    inst->solver.max_steps = 1000000L;   /* per communication step: fail, never hang */
     inst->solver_ready = 1;
     return ST_OK;
 }
@@ -206,10 +213,20 @@ int fmu_exit_initialization(Instance *inst) {
 }
 
 int fmu_terminate(Instance *inst) {
-    if (fmu_check_mode(inst, MODE_EVENT | MODE_CONT | MODE_STEP | MODE_ERROR | MODE_INIT, "Terminate"))
+    if (fmu_check_mode(inst, MODE_EVENT | MODE_CONT | MODE_STEP, "Terminate"))
         return ST_ERROR;
     inst->mode = MODE_TERMINATED;
     return ST_OK;
+}
+
+/* the floor's event indicator: the height while flying, 1 once landed or without floor */
+static double floor_indicator(const Instance *inst) {
+#if MODEL_EVENT_INDEX >= 0
+    return (inst->landed || !setting_int(inst, S_FLOOR)) ? 1.0 : inst->x[MODEL_EVENT_INDEX];
+#else
+    (void)inst;
+    return 1.0;
+#endif
 }
 
 /* ---- variable access ---- */
@@ -239,7 +256,8 @@ int fmu_get_float64(Instance *inst, const unsigned *vr, size_t n, double *value)
     if (n > 0 && (!vr || !value)) return error(inst, "GetReal: null pointer for %zu values", n);
     if (inst->mode == MODE_INIT) {
         for (size_t i = 0; i < n; i++)
-            if (vr[i] < FMU_NVARS && (fmu_vars[vr[i]].kind >= K_STATE && fmu_vars[vr[i]].kind <= K_OUTPUT)) {
+            if (vr[i] < FMU_NVARS && ((fmu_vars[vr[i]].kind >= K_STATE && fmu_vars[vr[i]].kind <= K_OUTPUT)
+                                      || fmu_vars[vr[i]].kind == K_EVENT)) {
                 if (validate(inst) || initial_state(inst)) return ST_ERROR;
                 break;
             }
@@ -262,9 +280,7 @@ int fmu_get_float64(Instance *inst, const unsigned *vr, size_t n, double *value)
         case K_SETTING:
             value[i] = v->index == S_T_LANDING ? inst->t_landing : inst->real[vr[i]];
             break;
-        case K_EVENT:
-            if (fmu_get_event_indicators(inst, &value[i], 1)) return ST_ERROR;
-            break;
+        case K_EVENT: value[i] = floor_indicator(inst); break;
         default: value[i] = inst->real[vr[i]];
         }
     }
@@ -358,6 +374,7 @@ int fmu_set_string(Instance *inst, const unsigned *vr, size_t n, const char *con
         return ST_ERROR;
     if (n > 0 && (!vr || !value)) return error(inst, "SetString: null pointer for %zu values", n);
     int codes[FMU_NVARS];
+    if (n > FMU_NVARS) return error(inst, "SetString: %zu values for %d variables", n, FMU_NVARS);
     for (size_t i = 0; i < n; i++) {
         if (bad_vr(inst, vr[i], T_STRING, "SetString")) return ST_ERROR;
         const FmuVar *v = &fmu_vars[vr[i]];
@@ -385,6 +402,7 @@ int fmu_set_string(Instance *inst, const unsigned *vr, size_t n, const char *con
 
 /* ---- Model Exchange ---- */
 int fmu_set_time(Instance *inst, double t) {
+    if (inst && inst->cosim) return wrong_interface(inst, "SetTime");
     if (fmu_check_mode(inst, MODE_EVENT | MODE_CONT, "SetTime")) return ST_ERROR;
     if (!isfinite(t)) return error(inst, "SetTime: time must be finite, got %g", t);
     inst->time = t;
@@ -393,6 +411,7 @@ int fmu_set_time(Instance *inst, double t) {
 }
 
 int fmu_set_states(Instance *inst, const double *x, size_t n) {
+    if (inst && inst->cosim) return wrong_interface(inst, "SetContinuousStates");
     if (fmu_check_mode(inst, MODE_CONT | MODE_EVENT, "SetContinuousStates")) return ST_ERROR;
     if (n != MODEL_NX) return error(inst, "SetContinuousStates: expected %d states, got %zu", MODEL_NX, n);
     if (!x) return error(inst, "SetContinuousStates: null pointer");
@@ -404,6 +423,7 @@ int fmu_set_states(Instance *inst, const double *x, size_t n) {
 }
 
 int fmu_get_states(Instance *inst, double *x, size_t n) {
+    if (inst && inst->cosim) return wrong_interface(inst, "GetContinuousStates");
     if (fmu_check_mode(inst, MODES_GET & ~MODE_INIT, "GetContinuousStates")) return ST_ERROR;
     if (n != MODEL_NX) return error(inst, "GetContinuousStates: expected %d states, got %zu", MODEL_NX, n);
     if (!x) return error(inst, "GetContinuousStates: null pointer");
@@ -412,6 +432,7 @@ int fmu_get_states(Instance *inst, double *x, size_t n) {
 }
 
 int fmu_get_derivatives(Instance *inst, double *dx, size_t n) {
+    if (inst && inst->cosim) return wrong_interface(inst, "GetDerivatives");
     if (fmu_check_mode(inst, MODES_GET & ~MODE_INIT, "GetDerivatives")) return ST_ERROR;
     if (n != MODEL_NX) return error(inst, "GetDerivatives: expected %d states, got %zu", MODEL_NX, n);
     if (!dx) return error(inst, "GetDerivatives: null pointer");
@@ -421,17 +442,18 @@ int fmu_get_derivatives(Instance *inst, double *dx, size_t n) {
 }
 
 int fmu_get_event_indicators(Instance *inst, double *g, size_t n) {
+    if (inst && inst->cosim) return wrong_interface(inst, "GetEventIndicators");
     if (fmu_check_mode(inst, MODES_GET, "GetEventIndicators")) return ST_ERROR;
     if (n != FMU_NEVENT) return error(inst, "GetEventIndicators: expected %d indicators, got %zu", FMU_NEVENT, n);
-    if (MODEL_EVENT_INDEX < 0) return ST_OK;
     if (n == 0) return ST_OK;
     if (!g) return error(inst, "GetEventIndicators: null pointer");
     if (inst->mode == MODE_INIT && initial_state(inst)) return ST_ERROR;
-    g[0] = (inst->landed || !setting_int(inst, S_FLOOR)) ? 1.0 : inst->x[MODEL_EVENT_INDEX];
+    g[0] = floor_indicator(inst);
     return ST_OK;
 }
 
 int fmu_get_nominals(Instance *inst, double *nominals, size_t n) {
+    if (inst && inst->cosim) return wrong_interface(inst, "GetNominalsOfContinuousStates");
     if (fmu_check_mode(inst, MODE_INSTANTIATED | MODES_GET, "GetNominalsOfContinuousStates")) return ST_ERROR;
     if (n != MODEL_NX) return error(inst, "GetNominalsOfContinuousStates: expected %d, got %zu", MODEL_NX, n);
     if (!nominals) return error(inst, "GetNominalsOfContinuousStates: null pointer");
@@ -440,6 +462,7 @@ int fmu_get_nominals(Instance *inst, double *nominals, size_t n) {
 }
 
 int fmu_completed_integrator_step(Instance *inst, int *enter_event_mode, int *terminate) {
+    if (inst && inst->cosim) return wrong_interface(inst, "CompletedIntegratorStep");
     if (fmu_check_mode(inst, MODE_CONT, "CompletedIntegratorStep")) return ST_ERROR;
     *terminate = 0;
     *enter_event_mode = 0;
@@ -450,6 +473,7 @@ int fmu_completed_integrator_step(Instance *inst, int *enter_event_mode, int *te
 }
 
 int fmu_update_discrete_states(Instance *inst, int *states_changed, int *terminate) {
+    if (inst && inst->cosim) return wrong_interface(inst, "NewDiscreteStates/UpdateDiscreteStates");
     if (fmu_check_mode(inst, MODE_EVENT, "NewDiscreteStates/UpdateDiscreteStates")) return ST_ERROR;
     *states_changed = 0;
     *terminate = 0;
@@ -478,6 +502,7 @@ int fmu_update_discrete_states(Instance *inst, int *states_changed, int *termina
 int fmu_do_step(Instance *inst, double t, double h, int *terminate, int *returned_early) {
     *terminate = 0;
     *returned_early = 0;
+    if (!inst->cosim) return wrong_interface(inst, "DoStep");
     if (fmu_check_mode(inst, MODE_STEP, "DoStep")) return ST_ERROR;
     if (!isfinite(t) || !isfinite(h) || !(h > 0))
         return error(inst, "DoStep: step size must be positive and finite (t = %g, h = %g)", t, h);
@@ -631,19 +656,19 @@ int fmu_serialize(Instance *inst, const void *state, char *buffer, size_t size) 
     return ST_OK;
 }
 
-void *fmu_deserialize(Instance *inst, const char *buffer, size_t size) {
-    StateBlob *blob;
+void *fmu_deserialize(Instance *inst, const char *buffer, size_t size, void *reuse) {
+    StateBlob header;
     if (!buffer || size != sizeof(StateBlob)) {
         error(inst, "DeSerializeFMUState: expected %zu bytes, got %zu", sizeof(StateBlob), size);
         return NULL;
     }
-    blob = (StateBlob *)malloc(sizeof(StateBlob));
-    if (!blob) { error(inst, "DeSerializeFMUState: out of memory"); return NULL; }
-    memcpy(blob, buffer, sizeof(StateBlob));
-    if (blob->magic != STATE_MAGIC || blob->size != sizeof(Instance)) {
-        free(blob);
+    memcpy(&header, buffer, offsetof(StateBlob, data));
+    if (header.magic != STATE_MAGIC || header.size != sizeof(Instance)) {
         error(inst, "DeSerializeFMUState: not a serialized state of this FMU");
         return NULL;
     }
+    StateBlob *blob = reuse ? (StateBlob *)reuse : (StateBlob *)malloc(sizeof(StateBlob));
+    if (!blob) { error(inst, "DeSerializeFMUState: out of memory"); return NULL; }
+    memcpy(blob, buffer, sizeof(StateBlob));
     return blob;
 }

@@ -90,6 +90,7 @@ void *fmu_get_state(Instance *inst);
 int fmu_set_state(Instance *inst, const void *state);
 size_t fmu_serialized_size(void);
 int fmu_serialize(Instance *inst, const void *state, char *buffer, size_t size);
-void *fmu_deserialize(Instance *inst, const char *buffer, size_t size);
+/* into reuse (an FMU state of this instance's FMU) if not NULL, else a new one; NULL on failure */
+void *fmu_deserialize(Instance *inst, const char *buffer, size_t size, void *reuse);
 
 #endif
