@@ -241,7 +241,7 @@ static int settable(Instance *inst, const FmuVar *v, const char *function) {
     int allowed;
     switch (v->causality) {
     case C_PARAMETER: allowed = MODE_INSTANTIATED | MODE_INIT; break;
-    case C_INPUT: allowed = MODE_INIT | MODE_EVENT | MODE_CONT | MODE_STEP; break;
+    case C_INPUT: allowed = MODE_INSTANTIATED | MODE_INIT | MODE_EVENT | MODE_CONT | MODE_STEP; break;
     default:
         return error(inst, "%s: %s is not settable (causality %s)", function, v->name,
                      v->causality == C_OUTPUT ? "output" : v->causality == C_INDEPENDENT ? "independent" : "local");
