@@ -142,6 +142,20 @@ def _identify(args: argparse.Namespace) -> int:
     return 0
 
 
+def _identify_flight(args: argparse.Namespace) -> int:
+    from beermat_fmi.flightdata import read_flight
+    from beermat_fmi.identify import fit_flight
+    fit = fit_flight(read_flight(args.file))
+    out = fit.as_dict()
+    if args.json:
+        print(json.dumps(out))
+    else:
+        print(f"tau = {fit.tau:.4f} +- {fit.tau_err:.4f} s, lambda = {fit.lam:.3f} +- {fit.lam_err:.3f} /s")
+        print(f"t_i = {fit.t_i:.4f} +- {fit.t_i_err:.4f} s, c2 eps = {fit.c2eps:.4f} +- {fit.c2eps_err:.4f}, "
+              f"sqrt(RSS/dof) = {1e3 * fit.rms:.2f} mm")
+    return 0
+
+
 def _demo(args: argparse.Namespace) -> int:
     from beermat_fmi.demo import run_demo
     report = run_demo(args.out, build_dir=args.build)
@@ -228,6 +242,13 @@ def build_parser() -> argparse.ArgumentParser:
     lam.add_argument("--weighted", action="store_true", help="weight by the per-flight errors")
     lam.add_argument("--json", action="store_true")
     lam.set_defaults(func=_identify)
+    flight = isub.add_parser("flight", help="tau, t_i, c2 eps of one filmed flight (closed-form y(t))",
+                             description="Fit y(t) = -c2 g eps tau t_i log(1 + exp((t - tau)/t_i)) to a flight "
+                                         "file (CSV t,x,y[,z] with '# key: value' metadata, or Tracker's text "
+                                         "export) by least squares (CasADi/IPOPT); errors scaled by RSS/dof.")
+    flight.add_argument("file")
+    flight.add_argument("--json", action="store_true")
+    flight.set_defaults(func=_identify_flight)
 
     demo = sub.add_parser("demo", help="the main job: build, fly the paper's beer mat (ME and CS), fit, plot",
                           description="Build the FMUs if needed, fly set 1 through FMPy in ME and CS, identify "
@@ -243,7 +264,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (ValueError, RuntimeError, OSError) as err:   # bad input or a failed build: a clear message
+    except (ValueError, RuntimeError, OSError, KeyError) as err:   # bad input or a failed build: a clear message
         print(f"beermat-fmi {args.command}: error: {err}", file=sys.stderr)
         return 2
 

@@ -91,3 +91,91 @@ def fit_paper_lambda() -> LambdaFit:
     """The paper's fit from its shipped tables."""
     ratio, lam, err = paper_flights("rpm")
     return fit_lambda(ratio, lam, err)
+
+
+# ---- per-flight fit of the closed form y(t) ---------------------------------------
+
+G = 9.81
+
+
+@dataclass(frozen=True)
+class FlightFit:
+    tau: float
+    tau_err: float
+    t_i: float
+    t_i_err: float
+    c2eps: float
+    c2eps_err: float
+    rms: float          # m, sqrt(RSS/dof)
+    dof: int
+    tau_x: float | None = None
+    tau_x_err: float | None = None
+
+    @property
+    def lam(self) -> float:
+        return math.log(2) / self.tau
+
+    @property
+    def lam_err(self) -> float:
+        return math.log(2) * self.tau_err / self.tau ** 2
+
+    def as_dict(self) -> dict:
+        return {"tau": self.tau, "tau_err": self.tau_err, "t_i": self.t_i, "t_i_err": self.t_i_err,
+                "c2eps": self.c2eps, "c2eps_err": self.c2eps_err, "lambda": self.lam, "lambda_err": self.lam_err,
+                "rms": self.rms, "dof": self.dof, "tau_x": self.tau_x, "tau_x_err": self.tau_x_err}
+
+
+def _softplus(s):
+    return ca.fmax(s, 0) + ca.log(1 + ca.exp(-ca.fabs(s)))
+
+
+def _least_squares(residual: ca.SX, q: ca.SX, q0, lbq, ubq) -> tuple[np.ndarray, np.ndarray, float]:
+    """Minimise |r(q)|^2 with IPOPT; (q, covariance scaled by RSS/dof, RSS)."""
+    solver = ca.nlpsol("fit", "ipopt", {"x": q, "f": 0.5 * ca.sumsqr(residual)},
+                       {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": 1e-12})
+    sol = solver(x0=q0, lbx=lbq, ubx=ubq)
+    qhat = np.array(sol["x"]).ravel()
+    J = np.array(ca.Function("J", [q], [ca.jacobian(residual, q)])(qhat))
+    r = np.array(ca.Function("r", [q], [residual])(qhat)).ravel()
+    dof = r.size - q.numel()
+    rss = float(r @ r)
+    cov = np.linalg.pinv(J.T @ J) * rss / dof
+    return qhat, cov, rss
+
+
+def y_start_values(t: np.ndarray, y: np.ndarray) -> tuple[float, float, float]:
+    """(tau, t_i, c2eps) from the data: the late straight line y = -c2eps g tau (t - tau)."""
+    late = t >= t[0] + 0.75 * (t[-1] - t[0])
+    b, a = np.polyfit(t[late], y[late], 1)
+    tau = -a / b if b != 0 else 0.5 * t[-1]
+    tau = float(np.clip(tau, 0.05 * t[-1], 0.9 * t[-1]))
+    return tau, 0.15 * tau, float(-b / (G * tau))
+
+
+def fit_flight(data, g: float = G) -> FlightFit:
+    """Fit y(t) = -c2 g eps tau t_i log(1 + exp((t - tau)/t_i)) (and x(t) if present) by least squares."""
+    t, y = np.asarray(data.t, float), np.asarray(data.y, float)
+    if t.size < 6:
+        raise ValueError(f"{t.size} samples: at least 6 are needed to fit 3 parameters")
+    q = ca.SX.sym("q", 3)                        # tau, t_i, c2eps
+    model = -q[2] * g * q[0] * q[1] * _softplus((ca.DM(t) - q[0]) / q[1])
+    resid = model - ca.DM(y)
+    tau0, ti0, c0 = y_start_values(t, y)
+    best = None
+    for scale in (1.0, 0.4, 2.5):                # a few starts for t_i
+        qhat, cov, rss = _least_squares(resid, q, [tau0, ti0 * scale, c0], [1e-4, 1e-5, -100.0],
+                                        [10 * t[-1], 2 * t[-1], 100.0])
+        if best is None or rss < best[2]:
+            best = (qhat, cov, rss)
+    qhat, cov, rss = best
+    dof = t.size - 3
+    err = np.sqrt(np.maximum(np.diag(cov), 0))
+    tau_x = tau_x_err = None
+    if data.x is not None and "v0" in data.meta:
+        v0 = float(data.meta["v0"])
+        p = ca.SX.sym("p", 2)                    # tau_x, x offset
+        xr = p[1] + v0 * p[0] * (1 - ca.exp(-(ca.DM(t) - t[0]) / p[0])) - ca.DM(np.asarray(data.x))
+        ph, pc, _ = _least_squares(xr, p, [1.0, float(data.x[0])], [1e-3, -1e3], [1e3, 1e3])
+        tau_x, tau_x_err = float(ph[0]), float(math.sqrt(max(pc[0, 0], 0)))
+    return FlightFit(float(qhat[0]), float(err[0]), float(qhat[1]), float(err[1]), float(qhat[2]), float(err[2]),
+                     float(math.sqrt(rss / dof)), dof, tau_x, tau_x_err)

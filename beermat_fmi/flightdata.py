@@ -1,0 +1,126 @@
+"""Filmed flights: CSV with `# key: value` metadata and Tracker's text export, checked and in SI units.
+
+CSV: optional metadata lines `# omega0: 49.4` (rad/s), `# v0: 2.6` (m/s), `# h: 0.98` (m),
+`# units: m` (or cm, mm), then a header `t,x,y,z` (z optional) and one sample a line.
+Tracker: an optional first line naming the track (e.g. `mass A`), a header such as
+`t	x	y` or `t (s)	x (cm)	y (cm)`, tab-, comma- or semicolon-separated rows.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+LENGTH_UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001}
+TIME_UNITS = {"s": 1.0, "ms": 0.001}
+
+
+class FlightDataError(ValueError):
+    """A flight file is malformed; the message names the line or column."""
+
+
+@dataclass
+class FlightData:
+    t: np.ndarray                  # s
+    x: np.ndarray | None           # m
+    y: np.ndarray                  # m
+    z: np.ndarray | None           # m
+    meta: dict = field(default_factory=dict)
+    source: str = ""
+
+    @property
+    def n(self) -> int:
+        return self.t.size
+
+
+def _unit(header: str) -> tuple[str, str | None]:
+    m = re.match(r"^\s*([A-Za-z_]+)\s*(?:[\(\[]\s*([A-Za-z]+)\s*[\)\]])?\s*$", header)
+    if not m:
+        raise FlightDataError(f"column header {header!r} is not a name with an optional unit like 'x (m)'")
+    return m.group(1).lower(), (m.group(2).lower() if m.group(2) else None)
+
+
+def read_flight(path: str | Path, min_samples: int = 8) -> FlightData:
+    """Read and check a flight file (CSV or Tracker text export)."""
+    path = Path(path)
+    if not path.is_file():
+        raise FlightDataError(f"no flight file {str(path)!r}")
+    lines = path.read_text(errors="replace").splitlines()
+    meta, header, header_line, rows = {}, None, 0, []
+    delimiter = None
+    for number, raw in enumerate(lines, start=1):
+        line = raw.strip()
+        if not line:
+            continue
+        if line.startswith("#"):
+            key, sep, value = line[1:].partition(":")
+            if sep and header is None:
+                meta[key.strip().lower()] = value.strip()
+            continue
+        if header is None:
+            following = next((l.strip() for l in lines[number:] if l.strip() and not l.strip().startswith("#")), "")
+            if not re.search(r"\d", following):
+                continue                       # Tracker's track name: the header comes next
+            delimiter = next((d for d in ("\t", ",", ";") if d in line), None)
+            cells = [c.strip() for c in (line.split(delimiter) if delimiter else line.split())]
+            header, header_line = [_unit(c) for c in cells], number
+            continue
+        cells = [c.strip() for c in (line.split(delimiter) if delimiter else line.split())]
+        if len(cells) != len(header):
+            raise FlightDataError(f"{path.name} line {number}: {len(cells)} values for {len(header)} columns")
+        try:
+            values = [float(c.replace(",", ".")) if delimiter != "," else float(c) for c in cells]
+        except ValueError:
+            raise FlightDataError(f"{path.name} line {number}: not a number in {line!r}") from None
+        for (name, _), v in zip(header, values):
+            if not math.isfinite(v):
+                raise FlightDataError(f"{path.name} line {number}: column {name} is {v} (NaN or infinite)")
+        rows.append((number, values))
+    if header is None:
+        raise FlightDataError(f"{path.name}: no header line (expected t,x,y[,z])")
+    names = [n for n, _ in header]
+    for needed in ("t", "y"):
+        if needed not in names:
+            raise FlightDataError(f"{path.name} line {header_line}: missing column {needed!r}; columns: {', '.join(names)}")
+    default_length = meta.get("units", "m").lower()
+    if default_length not in LENGTH_UNITS:
+        raise FlightDataError(f"{path.name}: unknown length unit {default_length!r}; valid: {', '.join(LENGTH_UNITS)}")
+    data = np.array([v for _, v in rows]) if rows else np.empty((0, len(names)))
+    columns = {}
+    for i, (name, unit) in enumerate(header):
+        table = TIME_UNITS if name == "t" else LENGTH_UNITS
+        unit = unit or ("s" if name == "t" else default_length)
+        if unit not in table:
+            raise FlightDataError(f"{path.name}: unknown unit {unit!r} of column {name}; valid: {', '.join(table)}")
+        columns[name] = data[:, i] * table[unit]
+    t = columns["t"]
+    if t.size < min_samples:
+        raise FlightDataError(f"{path.name}: {t.size} samples, at least {min_samples} needed for the fit")
+    steps = np.diff(t)
+    if np.any(steps <= 0):
+        bad = int(np.nonzero(steps <= 0)[0][0]) + 1
+        raise FlightDataError(f"{path.name} line {rows[bad][0]}: time {t[bad]} s does not increase")
+    parsed = {}
+    for key, value in meta.items():
+        try:
+            parsed[key] = float(value)
+        except ValueError:
+            parsed[key] = value
+    return FlightData(t, columns.get("x"), columns["y"], columns.get("z"), parsed, path.name)
+
+
+def write_flight(path: str | Path, t, y, x=None, z=None, meta: dict | None = None) -> Path:
+    """Write a flight as CSV with metadata (SI units)."""
+    path = Path(path)
+    cols = [("t", t)] + [(n, c) for n, c in (("x", x), ("y", y), ("z", z)) if c is not None]
+    with open(path, "w") as f:
+        for k, v in (meta or {}).items():
+            f.write(f"# {k}: {v}\n")
+        f.write(",".join(n for n, _ in cols) + "\n")
+        for row in zip(*(c for _, c in cols)):
+            f.write(",".join(repr(float(v)) for v in row) + "\n")
+    return path

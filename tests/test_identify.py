@@ -1,0 +1,100 @@
+"""Flight data input and the per-flight fit of the closed form y(t)."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from scipy.optimize import least_squares
+
+from beermat_fmi.flightdata import FlightData, FlightDataError, read_flight, write_flight
+from beermat_fmi.identify import fit_flight
+from beermat_fmi.model.effective import x_closed_form, y_closed_form
+
+TRUE = dict(tau=0.395, t_i=0.0733, c2eps=0.30)     # about the paper's set 1
+T = np.arange(0, 0.9, 0.002)                        # 500 fps
+
+
+def _noisy(seed, sigma=0.0025):
+    rng = np.random.default_rng(seed)
+    return y_closed_form(T, TRUE["tau"], TRUE["t_i"], TRUE["c2eps"]) + rng.normal(0, sigma, T.size)
+
+
+def test_fit_agrees_with_scipy_least_squares():
+    y = _noisy(0)
+    fit = fit_flight(FlightData(T, None, y, None))
+    ref = least_squares(lambda q: y_closed_form(T, *q) - y, [0.3, 0.05, 0.2], xtol=1e-14, ftol=1e-14)
+    cov = np.linalg.inv(ref.jac.T @ ref.jac) * (ref.fun @ ref.fun) / (T.size - 3)
+    assert (fit.tau, fit.t_i, fit.c2eps) == pytest.approx(tuple(ref.x), rel=1e-7)
+    assert (fit.tau_err, fit.t_i_err, fit.c2eps_err) == pytest.approx(tuple(np.sqrt(np.diag(cov))), rel=1e-4)
+    assert fit.rms == pytest.approx(0.0025, rel=0.1)
+    assert fit.lam == pytest.approx(np.log(2) / fit.tau)
+
+
+def test_recovery_and_honest_error_bars_over_noise_draws():
+    within1, within2 = [], []
+    for seed in range(150):
+        fit = fit_flight(FlightData(T, None, _noisy(seed), None))
+        for name, err in (("tau", fit.tau_err), ("t_i", fit.t_i_err)):
+            pull = abs(getattr(fit, name) - TRUE[name]) / err
+            within1.append(pull < 1)
+            within2.append(pull < 2)
+    assert 0.58 < np.mean(within1) < 0.78          # Gaussian: 68 %
+    assert 0.90 < np.mean(within2) <= 1.0          # Gaussian: 95 %
+
+
+def test_x_fit_with_v0_from_metadata(tmp_path):
+    x = x_closed_form(T, 2.6, 1.7) + np.random.default_rng(1).normal(0, 0.002, T.size)
+    path = write_flight(tmp_path / "f.csv", T, _noisy(2), x=x, meta={"v0": 2.6, "omega0": 49.4, "h": 0.98})
+    data = read_flight(path)
+    assert data.meta == {"v0": 2.6, "omega0": 49.4, "h": 0.98}
+    fit = fit_flight(data)
+    assert abs(fit.tau_x - 1.7) < 3 * fit.tau_x_err
+
+
+def test_tracker_export_with_units_and_track_name(tmp_path):
+    rows = "\n".join(f"{t:.3f}\t{100 * 2.6 * t:.4f}\t{100 * y:.4f}" for t, y in zip(T, _noisy(3)))
+    path = tmp_path / "tracker.txt"
+    path.write_text("mass A\nt (s)\tx (cm)\ty (cm)\n" + rows + "\n")
+    data = read_flight(path)
+    assert data.z is None and data.x[-1] == pytest.approx(2.6 * T[-1], rel=1e-4)
+    fit = fit_flight(data)
+    assert abs(fit.tau - TRUE["tau"]) < 3 * fit.tau_err
+
+
+@pytest.mark.parametrize("text, words", [
+    ("t,x\n0,1\n", "missing column 'y'"),
+    ("t,x,y\n" + "".join(f"{i * 0.1},0,0\n" for i in range(9)) + "0.5,0,0\n", "line 11: time 0.5 s does not increase"),
+    ("t,x,y\n0,0,0\n0.1,nan,0\n" + "".join(f"{i * 0.1},0,0\n" for i in range(2, 10)), "line 3: column x is nan"),
+    ("t,y\n0,0\n0.1,0\n", "2 samples, at least 8 needed"),
+    ("t,y\n0,0\n0.1,abc\n", "line 3: not a number"),
+    ("t,y (inch)\n0,0\n", "unknown unit 'inch' of column y"),
+    ("t,y\n0,0,1\n", "line 2: 3 values for 2 columns"),
+    ("# just a comment\n", "no header line"),
+])
+def test_bad_flight_files_name_the_problem(tmp_path, text, words):
+    path = tmp_path / "bad.csv"
+    path.write_text(text)
+    with pytest.raises(FlightDataError, match=words.replace("(", r"\(").replace(")", r"\)")):
+        read_flight(path)
+
+
+def test_missing_file_and_too_few_samples_to_fit(tmp_path):
+    with pytest.raises(FlightDataError, match="no flight file"):
+        read_flight(tmp_path / "nope.csv")
+    with pytest.raises(ValueError, match="at least 6 are needed"):
+        fit_flight(FlightData(T[:5], None, T[:5], None))
+
+
+def test_cli_identify_flight(tmp_path):
+    write_flight(tmp_path / "f.csv", T, _noisy(4))
+    proc = subprocess.run([sys.executable, "-m", "beermat_fmi", "identify", "flight", "f.csv", "--json"],
+                          capture_output=True, text=True, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout)
+    assert {"tau", "tau_err", "t_i", "t_i_err", "c2eps", "lambda"} <= set(out)
+    assert abs(out["tau"] - TRUE["tau"]) < 3 * out["tau_err"]
+    bad = subprocess.run([sys.executable, "-m", "beermat_fmi", "identify", "flight", "missing.csv"],
+                         capture_output=True, text=True, cwd=tmp_path)
+    assert bad.returncode == 2 and "no flight file 'missing.csv'" in bad.stderr
