@@ -179,3 +179,29 @@ def fit_flight(data, g: float = G) -> FlightFit:
         tau_x, tau_x_err = float(ph[0]), float(math.sqrt(max(pc[0, 0], 0)))
     return FlightFit(float(qhat[0]), float(err[0]), float(qhat[1]), float(err[1]), float(qhat[2]), float(err[2]),
                      float(math.sqrt(rss / dof)), dof, tau_x, tau_x_err)
+
+
+def closed_form_bias(t_end: float = 1.0, constants=None) -> list[dict]:
+    """lambda of the closed form fitted to noise-free effective-ODE flights / the ODE's lambda, per paper set.
+
+    The closed form applies the harmonic solution from vartheta = 0, far from the
+    backspin minimum it linearises about, so its tau is biased: the ODE-level
+    fit, not the closed form, should define the constants.
+    """
+    from scipy.integrate import solve_ivp
+    from beermat_fmi.flightdata import FlightData
+    from beermat_fmi.model import EffectiveConstants, EffectiveParameters
+    from beermat_fmi.model import effective as eff
+    rhs, _, _ = eff.effective_model()
+    out = []
+    t = np.arange(0.0, t_end, 0.002)
+    for s in _table("paper_flight_sets.csv"):
+        v0, omega0 = rpm_to_throw(float(s["u_l_rpm"]), float(s["u_r_rpm"]))
+        prm = EffectiveParameters(omega0=omega0, constants=constants or EffectiveConstants())
+        p = prm.vector()
+        sol = solve_ivp(lambda _t, y: np.array(rhs(y, p)).ravel(), (0.0, t_end), [0, 0, 0.98, v0, 0, 0, 0, 0],
+                        t_eval=t, rtol=1e-10, atol=1e-12, method="DOP853")
+        fit = fit_flight(FlightData(t, None, sol.y[1], None))
+        out.append({"set": s["set"], "v0": v0, "omega0": omega0, "lambda_ode": eff.decay_rate(prm, v0),
+                    "lambda_closed_form": fit.lam, "ratio": fit.lam / eff.decay_rate(prm, v0)})
+    return out

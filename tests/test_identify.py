@@ -98,3 +98,11 @@ def test_cli_identify_flight(tmp_path):
     bad = subprocess.run([sys.executable, "-m", "beermat_fmi", "identify", "flight", "missing.csv"],
                          capture_output=True, text=True, cwd=tmp_path)
     assert bad.returncode == 2 and "no flight file 'missing.csv'" in bad.stderr
+
+
+def test_closed_form_lambda_is_biased_against_the_ode():
+    from beermat_fmi.identify import closed_form_bias
+    rows = closed_form_bias()
+    ratios = np.array([r["ratio"] for r in rows])
+    assert len(rows) == 11 and np.all((ratios > 0.4) & (ratios < 1.25))
+    assert ratios.min() < 0.6 and ratios.max() > 0.9       # a real, throw-dependent bias
