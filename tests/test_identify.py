@@ -106,3 +106,34 @@ def test_closed_form_lambda_is_biased_against_the_ode():
     ratios = np.array([r["ratio"] for r in rows])
     assert len(rows) == 11 and np.all((ratios > 0.4) & (ratios < 1.25))
     assert ratios.min() < 0.6 and ratios.max() > 0.9       # a real, throw-dependent bias
+
+
+@pytest.mark.slow
+def test_trajectory_fit_recovers_the_identifiable_constants():
+    from scipy.integrate import solve_ivp
+    from beermat_fmi.model import EffectiveConstants, EffectiveParameters
+    from beermat_fmi.model import effective as eff
+    from beermat_fmi.throws import rpm_to_throw
+    from beermat_fmi.trajectory_fit import fit_effective
+    rhs, _, _ = eff.effective_model()
+    true = EffectiveConstants()
+    rng = np.random.default_rng(0)
+    flights = []
+    for ul, ur in ((5000, 0), (10000, 5000), (15000, 0), (13000, 5000)):
+        v0, w0 = rpm_to_throw(ul, ur)
+        p = EffectiveParameters(omega0=w0, constants=true).vector()
+        t = np.arange(0, 0.6, 0.002)
+        sol = solve_ivp(lambda _t, y: np.array(rhs(y, p)).ravel(), (0, t[-1]), [0, 0, 0.98, v0, 0, 0, 0, 0],
+                        t_eval=t, rtol=1e-11, atol=1e-12, method="DOP853")
+        X = sol.y[:3] + rng.normal(0, 0.0025, (3, t.size))
+        flights.append(FlightData(t, X[0], X[1], X[2], {"omega0": w0}))
+    start = EffectiveConstants(c_pot=true.c_pot * 1.3, c_rot=true.c_rot * 0.8, eps=0.4, c_damp_x=0.6)
+    fit = fit_effective(flights, start=start)
+    assert fit.fixed == ["c_damp_theta"] and "ratios" in fit.note
+    assert fit.rms == pytest.approx(0.0025, rel=0.05)                     # down to the noise
+    assert abs(fit.constants["eps"] - true.eps) < 3 * fit.errors["eps"]
+    assert abs(fit.constants["c_damp_x"] - true.c_damp_x) < 3 * fit.errors["c_damp_x"]
+    assert abs(fit.lambda0 - true.lambda0) < 3 * fit.lambda0_err
+    assert abs(fit.lambda1 - true.lambda1) < 3 * fit.lambda1_err
+    with pytest.raises(ValueError, match="needs x, y and z"):
+        fit_effective([FlightData(T, None, T, None, {"omega0": 50.0})])
