@@ -102,7 +102,7 @@ def aerodynamics(s: Symbols, kin: dict):
 def forces_and_torques(s: Symbols, kin: dict, air: dict):
     """Translational forces (N) and torques (N m) on the disk, and the laminar constants."""
     P = s.param
-    m, r, d = P("m"), P("r"), P("d")
+    r, d = P("r"), P("d")
     rho, eta = P("rho"), P("eta")
     A = ca.pi * r ** 2
     D, u, speed, uD = kin["D"], air["u"], air["speed"], air["uD"]

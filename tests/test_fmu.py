@@ -1,6 +1,5 @@
 """The four FMUs through FMPy: validation, ME and CS, derivatives, FMU state, archive, bad input."""
 
-import math
 from ctypes import POINTER, c_double
 import resource
 import shutil
@@ -15,7 +14,7 @@ from fmpy.validation import validate_fmu
 from beermat_fmi.integrate import fly
 from beermat_fmi.model import FullParameters
 from beermat_fmi.model.scipy_flight import fly as scipy_fly
-from fmi_helpers import FMICallException, Opened, expect_error
+from fmi_helpers import Opened, expect_error
 
 ALL = [("full", 2), ("full", 3), ("effective", 2), ("effective", 3)]
 POSITION = ["x", "y", "z"]
@@ -34,7 +33,7 @@ def test_archive_layout_and_binary(fmus, key):
     assert path.name == f"{ident}-fmi{key[1]}.fmu"
     assert "modelDescription.xml" in names and "documentation/index.html" in names
     assert any(n.startswith("sources/") and n.endswith("solver.c") for n in names)
-    assert (f"sources/buildDescription.xml" in names) == (key[1] == 3)
+    assert ("sources/buildDescription.xml" in names) == (key[1] == 3)
     binary = next(n for n in names if n.startswith("binaries/") and n.endswith(".so"))
     d = Opened(path, key[1], instantiate=False).dir
     so = f"{d}/{binary}"

@@ -11,7 +11,7 @@ import pytest
 
 from beermat_fmi.identify import fit_lambda, fit_paper_lambda, paper_flights
 from beermat_fmi.integrate import fly
-from beermat_fmi.model import FullParameters, InitialConditions, ParameterError
+from beermat_fmi.model import FullParameters, ParameterError
 from beermat_fmi.predict import prediction_table, tau_max, throw_decay_rate
 from beermat_fmi.simulate import simulate
 from beermat_fmi.sweep import orientation_throws, sweep, write_table
