@@ -156,6 +156,23 @@ def _identify_flight(args: argparse.Namespace) -> int:
     return 0
 
 
+def _identify_effective(args: argparse.Namespace) -> int:
+    from beermat_fmi.flightdata import read_flight
+    from beermat_fmi.trajectory_fit import fit_effective
+    fit = fit_effective([read_flight(f) for f in args.files], m=args.mass, r=args.radius,
+                        fix_c_damp_theta=not args.free_c_damp)
+    out = fit.as_dict()
+    if args.json:
+        print(json.dumps(out))
+    else:
+        for name, value in fit.constants.items():
+            print(f"{name:>13} = {value:.5g} +- {fit.errors[name]:.2g}")
+        print(f"      lambda0 = {fit.lambda0:.3f} +- {fit.lambda0_err:.3f} 1/s")
+        print(f"      lambda1 = {fit.lambda1:.3f} +- {fit.lambda1_err:.3f} 1/s   (rms {1e3 * fit.rms:.2f} mm)")
+        print(f"         note: {fit.note}")
+    return 0
+
+
 def _demo(args: argparse.Namespace) -> int:
     from beermat_fmi.demo import run_demo
     report = run_demo(args.out, build_dir=args.build)
@@ -249,6 +266,17 @@ def build_parser() -> argparse.ArgumentParser:
     flight.add_argument("file")
     flight.add_argument("--json", action="store_true")
     flight.set_defaults(func=_identify_flight)
+    effective = isub.add_parser("effective", help="the effective ODE's constants from several flights",
+                                description="Fit c_pot, c_rot, c_damp_theta, eps, c_damp_x of the effective ODE "
+                                            "to the t,x,y,z samples of several flights at once (multiple shooting, "
+                                            "IPOPT); each file needs '# omega0: ...' (rad/s).")
+    effective.add_argument("files", nargs="+")
+    effective.add_argument("--mass", type=float, default=0.0059, help="kg (default: the beer mat)")
+    effective.add_argument("--radius", type=float, default=0.053, help="m")
+    effective.add_argument("--free-c-damp", action="store_true",
+                           help="estimate c_damp_theta too (poorly determined by positions)")
+    effective.add_argument("--json", action="store_true")
+    effective.set_defaults(func=_identify_effective)
 
     demo = sub.add_parser("demo", help="the main job: build, fly the paper's beer mat (ME and CS), fit, plot",
                           description="Build the FMUs if needed, fly set 1 through FMPy in ME and CS, identify "

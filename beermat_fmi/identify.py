@@ -110,6 +110,7 @@ class FlightFit:
     dof: int
     tau_x: float | None = None
     tau_x_err: float | None = None
+    z_fit: dict | None = None      # eps, tau_z, c_rel, h (and _err) from z(t), tau and t_i from y(t)
 
     @property
     def lam(self) -> float:
@@ -122,7 +123,8 @@ class FlightFit:
     def as_dict(self) -> dict:
         return {"tau": self.tau, "tau_err": self.tau_err, "t_i": self.t_i, "t_i_err": self.t_i_err,
                 "c2eps": self.c2eps, "c2eps_err": self.c2eps_err, "lambda": self.lam, "lambda_err": self.lam_err,
-                "rms": self.rms, "dof": self.dof, "tau_x": self.tau_x, "tau_x_err": self.tau_x_err}
+                "rms": self.rms, "dof": self.dof, "tau_x": self.tau_x, "tau_x_err": self.tau_x_err,
+                **(self.z_fit or {})}
 
 
 def _softplus(s):
@@ -177,8 +179,27 @@ def fit_flight(data, g: float = G) -> FlightFit:
         xr = p[1] + v0 * p[0] * (1 - ca.exp(-(ca.DM(t) - t[0]) / p[0])) - ca.DM(np.asarray(data.x))
         ph, pc, _ = _least_squares(xr, p, [1.0, float(data.x[0])], [1e-3, -1e3], [1e3, 1e3])
         tau_x, tau_x_err = float(ph[0]), float(math.sqrt(max(pc[0, 0], 0)))
+    z_fit = _fit_z(t, np.asarray(data.z, float), float(qhat[0]), float(qhat[1]), g) if data.z is not None else None
     return FlightFit(float(qhat[0]), float(err[0]), float(qhat[1]), float(err[1]), float(qhat[2]), float(err[2]),
-                     float(math.sqrt(rss / dof)), dof, tau_x, tau_x_err)
+                     float(math.sqrt(rss / dof)), dof, tau_x, tau_x_err, z_fit)
+
+
+def _fit_z(t: np.ndarray, z: np.ndarray, tau: float, t_i: float, g: float) -> dict:
+    """The appendix's z(t) (eps, tau_z, c_rel, h) with tau, t_i of the y fit."""
+    q = ca.SX.sym("q", 4)                        # eps, tau_z, c_rel, h
+    tt = ca.DM(t - t[0])
+    model = (q[3] - g * (1 - q[0]) * q[1] * (tt - q[1] * (1 - ca.exp(-tt / q[1])))
+             - g * (q[2] - 1 + q[0]) * q[1] * t_i * _softplus((tt - tau) / t_i))
+    best = None
+    for tau_z0 in (0.05, 0.2, 1.0):
+        qhat, cov, rss = _least_squares(model - ca.DM(z), q, [0.3, tau_z0, 2.0, float(z[0])],
+                                        [0.0, 1e-3, 0.0, -1e3], [1.0, 100.0, 1e3, 1e3])
+        if best is None or rss < best[2]:
+            best = (qhat, cov, rss)
+    qhat, cov, _ = best
+    err = np.sqrt(np.maximum(np.diag(cov), 0))
+    names = ("eps", "tau_z", "c_rel", "h")
+    return {**dict(zip(names, map(float, qhat))), **{f"{n}_err": float(e) for n, e in zip(names, err)}}
 
 
 def closed_form_bias(t_end: float = 1.0, constants=None) -> list[dict]:

@@ -137,3 +137,41 @@ def test_trajectory_fit_recovers_the_identifiable_constants():
     assert abs(fit.lambda1 - true.lambda1) < 3 * fit.lambda1_err
     with pytest.raises(ValueError, match="needs x, y and z"):
         fit_effective([FlightData(T, None, T, None, {"omega0": 50.0})])
+
+
+def test_z_fit_recovers_the_appendix_parameters(tmp_path):
+    from beermat_fmi.model.effective import z_closed_form
+    truth = dict(eps=0.25, tau_z=0.08, c_rel=4.0, h=0.98)
+    z = z_closed_form(T, truth["h"], truth["eps"], truth["tau_z"], truth["c_rel"], TRUE["tau"], TRUE["t_i"])
+    rng = np.random.default_rng(5)
+    path = write_flight(tmp_path / "f.csv", T, _noisy(6), z=z + rng.normal(0, 0.0025, T.size))
+    fit = fit_flight(read_flight(path)).as_dict()
+    for name, value in truth.items():
+        assert abs(fit[name] - value) < 4 * fit[f"{name}_err"], name
+
+
+@pytest.mark.slow
+def test_cli_identify_effective(tmp_path):
+    from scipy.integrate import solve_ivp
+    from beermat_fmi.model import EffectiveParameters
+    from beermat_fmi.model import effective as eff
+    rhs, _, _ = eff.effective_model()
+    rng = np.random.default_rng(8)
+    names = []
+    for i, (v0, w0) in enumerate(((2.6, 49.4), (7.9, 148.2))):
+        p = EffectiveParameters(omega0=w0).vector()
+        t = np.arange(0, 0.4, 0.002)
+        sol = solve_ivp(lambda _t, y: np.array(rhs(y, p)).ravel(), (0, t[-1]), [0, 0, 0.98, v0, 0, 0, 0, 0],
+                        t_eval=t, rtol=1e-11, atol=1e-12, method="DOP853")
+        X = sol.y[:3] + rng.normal(0, 0.0025, (3, t.size))
+        names.append(str(write_flight(tmp_path / f"f{i}.csv", t, X[1], x=X[0], z=X[2], meta={"omega0": w0})))
+    proc = subprocess.run([sys.executable, "-m", "beermat_fmi", "identify", "effective", *names, "--json"],
+                          capture_output=True, text=True, cwd=tmp_path, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout)
+    for key in ("c_pot", "c_rot", "c_damp_theta", "eps", "c_damp_x", "lambda0", "lambda1"):
+        assert key in out and f"{key}_err" in out
+    assert out["fixed"] == ["c_damp_theta"] and abs(out["eps"] - 0.5) < 4 * out["eps_err"]
+    bad = subprocess.run([sys.executable, "-m", "beermat_fmi", "identify", "effective", "nope.csv"],
+                         capture_output=True, text=True, cwd=tmp_path)
+    assert bad.returncode == 2 and "no flight file" in bad.stderr
