@@ -35,6 +35,17 @@ def _build(args: argparse.Namespace) -> int:
     return 0
 
 
+def _report(args: argparse.Namespace, data: dict) -> int:
+    """One JSON object with --json, else one 'key: value' line each."""
+    if args.json:
+        print(json.dumps(data))
+    else:
+        width = max(map(len, data))
+        for key, value in data.items():
+            print(f"{key:>{width}}: {value}")
+    return 0
+
+
 def _parse_set(items: list[str]) -> dict:
     values = {}
     for item in items or []:
@@ -66,13 +77,7 @@ def _simulate(args: argparse.Namespace) -> int:
         result.to_csv(args.csv)
     if args.plot:
         result.plot(args.plot)
-    summary = result.summary()
-    if args.json:
-        print(json.dumps(summary))
-    else:
-        for k, v in summary.items():
-            print(f"{k:>14}: {v}")
-    return 0
+    return _report(args, result.summary())
 
 
 def _predict(args: argparse.Namespace) -> int:
@@ -93,13 +98,7 @@ def _predict(args: argparse.Namespace) -> int:
         disk, name = Disk(m=args.mass, r=args.radius), "custom"
     else:
         disk, name = preset(args.preset).disk, args.preset
-    row = prediction(disk, name, args.v0, args.omega0, args.lambda0, args.lambda1, args.rho)
-    if args.json:
-        print(json.dumps(row))
-    else:
-        for k, v in row.items():
-            print(f"{k:>8}: {v}")
-    return 0
+    return _report(args, prediction(disk, name, args.v0, args.omega0, args.lambda0, args.lambda1, args.rho))
 
 
 def _sweep(args: argparse.Namespace) -> int:
@@ -126,8 +125,7 @@ def _sweep(args: argparse.Namespace) -> int:
     summary = {"throws": len(rows), "failed": len(failed), "out": args.out,
                "backspin_fraction": sum(t < np.radians(10) for t in tilt) / max(1, len(tilt)),
                "errors": sorted({r["error"] for r in failed})[:5]}
-    print(json.dumps(summary) if args.json else "\n".join(f"{k}: {v}" for k, v in summary.items()))
-    return 0
+    return _report(args, summary)
 
 
 def _identify(args: argparse.Namespace) -> int:
