@@ -4,7 +4,8 @@ The constants (c_pot, c_rot, c_damp_theta, eps, c_damp_x) of the effective
 ODE are fitted to the (t, x, y, z) samples of several flights at once; each
 flight has its own omega0 (from its metadata) and its own initial state as
 nuisance parameters. Shooting nodes every few samples, RK4 with 1 ms steps
-between samples, continuity as equality constraints. Errors: Gauss-Newton
+between samples (one CasADi Function called in an MX graph, not inlined),
+continuity as equality constraints. Errors: Gauss-Newton
 covariance of the single-shooting residuals at the optimum, scaled by
 RSS/dof; with it the correlation of the constants.
 
@@ -99,7 +100,7 @@ def fit_effective(flights, *, m: float = 0.0059, r: float = 0.053, rho: float = 
     c0 = np.array([getattr(start, n) for n in CONSTANTS])
     step = _rk4_step(m, r, rho, g)
     scale = np.where(c0 > 0, c0, 1.0)
-    cs = ca.SX.sym("cs", 5)                              # constants relative to their start values
+    cs = ca.MX.sym("cs", 5)                              # constants relative to their start values
     c = cs * ca.DM(scale)
     w_vars, g_cons, residuals, w0, lbw, ubw = [cs], [], [], list(np.ones(5)), [1e-6] * 5, [1e3] * 5
     lbw[CONSTANTS.index("eps")], ubw[CONSTANTS.index("eps")] = 0.0, 1.0 / scale[CONSTANTS.index("eps")]
@@ -115,7 +116,7 @@ def fit_effective(flights, *, m: float = 0.0059, r: float = 0.053, rho: float = 
         for _ in range(n - 1):
             xs.append(np.array(_propagate(step, xs[-1], c0, omega0, dt)).ravel())
         data = np.stack([fl.x, fl.y, fl.z], 1)
-        node = ca.SX.sym(f"s{len(w_vars)}", 8)
+        node = ca.MX.sym(f"s{len(w_vars)}", 8)
         w_vars.append(node); w0 += list(xs[0]); lbw += [-1e3] * 8; ubw += [1e3] * 8
         state = node
         for k in range(n):
@@ -124,13 +125,13 @@ def fit_effective(flights, *, m: float = 0.0059, r: float = 0.053, rho: float = 
                 break
             state = _propagate(step, state, c, omega0, dt)
             if (k + 1) % NODE_EVERY == 0 and k + 1 < n - 1:
-                nxt = ca.SX.sym(f"s{len(w_vars)}", 8)
+                nxt = ca.MX.sym(f"s{len(w_vars)}", 8)
                 w_vars.append(nxt); w0 += list(xs[k + 1]); lbw += [-1e3] * 8; ubw += [1e3] * 8
                 g_cons.append(state - nxt)
                 state = nxt
     w = ca.vertcat(*w_vars)
     res = ca.vertcat(*residuals)
-    nlp = {"x": w, "f": 0.5 * ca.sumsqr(res), "g": ca.vertcat(*g_cons) if g_cons else ca.SX(0, 1)}
+    nlp = {"x": w, "f": 0.5 * ca.sumsqr(res), "g": ca.vertcat(*g_cons) if g_cons else ca.MX(0, 1)}
     solver = ca.nlpsol("effective_fit", "ipopt", nlp, {"ipopt.print_level": 0, "print_time": False,
                                                        "ipopt.sb": "yes", "ipopt.tol": 1e-10,
                                                        "ipopt.max_iter": 500})
@@ -141,10 +142,10 @@ def fit_effective(flights, *, m: float = 0.0059, r: float = 0.053, rho: float = 
     c_hat = what[:5] * scale
     # single-shooting sensitivities at the optimum: constants and each flight's initial state
     J_blocks, r_all, offset = [], [], 5
-    cc = ca.SX.sym("cc", 5)
+    cc = ca.MX.sym("cc", 5)
     for fl in flights:
         omega0, dt = float(fl.meta["omega0"]), float(np.mean(np.diff(fl.t)))
-        x0 = ca.SX.sym("x0", 8)
+        x0 = ca.MX.sym("x0", 8)
         state, preds = x0, []
         for k in range(fl.t.size):
             preds.append(state[0:3])
