@@ -126,16 +126,21 @@ static void fill_parameters(Instance *inst) {
 #endif
 }
 
+/* a Float64 value must be finite and inside the variable's range; `context` prefixes the message */
+static int check_value(Instance *inst, const FmuVar *v, double value, const char *context) {
+    if (!isfinite(value)) return error(inst, "%s%s must be finite, got %g", context, v->name, value);
+    if (v->has_low && (v->low_open ? !(value > v->low) : !(value >= v->low)))
+        return error(inst, "%s%s must be %s %g, got %g", context, v->name, v->low_open ? ">" : ">=", v->low, value);
+    if (v->has_high && !(value <= v->high))
+        return error(inst, "%s%s must be <= %g, got %g", context, v->name, v->high, value);
+    return ST_OK;
+}
+
 static int validate(Instance *inst) {
     for (int vr = 0; vr < FMU_NVARS; vr++) {
         const FmuVar *v = &fmu_vars[vr];
-        if (v->type != T_FLOAT64 || v->causality != C_PARAMETER) continue;
-        double value = inst->real[vr];
-        if (!isfinite(value)) return error(inst, "%s must be finite, got %g", v->name, value);
-        if (v->has_low && (v->low_open ? !(value > v->low) : !(value >= v->low)))
-            return error(inst, "%s must be %s %g, got %g", v->name, v->low_open ? ">" : ">=", v->low, value);
-        if (v->has_high && !(value <= v->high))
-            return error(inst, "%s must be <= %g, got %g", v->name, v->high, value);
+        if (v->type == T_FLOAT64 && v->causality == C_PARAMETER && check_value(inst, v, inst->real[vr], ""))
+            return ST_ERROR;
     }
     return ST_OK;
 }
@@ -295,11 +300,7 @@ int fmu_set_float64(Instance *inst, const unsigned *vr, size_t n, const double *
         if (bad_vr(inst, vr[i], T_FLOAT64, "SetReal")) return ST_ERROR;
         const FmuVar *v = &fmu_vars[vr[i]];
         if (settable(inst, v, "SetReal")) return ST_ERROR;
-        if (!isfinite(value[i])) return error(inst, "SetReal: %s must be finite, got %g", v->name, value[i]);
-        if (v->has_low && (v->low_open ? !(value[i] > v->low) : !(value[i] >= v->low)))
-            return error(inst, "SetReal: %s must be %s %g, got %g", v->name, v->low_open ? ">" : ">=", v->low, value[i]);
-        if (v->has_high && !(value[i] <= v->high))
-            return error(inst, "SetReal: %s must be <= %g, got %g", v->name, v->high, value[i]);
+        if (check_value(inst, v, value[i], "SetReal: ")) return ST_ERROR;
     }
     for (size_t i = 0; i < n; i++) {
         const FmuVar *v = &fmu_vars[vr[i]];
