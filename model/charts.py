@@ -29,21 +29,24 @@ from .geometry import angles_of_axis, axis_frame, chart_index
 SWITCH_THRESHOLD = 0.8
 
 
+def _orientation_in_chart(D, omega, chart: int):
+    """(theta, phi, p_theta, p_phi, p_psi) in chart k of the axis D turning with omega (CasADi)."""
+    theta, phi = angles_of_axis(D, chart)
+    _, D_th, D_ph, _ = axis_frame(theta, phi, chart)
+    D_dot = ca.cross(omega, D)
+    pph = ca.dot(D_dot, D_ph) / ca.sin(theta)
+    return theta, phi, ca.dot(D_dot, D_th), pph, ca.dot(omega, D) - ca.cos(theta) * pph
+
+
 @functools.lru_cache(maxsize=None)
 def chart_change(initial: int | str, final: int | str) -> ca.Function:
     """CasADi Function x_i -> x_f re-expressing a full-model state in another chart."""
     i, f = chart_index(initial), chart_index(final)
     s = Symbols.create()
     kin = kinematics(s, i)
-    D, omega, spin = kin["D"], kin["omega"], kin["spin"]
-    D_dot = ca.cross(omega, D)
-    theta_f, phi_f = angles_of_axis(D, f)
-    _, D_th_f, D_ph_f, _ = axis_frame(theta_f, phi_f, f)
-    pth_f = ca.dot(D_dot, D_th_f)
-    pph_f = ca.dot(D_dot, D_ph_f) / ca.sin(theta_f)
-    pps_f = spin - ca.cos(theta_f) * pph_f
+    theta, phi, pth, pph, pps = _orientation_in_chart(kin["D"], kin["omega"], f)
     x = s.x
-    x_f = ca.vertcat(x[0:3], theta_f, phi_f, x[5], x[6:9], pth_f, pph_f, pps_f)
+    x_f = ca.vertcat(x[0:3], theta, phi, x[5], x[6:9], pth, pph, pps)
     return ca.Function(f"chart_change_{'xyz'[i]}{'xyz'[f]}", [x], [x_f], ["x"], ["x_new"])
 
 
@@ -100,22 +103,22 @@ def paper_chart_change(i: int, f: int, theta: float, phi: float,
     return theta_f, phi_f, dtheta_f, dphi_f, dpsi_f
 
 
+@functools.lru_cache(maxsize=None)
+def _state_from_axis_function(chart: int) -> ca.Function:
+    pos, vel, D, omega, psi = (ca.SX.sym(n, m) for n, m in
+                               (("position", 3), ("velocity", 3), ("D", 3), ("omega", 3), ("psi", 1)))
+    theta, phi, pth, pph, pps = _orientation_in_chart(D, omega, chart)
+    return ca.Function(f"state_from_axis_{'xyz'[chart]}", [pos, vel, D, omega, psi],
+                       [ca.vertcat(pos, theta, phi, psi, vel, pth, pph, pps)])
+
+
 def state_from_axis(position, velocity, D, omega, chart: int | str, psi: float = 0.0) -> np.ndarray:
     """A full-model state in chart k from position, velocity, axis D and omega (SI)."""
-    k = chart_index(chart)
     D = np.asarray(D, dtype=float)
     if not np.isfinite(D).all() or abs(np.linalg.norm(D) - 1) > 1e-9:
         raise ValueError(f"D must be a finite unit vector, got {D!r}")
-    D_dot = np.cross(np.asarray(omega, dtype=float), D)
-    theta = math.acos(max(-1.0, min(1.0, D[k])))
-    phi = math.atan2(D[(k + 2) % 3], D[(k + 1) % 3])
-    frame = axis_frame(theta, phi, k)
-    D_th, D_ph = (np.array(ca.DM(v)).ravel() for v in frame[1:3])
-    spin = float(np.dot(omega, D))
-    pth = float(D_dot @ D_th)
-    pph = float(D_dot @ D_ph) / math.sin(theta)
-    pps = spin - math.cos(theta) * pph
-    return np.concatenate([position, [theta, phi, psi], velocity, [pth, pph, pps]]).astype(float)
+    f = _state_from_axis_function(chart_index(chart))
+    return np.array(f(position, velocity, D, np.asarray(omega, dtype=float), psi)).ravel()
 
 
 IC_NAMES = ("x0", "y0", "z0", "vx0", "vy0", "vz0", "theta0", "phi0", "dtheta0", "dphi0", "dpsi0")
@@ -134,12 +137,8 @@ def initial_state_function(chart: int | str) -> ca.Function:
     k = chart_index(chart)
     ic = ca.SX.sym("ic", len(IC_NAMES))
     D, omega = _initial_axis_and_omega(ic)
-    theta, phi = angles_of_axis(D, k)
-    _, D_th, D_ph, _ = axis_frame(theta, phi, k)
-    D_dot = ca.cross(omega, D)
-    pph = ca.dot(D_dot, D_ph) / ca.sin(theta)
-    x = ca.vertcat(ic[0:3], theta, phi, 0, ic[3:6], ca.dot(D_dot, D_th), pph,
-                   ca.dot(omega, D) - ca.cos(theta) * pph)
+    theta, phi, pth, pph, pps = _orientation_in_chart(D, omega, k)
+    x = ca.vertcat(ic[0:3], theta, phi, 0, ic[3:6], pth, pph, pps)
     return ca.Function(f"initial_state_{'xyz'[k]}", [ic], [D, x], ["ic"], ["D", "x"])
 
 
