@@ -3,36 +3,47 @@
 The constants (c_pot, c_rot, c_damp_theta, eps, c_damp_x) of the effective
 ODE are fitted to the (t, x, y, z) samples of several flights at once; each
 flight has its own omega0 (from its metadata) and its own initial state as
-nuisance parameters. Shooting nodes every few samples, RK4 with 1 ms steps
-between samples (one CasADi Function called in an MX graph, not inlined),
-continuity as equality constraints. Errors: Gauss-Newton
-covariance of the single-shooting residuals at the optimum, scaled by
-RSS/dof; with it the correlation of the constants.
+nuisance parameters (engine: :mod:`beermat_fmi.shooting`, RK4 with 1 ms
+steps, Gauss-Newton Hessian). Errors: Gauss-Newton covariance scaled by
+RSS/dof; with it the correlation of the constants, and lambda0, lambda1 with
+errors by the delta method.
 
 Identifiability: positions determine the tilt dynamics through its two
 rates; when the damping is strong only lambda1 = 2 pi c_pot/c_damp_theta and
-lambda0 = 2 pi c_rot/c_damp_theta are well determined.
-Measured on synthetic flights (4 throws, 2.5 mm noise): with c_damp_theta free
-the fit reaches the noise level with all three c's about 3 times too large
-and overconfident errors, while lambda0, lambda1 stay within 1 sigma. So by
-default c_damp_theta is fixed (to its starting value) and the output says so;
-``fix_c_damp_theta=False`` estimates it anyway.
+lambda0 = 2 pi c_rot/c_damp_theta are well determined. Measured on synthetic
+flights (4 throws, 2.5 mm noise): with c_damp_theta free the fit reaches the
+noise level with all three c's several times off and Gauss-Newton errors far
+too small, while lambda0, lambda1 stay within their errors. So by default
+c_damp_theta is fixed (to its starting value) and the output says so;
+``fix_c_damp_theta=False`` estimates it and replaces its Gauss-Newton error by
+the profile-likelihood interval (Delta chi^2 = 1), which is typically open
+towards large c_damp_theta.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import math
 from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
 
+from beermat_fmi import shooting
 from beermat_fmi.model import effective as eff
 from beermat_fmi.model.parameters import EffectiveConstants
 
 CONSTANTS = EffectiveConstants.field_names()          # c_pot, c_rot, c_damp_theta, eps, c_damp_x
-NODE_EVERY = 5
-SUBSTEPS = 2
+#: fitted initial-state components: all but the tilt rate, which the overdamped tilt forgets within
+#: 1/(2 c_damp_theta omega0^2) ~ 10 ms (its Gauss-Newton singular value is ~1e-6 of the largest)
+FREE_STATE = np.array([True] * 7 + [False])
+#: the tilt stays within one turn of sidespin (without bounds it can wander by 2 pi while iterating)
+STATE_LOWER = np.array([-np.inf] * 6 + [-math.pi, -np.inf])
+STATE_UPPER = np.array([np.inf] * 6 + [math.pi, np.inf])
+GRID_FACTORS = np.geomspace(1 / 4, 4, 9)              # c_rot, c_pot / their closed-form start
+DAMPING_RANGE = 8.0              # a free c_damp_theta is searched within start / 8 ... start * 8
+PROFILE_POINTS = 13
 
 
 @dataclass
@@ -47,142 +58,197 @@ class EffectiveFit:
     rms: float
     fixed: list
     note: str
+    iterations: int = 0
+    c_damp_theta_interval: tuple | None = None      # profile likelihood, None bound: not determined
+    profile: list | None = None                     # (c_damp_theta, Delta chi^2)
 
     def as_dict(self) -> dict:
         out = dict(self.constants)
         out.update({f"{k}_err": v for k, v in self.errors.items()})
         out.update(lambda0=self.lambda0, lambda0_err=self.lambda0_err, lambda1=self.lambda1,
                    lambda1_err=self.lambda1_err, rms=self.rms, fixed=self.fixed, note=self.note,
-                   correlation=self.correlation.tolist())
+                   correlation=self.correlation.tolist(), iterations=self.iterations)
+        if self.c_damp_theta_interval is not None:
+            out.update(c_damp_theta_interval=list(self.c_damp_theta_interval), profile=self.profile)
         return out
 
 
-def _rk4_step(m: float, r: float, rho: float, g: float):
-    """Function (x, c, omega0, h) -> x after one RK4 step of the effective ODE."""
+@functools.lru_cache(maxsize=None)
+def rk4_step(m: float, r: float, rho: float, g: float) -> ca.Function:
+    """Function (x, c, a = [omega0], h) -> x after one RK4 step of the effective ODE."""
     rhs, _, _ = eff.effective_model()
-    x, c, w, h = ca.SX.sym("x", 8), ca.SX.sym("c", 5), ca.SX.sym("w"), ca.SX.sym("h")
-    p = ca.vertcat(m, r, rho, g, w, c)
+    x, c, a, h = ca.SX.sym("x", 8), ca.SX.sym("c", 5), ca.SX.sym("a", 1), ca.SX.sym("h")
+    p = ca.vertcat(m, r, rho, g, a, c)
     f = lambda y: rhs(y, p)
     k1 = f(x)
     k2 = f(x + h / 2 * k1)
     k3 = f(x + h / 2 * k2)
     k4 = f(x + h * k3)
-    return ca.Function("rk4", [x, c, w, h], [x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)])
+    return ca.Function("rk4_effective", [x, c, a, h], [x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)])
 
 
-def _propagate(step, x, c, w, dt):
-    for _ in range(SUBSTEPS):
-        x = step(x, c, w, dt / SUBSTEPS)
-    return x
-
-
-def _initial_state(data) -> np.ndarray:
-    t, x, y, z = data.t, data.x, data.y, data.z
+def initial_state_guess(data) -> np.ndarray:
+    """x, y, z of the first sample, velocity from a line through the first six; tilt 0 (sidespin)."""
+    t = data.t
     k = min(5, t.size - 1)
-    v = [np.polyfit(t[:k + 1], c[:k + 1], 1)[0] for c in (x, y, z)]
-    return np.array([x[0], y[0], z[0], *v, 0.0, 0.0])
+    v = [np.polyfit(t[:k + 1], c[:k + 1], 1)[0] for c in (data.x, data.y, data.z)]
+    return np.array([data.x[0], data.y[0], data.z[0], *v, 0.0, 0.0])
+
+
+def substeps_for(dt: float, omega0: float, c_damp_theta_max: float) -> int:
+    """RK4 steps per sample keeping h 2 c_damp_theta omega0^2 <= 2 (the fast tilt mode; RK4 is
+    unstable beyond 2.8): the effective ODE gets stiff with strong damping and fast spin."""
+    return max(shooting.SUBSTEPS, math.ceil(dt * 2 * c_damp_theta_max * omega0 ** 2 / 2.0))
+
+
+def shooting_flights(flights, step, c_damp_theta_max: float) -> list[shooting.ShootingFlight]:
+    """The flights checked (x, y, z and omega0 present) as shooting problems."""
+    if not flights:
+        raise ValueError("no flights to fit")
+    out = []
+    for fl in flights:
+        name = fl.source or "a flight"
+        if fl.x is None or fl.z is None:
+            raise ValueError(f"{name}: the trajectory fit needs x, y and z")
+        if "omega0" not in fl.meta:
+            raise ValueError(f"{name}: metadata '# omega0: ...' (rad/s) is needed")
+        omega0, dt = float(fl.meta["omega0"]), float(np.mean(np.diff(fl.t)))
+        out.append(shooting.ShootingFlight(fl.t, np.stack([fl.x, fl.y, fl.z], 1), step,
+                                           initial_state_guess(fl), [omega0], FREE_STATE, STATE_LOWER,
+                                           STATE_UPPER, substeps_for(dt, omega0, c_damp_theta_max)))
+    return out
+
+
+def start_from_closed_forms(flights, problems, *, m: float, r: float, rho: float,
+                            c_damp_theta: float = EffectiveConstants().c_damp_theta) -> EffectiveConstants:
+    """Starting constants from the per-flight closed-form fits: lambda0, lambda1 from their lambda
+    (fit_lambda), eps from z(t), c_damp_x from tau_x = m / (c_damp_x rho A), at the given c_damp_theta."""
+    from beermat_fmi.flightdata import FlightData
+    from beermat_fmi.identify import fit_flight, fit_lambda
+    ratio, lam, eps, c_damp_x = [], [], [], []
+    for fl, problem in zip(flights, problems):
+        v0 = float(np.linalg.norm(problem.x0[3:6]))
+        fit = fit_flight(FlightData(fl.t - fl.t[0], fl.x, fl.y, fl.z, {"v0": v0}))
+        ratio.append(v0 / problem.args[0])
+        lam.append(fit.lam)
+        eps.append(fit.z_fit["eps"])
+        c_damp_x.append(m / (fit.tau_x * rho * math.pi * r ** 2))
+    default = EffectiveConstants()
+    lambda0, lambda1 = default.lambda0, default.lambda1
+    if len(flights) >= 3:
+        try:
+            both = fit_lambda(np.array(ratio), np.array(lam), m=m, r=r, rho=rho)
+            lambda0, lambda1 = both.lambda0, both.lambda1
+        except RuntimeError:
+            pass
+    if not (lambda0 > 0 and lambda1 > 0):       # one flight, or throws too alike: share lambda by ratio
+        k = rho * r / m
+        scale = float(np.mean(lam) / np.mean(k * (default.lambda1 * np.square(ratio) + default.lambda0 * math.pi * r ** 2)))
+        lambda0, lambda1 = default.lambda0 * scale, default.lambda1 * scale
+    return EffectiveConstants(c_pot=lambda1 * c_damp_theta / (2 * math.pi), c_rot=lambda0 * c_damp_theta / (2 * math.pi),
+                              c_damp_theta=c_damp_theta, eps=float(np.clip(np.median(eps), 0.05, 0.95)),
+                              c_damp_x=float(np.clip(np.median(c_damp_x), 1e-3, 1e2)))
+
+
+def best_on_grid(problems, start: EffectiveConstants) -> EffectiveConstants:
+    """The start with c_rot, c_pot scaled by the factors of GRID_FACTORS that fits best when simply
+    flown from each flight's first samples: the tilt constants' least squares have local minima on
+    the bounds (e.g. c_pot = 0) that a start from the noisy closed-form lambdas can fall into."""
+    best, best_rss = start, math.inf
+    for f0 in GRID_FACTORS:
+        for f1 in GRID_FACTORS:
+            trial = start.replace(c_rot=start.c_rot * f0, c_pot=start.c_pot * f1)
+            c = [getattr(trial, n) for n in CONSTANTS]
+            rss = sum(float(np.sum((shooting.simulate(p.step, p.x0, c, p.args, p.dt, p.t.size, p.substeps)[:, :3]
+                                    - p.positions) ** 2)) for p in problems)
+            if rss < best_rss:
+                best, best_rss = trial, rss
+    return best
 
 
 def fit_effective(flights, *, m: float = 0.0059, r: float = 0.053, rho: float = 1.25, g: float = 9.81,
                   start: EffectiveConstants | None = None, fix_c_damp_theta: bool = True) -> EffectiveFit:
-    """Fit the effective ODE's constants to flights (FlightData with x, y, z and meta omega0)."""
-    if not flights:
-        raise ValueError("no flights to fit")
-    for fl in flights:
-        if fl.x is None or fl.z is None:
-            raise ValueError(f"{fl.source or 'a flight'}: the trajectory fit needs x, y and z")
-        if "omega0" not in fl.meta:
-            raise ValueError(f"{fl.source or 'a flight'}: metadata '# omega0: ...' (rad/s) is needed")
-        dt = np.diff(fl.t)
-        if np.ptp(dt) > 1e-9 * dt.mean():
-            raise ValueError(f"{fl.source or 'a flight'}: samples must be equally spaced in time")
-    start = start or EffectiveConstants()
-    c0 = np.array([getattr(start, n) for n in CONSTANTS])
-    step = _rk4_step(m, r, rho, g)
-    scale = np.where(c0 > 0, c0, 1.0)
-    cs = ca.MX.sym("cs", 5)                              # constants relative to their start values
-    c = cs * ca.DM(scale)
-    w_vars, g_cons, residuals, w0, lbw, ubw = [cs], [], [], list(np.ones(5)), [1e-6] * 5, [1e3] * 5
-    lbw[CONSTANTS.index("eps")], ubw[CONSTANTS.index("eps")] = 0.0, 1.0 / scale[CONSTANTS.index("eps")]
-    fix = fix_c_damp_theta
-    if fix:
-        i = CONSTANTS.index("c_damp_theta")
-        lbw[i] = ubw[i] = 1.0
-    for fl in flights:
-        omega0, dt = float(fl.meta["omega0"]), float(np.mean(np.diff(fl.t)))
-        n = fl.t.size
-        # initial guess: forward simulation from the data's start with the starting constants
-        xs = [_initial_state(fl)]
-        for _ in range(n - 1):
-            xs.append(np.array(_propagate(step, xs[-1], c0, omega0, dt)).ravel())
-        data = np.stack([fl.x, fl.y, fl.z], 1)
-        node = ca.MX.sym(f"s{len(w_vars)}", 8)
-        w_vars.append(node); w0 += list(xs[0]); lbw += [-1e3] * 8; ubw += [1e3] * 8
-        state = node
-        for k in range(n):
-            residuals.append(state[0:3] - ca.DM(data[k]))
-            if k == n - 1:
-                break
-            state = _propagate(step, state, c, omega0, dt)
-            if (k + 1) % NODE_EVERY == 0 and k + 1 < n - 1:
-                nxt = ca.MX.sym(f"s{len(w_vars)}", 8)
-                w_vars.append(nxt); w0 += list(xs[k + 1]); lbw += [-1e3] * 8; ubw += [1e3] * 8
-                g_cons.append(state - nxt)
-                state = nxt
-    w = ca.vertcat(*w_vars)
-    res = ca.vertcat(*residuals)
-    nlp = {"x": w, "f": 0.5 * ca.sumsqr(res), "g": ca.vertcat(*g_cons) if g_cons else ca.MX(0, 1)}
-    solver = ca.nlpsol("effective_fit", "ipopt", nlp, {"ipopt.print_level": 0, "print_time": False,
-                                                       "ipopt.sb": "yes", "ipopt.tol": 1e-10,
-                                                       "ipopt.max_iter": 500})
-    sol = solver(x0=w0, lbx=lbw, ubx=ubw, lbg=0, ubg=0)
-    if not solver.stats()["success"]:
-        raise RuntimeError(f"trajectory fit did not converge: {solver.stats()['return_status']}")
-    what = np.array(sol["x"]).ravel()
-    c_hat = what[:5] * scale
-    # single-shooting sensitivities at the optimum: constants and each flight's initial state
-    J_blocks, r_all, offset = [], [], 5
-    cc = ca.MX.sym("cc", 5)
-    for fl in flights:
-        omega0, dt = float(fl.meta["omega0"]), float(np.mean(np.diff(fl.t)))
-        x0 = ca.MX.sym("x0", 8)
-        state, preds = x0, []
-        for k in range(fl.t.size):
-            preds.append(state[0:3])
-            if k < fl.t.size - 1:
-                state = _propagate(step, state, cc, omega0, dt)
-        pred = ca.vertcat(*preds)
-        F = ca.Function("F", [cc, x0], [pred, ca.jacobian(pred, cc), ca.jacobian(pred, x0)])
-        s0 = what[offset:offset + 8]
-        p_, Jc, Jx = (np.array(v) for v in F(c_hat, s0))
-        r_all.append(p_.ravel() - np.stack([fl.x, fl.y, fl.z], 1).ravel())
-        J_blocks.append((Jc, Jx))
-        offset += 8 * (1 + max(0, (fl.t.size - 2) // NODE_EVERY))
-    n_f = len(flights)
-    rows = sum(Jc.shape[0] for Jc, _ in J_blocks)
-    J = np.zeros((rows, 5 + 8 * n_f))
-    row = 0
-    for i, (Jc, Jx) in enumerate(J_blocks):
-        J[row:row + Jc.shape[0], :5] = Jc
-        J[row:row + Jc.shape[0], 5 + 8 * i:13 + 8 * i] = Jx
-        row += Jc.shape[0]
-    r_vec = np.concatenate(r_all)
-    free = [i for i in range(J.shape[1]) if not (fix and i == CONSTANTS.index("c_damp_theta"))]
-    H = J[:, free].T @ J[:, free]
-    dof = r_vec.size - len(free)
-    sigma2 = float(r_vec @ r_vec) / dof
-    cov_free = np.linalg.pinv(H) * sigma2
-    cov = np.zeros((5 + 8 * n_f, 5 + 8 * n_f))
-    cov[np.ix_(free, free)] = cov_free
-    cov_c = cov[:5, :5]
-    err = np.sqrt(np.maximum(np.diag(cov_c), 0))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        corr = cov_c / np.outer(err, err)
-    corr[~np.isfinite(corr)] = 0.0
-    # lambda_i = 2 pi c_i / c_damp_theta, errors by the delta method
-    ip, ir, idp = CONSTANTS.index("c_pot"), CONSTANTS.index("c_rot"), CONSTANTS.index("c_damp_theta")
+    """Fit the effective ODE's constants to flights (FlightData with x, y, z and meta omega0).
 
-    def ratio(i):
+    ``start`` defaults to :func:`start_from_closed_forms`; with c_damp_theta fixed, its value is
+    the start's (0.02 s unless given).
+    """
+    start_damping = EffectiveConstants().c_damp_theta if start is None else start.c_damp_theta
+    c_damp_max = start_damping * (1.0 if fix_c_damp_theta else DAMPING_RANGE)
+    problems = shooting_flights(flights, rk4_step(m, r, rho, g), c_damp_max)
+    if start is None:
+        start = best_on_grid(problems, start_from_closed_forms(flights, problems, m=m, r=r, rho=rho,
+                                                               c_damp_theta=start_damping))
+    c0 = np.array([getattr(start, n) for n in CONSTANTS])
+    idp = CONSTANTS.index("c_damp_theta")
+    free = np.ones(5, bool)
+    free[idp] = not fix_c_damp_theta
+    typical = np.where(c0 > 0, c0, 1.0)
+    lower, upper = 1e-6 * typical, 1e3 * typical
+    lower[CONSTANTS.index("eps")], upper[CONSTANTS.index("eps")] = 0.0, 1.0
+    lower[idp], upper[idp] = start_damping / DAMPING_RANGE, c_damp_max
+    res = shooting.fit(problems, c0, lower, upper, free)
+    interval = table = None
+    if not fix_c_damp_theta:
+        interval, table = _profile_c_damp_theta(problems, res, lower, upper)
+    return _report(res, interval, table, (lower[idp], upper[idp]))
+
+
+def _refit_at(problems, previous: shooting.ShootingResult, value: float, lower, upper):
+    """Best fit with c_damp_theta fixed at value, warm started from ``previous`` at the same
+    lambda0, lambda1 (c_pot, c_rot scaled with c_damp_theta) and initial states."""
+    idp = CONSTANTS.index("c_damp_theta")
+    c = previous.c.copy()
+    factor = value / c[idp]
+    for name in ("c_pot", "c_rot", "c_damp_theta"):
+        c[CONSTANTS.index(name)] *= factor
+    free = np.ones(5, bool)
+    free[idp] = False
+    warm = [dataclasses.replace(p, x0=x0) for p, x0 in zip(problems, previous.x0)]
+    return shooting.fit(warm, c, np.minimum(lower, c), np.maximum(upper, c), free)
+
+
+def _profile_c_damp_theta(problems, best: shooting.ShootingResult, lower, upper):
+    """Profile likelihood of c_damp_theta over its search range: Delta chi^2 = (RSS - RSS_min) /
+    (RSS_min/dof), walking out from the best fit (each refit warm started from its neighbour), and
+    the interval where it is <= 1 (a None bound: still <= 1 at the range's end, not determined)."""
+    idp = CONSTANTS.index("c_damp_theta")
+    c_best, rss_min, sigma2 = best.c[idp], best.rss, best.rss / best.dof
+    grid = np.geomspace(lower[idp], upper[idp], PROFILE_POINTS)
+    points = {float(c_best): 0.0}
+    for side in (grid[grid < c_best][::-1], grid[grid > c_best]):
+        previous = best
+        for value in side:
+            try:
+                previous = _refit_at(problems, previous, float(value), lower, upper)
+            except RuntimeError:
+                break                                   # reported: the profile stops here
+            points[float(value)] = max((previous.rss - rss_min) / sigma2, 0.0)
+            if points[float(value)] > 4.0:
+                break
+    values = np.array(sorted(points))
+    dchi2 = np.array([points[v] for v in values])
+    i_best = int(np.searchsorted(values, c_best))
+
+    def crossing(indices):
+        previous = i_best
+        for i in indices:
+            if dchi2[i] > 1.0:      # interpolate in log(value) between previous and i
+                f = (1.0 - dchi2[previous]) / (dchi2[i] - dchi2[previous])
+                return float(math.exp(math.log(values[previous]) + f * math.log(values[i] / values[previous])))
+            previous = i
+        return None
+    interval = (crossing(range(i_best - 1, -1, -1)), crossing(range(i_best + 1, values.size)))
+    return interval, [[float(v), float(d)] for v, d in zip(values, dchi2)]
+
+
+def _report(res: shooting.ShootingResult, interval, table, damping_range) -> EffectiveFit:
+    c_hat, cov_c = res.c, res.cov
+    err = res.errors
+    ip, ir, idp = CONSTANTS.index("c_pot"), CONSTANTS.index("c_rot"), CONSTANTS.index("c_damp_theta")
+    fixed = cov_c[idp, idp] == 0.0
+
+    def ratio(i):                   # lambda_i = 2 pi c_i / c_damp_theta, error by the delta method
         value = 2 * math.pi * c_hat[i] / c_hat[idp]
         grad = np.zeros(5)
         grad[i] = 2 * math.pi / c_hat[idp]
@@ -190,7 +256,16 @@ def fit_effective(flights, *, m: float = 0.0059, r: float = 0.053, rho: float = 
         return value, float(math.sqrt(max(grad @ cov_c @ grad, 0)))
     l0, l0e = ratio(ir)
     l1, l1e = ratio(ip)
-    note = ("c_damp_theta fixed: positions determine only the ratios lambda0 = 2 pi c_rot/c_damp_theta and "
-            "lambda1 = 2 pi c_pot/c_damp_theta here" if fix else "all constants estimated")
-    return EffectiveFit(dict(zip(CONSTANTS, map(float, c_hat))), dict(zip(CONSTANTS, map(float, err))), corr,
-                        l0, l0e, l1, l1e, math.sqrt(sigma2), ["c_damp_theta"] if fix else [], note)
+    if fixed:
+        note = ("c_damp_theta fixed: positions determine only the ratios lambda0 = 2 pi c_rot/c_damp_theta and "
+                "lambda1 = 2 pi c_pot/c_damp_theta here")
+    else:
+        lo, hi = interval
+        note = ("all constants estimated; the Gauss-Newton errors of c_pot, c_rot, c_damp_theta are not "
+                "reliable: the profile likelihood (Delta chi^2 <= 1) gives c_damp_theta in "
+                f"[{f'not determined above {damping_range[0]:.3g}' if lo is None else f'{lo:.3g}'}, "
+                f"{f'not determined below {damping_range[1]:.3g}' if hi is None else f'{hi:.3g}'}] s "
+                f"(searched in [{damping_range[0]:.3g}, {damping_range[1]:.3g}] s)")
+    return EffectiveFit(dict(zip(CONSTANTS, map(float, c_hat))), dict(zip(CONSTANTS, map(float, err))),
+                        res.correlation(), l0, l0e, l1, l1e, res.rms, ["c_damp_theta"] if fixed else [], note,
+                        res.iterations, interval, table)

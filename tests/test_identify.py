@@ -108,35 +108,81 @@ def test_closed_form_lambda_is_biased_against_the_ode():
     assert ratios.min() < 0.6 and ratios.max() > 0.9       # a real, throw-dependent bias
 
 
-@pytest.mark.slow
-def test_trajectory_fit_recovers_the_identifiable_constants():
+def _effective_flights(seed, throws=((5000, 0), (10000, 5000), (15000, 0), (13000, 5000)), t_end=0.6,
+                       sigma=0.0025):
+    """Noisy (t, x, y, z) flights of the effective ODE (DOP853 at 1e-11) with the default constants."""
     from scipy.integrate import solve_ivp
-    from beermat_fmi.model import EffectiveConstants, EffectiveParameters
+    from beermat_fmi.model import EffectiveParameters
     from beermat_fmi.model import effective as eff
     from beermat_fmi.throws import rpm_to_throw
-    from beermat_fmi.trajectory_fit import fit_effective
     rhs, _, _ = eff.effective_model()
-    true = EffectiveConstants()
-    rng = np.random.default_rng(0)
+    rng = np.random.default_rng(seed)
     flights = []
-    for ul, ur in ((5000, 0), (10000, 5000), (15000, 0), (13000, 5000)):
+    for ul, ur in throws:
         v0, w0 = rpm_to_throw(ul, ur)
-        p = EffectiveParameters(omega0=w0, constants=true).vector()
-        t = np.arange(0, 0.6, 0.002)
+        p = EffectiveParameters(omega0=w0).vector()
+        t = np.arange(0, t_end, 0.002)
         sol = solve_ivp(lambda _t, y: np.array(rhs(y, p)).ravel(), (0, t[-1]), [0, 0, 0.98, v0, 0, 0, 0, 0],
                         t_eval=t, rtol=1e-11, atol=1e-12, method="DOP853")
-        X = sol.y[:3] + rng.normal(0, 0.0025, (3, t.size))
+        X = sol.y[:3] + rng.normal(0, sigma, (3, t.size))
         flights.append(FlightData(t, X[0], X[1], X[2], {"omega0": w0}))
+    return flights
+
+
+@pytest.mark.slow
+def test_trajectory_fit_recovers_the_identifiable_constants():
+    from beermat_fmi.model import EffectiveConstants
+    from beermat_fmi.trajectory_fit import fit_effective
+    true = EffectiveConstants()
     start = EffectiveConstants(c_pot=true.c_pot * 1.3, c_rot=true.c_rot * 0.8, eps=0.4, c_damp_x=0.6)
-    fit = fit_effective(flights, start=start)
+    fit = fit_effective(_effective_flights(0), start=start)
     assert fit.fixed == ["c_damp_theta"] and "ratios" in fit.note
     assert fit.rms == pytest.approx(0.0025, rel=0.05)                     # down to the noise
-    assert abs(fit.constants["eps"] - true.eps) < 3 * fit.errors["eps"]
-    assert abs(fit.constants["c_damp_x"] - true.c_damp_x) < 3 * fit.errors["c_damp_x"]
-    assert abs(fit.lambda0 - true.lambda0) < 3 * fit.lambda0_err
-    assert abs(fit.lambda1 - true.lambda1) < 3 * fit.lambda1_err
+    for name, value, err in (("eps", fit.constants["eps"], fit.errors["eps"]),
+                             ("c_damp_x", fit.constants["c_damp_x"], fit.errors["c_damp_x"]),
+                             ("lambda0", fit.lambda0, fit.lambda0_err), ("lambda1", fit.lambda1, fit.lambda1_err)):
+        assert abs(value - getattr(true, name)) < 3 * err, name
+    assert fit.correlation.shape == (5, 5) and np.allclose(np.diag(fit.correlation)[[0, 1, 3, 4]], 1)
     with pytest.raises(ValueError, match="needs x, y and z"):
         fit_effective([FlightData(T, None, T, None, {"omega0": 50.0})])
+    with pytest.raises(ValueError, match="omega0"):
+        fit_effective([FlightData(T, T, T, T, {})])
+
+
+@pytest.mark.slow
+def test_trajectory_fit_error_bars_are_honest_over_noise_draws():
+    """Automatic start (closed forms, then a grid), 12 noise draws of 3 throws: pulls are unit Gaussian."""
+    from beermat_fmi.model import EffectiveConstants
+    from beermat_fmi.trajectory_fit import fit_effective
+    true = EffectiveConstants()
+    pulls = []
+    for seed in range(12):
+        fit = fit_effective(_effective_flights(100 + seed, throws=((5000, 0), (10000, 5000), (15000, 0)),
+                                               t_end=0.5))
+        pulls += [(fit.lambda0 - true.lambda0) / fit.lambda0_err, (fit.lambda1 - true.lambda1) / fit.lambda1_err,
+                  (fit.constants["eps"] - true.eps) / fit.errors["eps"],
+                  (fit.constants["c_damp_x"] - true.c_damp_x) / fit.errors["c_damp_x"]]
+    pulls = np.abs(pulls)
+    assert 0.5 < np.mean(pulls < 1) < 0.9             # Gaussian: 68 %
+    assert np.mean(pulls < 2) >= 0.88                  # Gaussian: 95 %
+    assert pulls.max() < 4
+
+
+@pytest.mark.slow
+def test_free_c_damp_theta_gets_a_profile_likelihood_interval():
+    from beermat_fmi.model import EffectiveConstants
+    from beermat_fmi.trajectory_fit import fit_effective
+    true = EffectiveConstants()
+    fit = fit_effective(_effective_flights(1, throws=((5000, 0), (10000, 5000), (15000, 0)), t_end=0.5),
+                        fix_c_damp_theta=False)
+    assert fit.fixed == [] and "profile likelihood" in fit.note
+    low, high = fit.c_damp_theta_interval
+    assert low is not None and low < true.c_damp_theta          # truth inside the interval ...
+    assert high is None or high > true.c_damp_theta
+    assert high is None and "not determined below" in fit.note  # ... which is open above (only ratios fixed)
+    profile = np.array(fit.profile)
+    assert np.all(np.diff(profile[:, 0]) > 0) and profile[0, 1] > 1      # rises above 1 at the low end
+    assert abs(fit.lambda0 - true.lambda0) < 3 * fit.lambda0_err
 
 
 def test_z_fit_recovers_the_appendix_parameters(tmp_path):

@@ -1,0 +1,209 @@
+"""Multiple-shooting least squares of ODE constants against sampled positions (CasADi, IPOPT).
+
+The engine behind the trajectory-level fits of the effective theory and of
+the full model. Each flight has its own initial state (nuisance parameters,
+some components may be held fixed) and a step Function
+``step(x, c, a, h) -> x(t + h)`` (one RK4 step, ``c`` the fitted constants,
+``a`` the flight's own known constants). Shooting nodes every ``node_every``
+samples, continuity as equality constraints, the Gauss-Newton Hessian
+J^T J of the residuals (constraint curvature dropped; a small Levenberg term
+on the diagonal), so no second derivatives of the model are ever built.
+
+Uncertainties: the Gauss-Newton covariance of the equivalent single-shooting
+problem (nodes eliminated), scaled by RSS/dof as GSL does.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+NODE_EVERY = 5
+SUBSTEPS = 2            # RK4 steps per sample interval (2 ms samples -> 1 ms steps)
+#: added to the diagonal of the Gauss-Newton Hessian (m^2 per unit of a scaled variable): damps the
+#: steps along the nearly unobservable directions; changes the path, not the optimum
+LEVENBERG = 1e-6
+
+
+@dataclass
+class ShootingFlight:
+    """One flight: equally spaced times (s), observed positions (n, 3) in m, its step and start."""
+    t: np.ndarray
+    positions: np.ndarray
+    step: ca.Function
+    x0: np.ndarray                      # initial state guess
+    args: list = field(default_factory=list)   # the flight's known constants (the step's ``a``)
+    free_state: np.ndarray | None = None       # which initial-state components are fitted
+    lower: np.ndarray | None = None            # bounds of the state at the shooting nodes
+    upper: np.ndarray | None = None
+    substeps: int = SUBSTEPS                   # RK4 steps per sample interval
+
+    @property
+    def dt(self) -> float:
+        return float(np.mean(np.diff(self.t)))
+
+
+@dataclass
+class ShootingResult:
+    c: np.ndarray                      # fitted constants
+    cov: np.ndarray                    # covariance of the constants (zero rows/columns where fixed)
+    x0: list                           # fitted initial state per flight
+    rss: float                         # m^2
+    dof: int
+    iterations: int
+    residuals: list                    # per flight (n, 3) fitted minus observed, m
+
+    @property
+    def rms(self) -> float:
+        """sqrt(RSS/dof) (m)."""
+        return float(np.sqrt(self.rss / self.dof))
+
+    @property
+    def errors(self) -> np.ndarray:
+        return np.sqrt(np.maximum(np.diag(self.cov), 0.0))
+
+    def correlation(self) -> np.ndarray:
+        err = self.errors
+        with np.errstate(invalid="ignore", divide="ignore"):
+            corr = self.cov / np.outer(err, err)
+        corr[~np.isfinite(corr)] = 0.0
+        return corr
+
+
+@functools.lru_cache(maxsize=64)
+def _interval_function(step: ca.Function, substeps: int) -> ca.Function:
+    """Function (x, c, a, dt) -> the state one sample interval dt later (``substeps`` steps)."""
+    x, c, a, dt = ca.MX.sym("x", step.size1_in(0)), ca.MX.sym("c", step.size1_in(1)), \
+        ca.MX.sym("a", step.size1_in(2)), ca.MX.sym("dt")
+    y = x
+    for _ in range(substeps):
+        y = step(y, c, a, dt / substeps)
+    return ca.Function(f"interval_{substeps}", [x, c, a, dt], [y])
+
+
+def propagate(step: ca.Function, x, c, a, dt: float, substeps: int = SUBSTEPS):
+    """The state one sample interval dt later (``substeps`` steps)."""
+    return _interval_function(step, substeps)(x, c, a, dt)
+
+
+@functools.lru_cache(maxsize=64)
+def _trajectory_function(step: ca.Function, n: int, substeps: int) -> ca.Function:
+    return _interval_function(step, substeps).mapaccum("trajectory", n - 1, [0], [0])
+
+
+def simulate(step: ca.Function, x0, c, a, dt: float, n: int, substeps: int = SUBSTEPS) -> np.ndarray:
+    """(n, nx) states at the n sample times, from x0 (NumPy)."""
+    x0 = np.asarray(x0, float)
+    if n < 2:
+        return x0[None, :]
+    rest = np.array(_trajectory_function(step, n, substeps)(x0, c, a, dt))
+    return np.vstack([x0, rest.T])
+
+
+def check_flights(flights) -> None:
+    for i, fl in enumerate(flights):
+        dt = np.diff(fl.t)
+        if fl.t.size < 3 or np.any(dt <= 0):
+            raise ValueError(f"flight {i + 1}: needs at least 3 samples at increasing times")
+        if np.ptp(dt) > 1e-6 * dt.mean():
+            raise ValueError(f"flight {i + 1}: samples must be equally spaced in time")
+
+
+def fit(flights: list[ShootingFlight], c_start, c_lower, c_upper, c_free, *, max_iter: int = 200,
+        tol: float = 1e-10) -> ShootingResult:
+    """Least-squares constants c (and each flight's free initial state) by multiple shooting."""
+    check_flights(flights)
+    c_start = np.asarray(c_start, float)
+    nc = c_start.size
+    scale = np.where(np.abs(c_start) > 0, np.abs(c_start), 1.0)
+    c_free = np.asarray(c_free, bool)
+    cs = ca.MX.sym("cs", nc)                      # constants relative to their scale
+    c = cs * ca.DM(scale)
+    lbw = list(np.where(c_free, np.asarray(c_lower, float) / scale, c_start / scale))
+    ubw = list(np.where(c_free, np.asarray(c_upper, float) / scale, c_start / scale))
+    w_vars, w0, cons, residuals, starts = [cs], list(c_start / scale), [], [], []
+    for fl in flights:
+        nx, n, dt = fl.x0.size, fl.t.size, fl.dt
+        a = ca.DM(list(fl.args))
+        guess = simulate(fl.step, fl.x0, c_start, a, dt, n, fl.substeps)
+        free = np.ones(nx, bool) if fl.free_state is None else np.asarray(fl.free_state, bool)
+        low = np.full(nx, -np.inf) if fl.lower is None else np.asarray(fl.lower, float)
+        high = np.full(nx, np.inf) if fl.upper is None else np.asarray(fl.upper, float)
+        node = ca.MX.sym(f"x0_{len(starts)}", nx)
+        starts.append(sum(v.numel() for v in w_vars))
+        w_vars.append(node); w0 += list(fl.x0)
+        lbw += list(np.where(free, low, fl.x0)); ubw += list(np.where(free, high, fl.x0))
+        state = node
+        for k in range(n):
+            residuals.append(state[0:3] - ca.DM(fl.positions[k]))
+            if k == n - 1:
+                break
+            state = propagate(fl.step, state, c, a, dt, fl.substeps)
+            if (k + 1) % NODE_EVERY == 0 and k + 1 < n - 1:
+                nxt = ca.MX.sym(f"s{len(w_vars)}", nx)
+                w_vars.append(nxt); w0 += list(np.clip(guess[k + 1], low, high)); lbw += list(low); ubw += list(high)
+                cons.append(state - nxt)
+                state = nxt
+    w, res = ca.vertcat(*w_vars), ca.vertcat(*residuals)
+    g = ca.vertcat(*cons) if cons else ca.MX(0, 1)
+    lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g.numel())
+    Jr = ca.jacobian(res, w)
+    H = lam_f * (ca.mtimes(Jr.T, Jr) + LEVENBERG * ca.DM.eye(w.numel()))
+    hess = ca.Function("gauss_newton", [w, ca.MX(0, 1), lam_f, lam_g], [ca.triu(H)],
+                       ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
+    solver = ca.nlpsol("shooting_fit", "ipopt", {"x": w, "f": 0.5 * ca.sumsqr(res), "g": g},
+                       {"hess_lag": hess, "print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes",
+                        "ipopt.tol": tol, "ipopt.max_iter": max_iter})
+    sol = solver(x0=w0, lbx=lbw, ubx=ubw, lbg=0, ubg=0)
+    stats = solver.stats()
+    if not stats["success"]:
+        raise RuntimeError(f"trajectory fit did not converge: {stats['return_status']} "
+                           f"after {stats['iter_count']} iterations")
+    what = np.array(sol["x"]).ravel()
+    c_hat = what[:nc] * scale
+    x0_hat = [what[s:s + fl.x0.size] for s, fl in zip(starts, flights)]
+    return _single_shooting_statistics(flights, c_hat, x0_hat, c_free, int(stats["iter_count"]))
+
+
+def _single_shooting_statistics(flights, c_hat, x0_hat, c_free, iterations) -> ShootingResult:
+    """Residuals and the Gauss-Newton covariance with every flight integrated from its fitted start."""
+    nc = c_hat.size
+    cc = ca.MX.sym("c", nc)
+    blocks, residuals = [], []
+    for fl, x0 in zip(flights, x0_hat):
+        xs = ca.MX.sym("x0", x0.size)
+        a = ca.DM(list(fl.args))
+        state, preds = xs, []
+        for k in range(fl.t.size):
+            preds.append(state[0:3])
+            if k < fl.t.size - 1:
+                state = propagate(fl.step, state, cc, a, fl.dt, fl.substeps)
+        pred = ca.vertcat(*preds)
+        F = ca.Function("single_shooting", [cc, xs], [pred, ca.jacobian(pred, cc), ca.jacobian(pred, xs)])
+        p, Jc, Jx = (np.array(v) for v in F(c_hat, x0))
+        residuals.append(p.reshape(-1, 3) - fl.positions)
+        free = np.ones(x0.size, bool) if fl.free_state is None else np.asarray(fl.free_state, bool)
+        blocks.append((Jc, Jx[:, free]))
+    n_state = sum(Jx.shape[1] for _, Jx in blocks)
+    J = np.zeros((sum(Jc.shape[0] for Jc, _ in blocks), nc + n_state))
+    row, col = 0, nc
+    for Jc, Jx in blocks:
+        J[row:row + Jc.shape[0], :nc] = Jc
+        J[row:row + Jc.shape[0], col:col + Jx.shape[1]] = Jx
+        row, col = row + Jc.shape[0], col + Jx.shape[1]
+    free = np.concatenate([np.asarray(c_free, bool), np.ones(n_state, bool)])
+    r = np.concatenate([x.ravel() for x in residuals])
+    rss = float(r @ r)
+    dof = r.size - int(free.sum())
+    if dof <= 0:
+        raise ValueError(f"{r.size} residuals for {int(free.sum())} parameters: more samples are needed")
+    Jf = J[:, free]
+    cov_free = np.linalg.pinv(Jf.T @ Jf) * rss / dof
+    cov = np.zeros((nc, nc))
+    idx = np.flatnonzero(free[:nc])
+    cov[np.ix_(idx, idx)] = cov_free[:idx.size, :idx.size]
+    return ShootingResult(c_hat, cov, x0_hat, rss, dof, iterations, residuals)
+
