@@ -82,7 +82,13 @@ def _simulate(args: argparse.Namespace) -> int:
 
 def _predict(args: argparse.Namespace) -> int:
     from beermat_fmi.model import Disk, preset
-    from beermat_fmi.predict import prediction, prediction_table
+    from beermat_fmi.predict import PAPER_LAMBDA0, PAPER_LAMBDA1, fitted_lambdas, prediction, prediction_table
+    if args.fit:
+        if args.lambda0 is not None or args.lambda1 is not None:
+            raise ValueError("give either --fit or --lambda0/--lambda1, not both")
+        args.lambda0, args.lambda1 = fitted_lambdas(args.fit)
+    args.lambda0 = PAPER_LAMBDA0 if args.lambda0 is None else args.lambda0
+    args.lambda1 = PAPER_LAMBDA1 if args.lambda1 is None else args.lambda1
     if args.all:
         rows = prediction_table(args.lambda0, args.rho)
         if args.json:
@@ -171,6 +177,29 @@ def _identify_effective(args: argparse.Namespace) -> int:
     return 0
 
 
+def _identify_full(args: argparse.Namespace) -> int:
+    from beermat_fmi.flightdata import read_flight
+    from beermat_fmi.full_fit import fit_full, fmu_forward_check
+    from beermat_fmi.model import FullParameters
+    flights = [read_flight(f) for f in args.files]
+    names = [n.strip() for n in args.coefficients.split(",") if n.strip()]
+    base = FullParameters().replace(m=args.mass, r=args.radius)
+    fit = fit_full(flights, names, base=base)
+    out = fit.as_dict()
+    if args.check_fmu:
+        out["fmu_check"] = fmu_forward_check(fit, flights)
+    if args.json:
+        print(json.dumps(out))
+        return 0
+    for name, value in fit.coefficients.items():
+        print(f"{name:>13} = {value:.5g} +- {fit.errors[name]:.2g}")
+    print(f"sqrt(RSS/dof) = {1e3 * fit.rms:.2f} mm ({fit.iterations} iterations, chart {'xyz'[fit.chart]})")
+    for i, check in enumerate(out.get("fmu_check", [])):
+        print(f"FMU flight {i + 1}: rms against the data {1e3 * check['rms_data']:.2f} mm, "
+              f"largest distance from the fit {check['max_from_fit']:.2g} m")
+    return 0
+
+
 def _demo(args: argparse.Namespace) -> int:
     from beermat_fmi.demo import run_demo
     report = run_demo(args.out, build_dir=args.build)
@@ -223,9 +252,11 @@ def build_parser() -> argparse.ArgumentParser:
     pred.add_argument("--radius", type=float, help="m")
     pred.add_argument("--v0", type=float, help="m/s: also lambda and tau of this throw (with --omega0)")
     pred.add_argument("--omega0", type=float, help="rad/s")
-    pred.add_argument("--lambda0", type=float, default=12.4, help="1/s (default: the paper's 12.4)")
-    pred.add_argument("--lambda1", type=float, default=10.7, help="1/s (default: the paper's 10.7)")
+    pred.add_argument("--lambda0", type=float, help="1/s (default: the paper's 12.4)")
+    pred.add_argument("--lambda1", type=float, help="1/s (default: the paper's 10.7)")
     pred.add_argument("--rho", type=float, default=1.25, help="air density, kg/m3")
+    pred.add_argument("--fit", metavar="FIT.json",
+                      help="lambda0, lambda1 from the JSON of 'identify lambda|effective --json'")
     pred.add_argument("--all", action="store_true", help="table of every preset")
     pred.add_argument("--json", action="store_true")
     pred.set_defaults(func=_predict)
@@ -275,6 +306,19 @@ def build_parser() -> argparse.ArgumentParser:
                            help="estimate c_damp_theta too (poorly determined by positions)")
     effective.add_argument("--json", action="store_true")
     effective.set_defaults(func=_identify_effective)
+    full = isub.add_parser("full", help="chosen coefficients of the full model from several flights",
+                           description="Fit aerodynamic coefficients of the full 12-state model (default "
+                                       "c_magnus, c_drag0, c_dyn) to the t,x,y,z samples of several flights "
+                                       "(multiple shooting, IPOPT); each file needs '# omega0: ...' (rad/s).")
+    full.add_argument("files", nargs="+")
+    full.add_argument("--coefficients", default="c_magnus,c_drag0,c_dyn", metavar="NAME,...",
+                      help="the coefficients to fit (any of the aerodynamic parameters)")
+    full.add_argument("--mass", type=float, default=0.0059, help="kg (default: the beer mat)")
+    full.add_argument("--radius", type=float, default=0.053, help="m")
+    full.add_argument("--check-fmu", action="store_true",
+                      help="fly the result through the full-model FMU as an independent check")
+    full.add_argument("--json", action="store_true")
+    full.set_defaults(func=_identify_full)
 
     demo = sub.add_parser("demo", help="the main job: build, fly the paper's beer mat (ME and CS), fit, plot",
                           description="Build the FMUs if needed, fly set 1 through FMPy in ME and CS, identify "

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import json
 import math
+from pathlib import Path
 
 from beermat_fmi.model import PRESETS, Disk
 from beermat_fmi.model.effective import decay_rate_approx, stable_time
@@ -42,3 +44,23 @@ def prediction(disk: Disk, name: str = "", v0: float | None = None, omega0: floa
 def prediction_table(lambda0: float = PAPER_LAMBDA0, rho: float = 1.25) -> list[dict]:
     """tau_max for every preset."""
     return [prediction(p.disk, name, lambda0=lambda0, rho=rho) for name, p in PRESETS.items()]
+
+
+def fitted_lambdas(path: str | Path) -> tuple[float, float]:
+    """(lambda0, lambda1) in 1/s from the JSON written by ``identify lambda|effective --json``."""
+    path = Path(path)
+    try:
+        fit = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise ValueError(f"no fit file {str(path)!r}") from None
+    except json.JSONDecodeError as err:
+        raise ValueError(f"{path}: not JSON ({err.msg}, line {err.lineno})") from None
+    if not isinstance(fit, dict) or not {"lambda0", "lambda1"} <= set(fit):
+        raise ValueError(f"{path}: needs 'lambda0' and 'lambda1' (the output of identify lambda|effective --json)")
+    values = []
+    for name in ("lambda0", "lambda1"):
+        value = fit[name]
+        if not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+            raise ValueError(f"{path}: {name} must be a number > 0 (1/s), got {value!r}")
+        values.append(float(value))
+    return values[0], values[1]

@@ -26,6 +26,7 @@ SUBSTEPS = 2            # RK4 steps per sample interval (2 ms samples -> 1 ms st
 #: added to the diagonal of the Gauss-Newton Hessian (m^2 per unit of a scaled variable): damps the
 #: steps along the nearly unobservable directions; changes the path, not the optimum
 LEVENBERG = 1e-6
+ROUGH_TOL = 1e-6        # IPOPT tolerance of the damped first phase
 
 
 @dataclass
@@ -149,23 +150,35 @@ def fit(flights: list[ShootingFlight], c_start, c_lower, c_upper, c_free, *, max
                 state = nxt
     w, res = ca.vertcat(*w_vars), ca.vertcat(*residuals)
     g = ca.vertcat(*cons) if cons else ca.MX(0, 1)
-    lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g.numel())
+    lam_f, lam_g, mu = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g.numel()), ca.MX.sym("levenberg")
     Jr = ca.jacobian(res, w)
-    H = lam_f * (ca.mtimes(Jr.T, Jr) + LEVENBERG * ca.DM.eye(w.numel()))
-    hess = ca.Function("gauss_newton", [w, ca.MX(0, 1), lam_f, lam_g], [ca.triu(H)],
+    H = lam_f * (ca.mtimes(Jr.T, Jr) + mu * ca.DM.eye(w.numel()))
+    hess = ca.Function("gauss_newton", [w, mu, lam_f, lam_g], [ca.triu(H)],
                        ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
-    solver = ca.nlpsol("shooting_fit", "ipopt", {"x": w, "f": 0.5 * ca.sumsqr(res), "g": g},
-                       {"hess_lag": hess, "print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes",
-                        "ipopt.tol": tol, "ipopt.max_iter": max_iter})
-    sol = solver(x0=w0, lbx=lbw, ubx=ubw, lbg=0, ubg=0)
-    stats = solver.stats()
+    options = {"hess_lag": hess, "print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes",
+               "ipopt.max_iter": max_iter}
+    nlp = {"x": w, "p": mu, "f": 0.5 * ca.sumsqr(res), "g": g}
+    # damped steps far from the optimum, then plain Gauss-Newton from there (fast local convergence)
+    rough = ca.nlpsol("shooting_fit", "ipopt", nlp, {**options, "ipopt.tol": ROUGH_TOL})
+    sol = rough(x0=w0, lbx=lbw, ubx=ubw, lbg=0, ubg=0, p=LEVENBERG)
+    iterations = int(rough.stats()["iter_count"])
+    if rough.stats()["success"]:
+        fine = ca.nlpsol("shooting_fit", "ipopt", nlp, {**options, "ipopt.tol": tol,
+                                                        "ipopt.warm_start_init_point": "yes",
+                                                        "ipopt.mu_init": 1e-9})
+        sol = fine(x0=sol["x"], lam_x0=sol["lam_x"], lam_g0=sol["lam_g"], lbx=lbw, ubx=ubw, lbg=0, ubg=0,
+                   p=LEVENBERG * 1e-6)
+        stats = fine.stats()
+        iterations += int(stats["iter_count"])
+    else:
+        stats = rough.stats()
     if not stats["success"]:
         raise RuntimeError(f"trajectory fit did not converge: {stats['return_status']} "
-                           f"after {stats['iter_count']} iterations")
+                           f"after {iterations} iterations")
     what = np.array(sol["x"]).ravel()
     c_hat = what[:nc] * scale
     x0_hat = [what[s:s + fl.x0.size] for s, fl in zip(starts, flights)]
-    return _single_shooting_statistics(flights, c_hat, x0_hat, c_free, int(stats["iter_count"]))
+    return _single_shooting_statistics(flights, c_hat, x0_hat, c_free, iterations)
 
 
 def _single_shooting_statistics(flights, c_hat, x0_hat, c_free, iterations) -> ShootingResult:

@@ -221,3 +221,22 @@ def test_cli_identify_effective(tmp_path):
     bad = subprocess.run([sys.executable, "-m", "beermat_fmi", "identify", "effective", "nope.csv"],
                          capture_output=True, text=True, cwd=tmp_path)
     assert bad.returncode == 2 and "no flight file" in bad.stderr
+
+
+def test_predict_takes_lambda_from_a_fit(tmp_path):
+    """identify lambda --json > fit.json; predict --fit fit.json: tau_max = log 2 m / (rho pi r^3 lambda0)."""
+    def cli(*args):
+        return subprocess.run([sys.executable, "-m", "beermat_fmi", *args], capture_output=True, text=True,
+                              cwd=tmp_path)
+    fit = cli("identify", "lambda", "--json")
+    (tmp_path / "fit.json").write_text(fit.stdout)
+    lambda0 = json.loads(fit.stdout)["lambda0"]
+    out = json.loads(cli("predict", "--fit", "fit.json", "--json").stdout)
+    assert out["lambda0"] == lambda0
+    assert out["tau_max"] == pytest.approx(np.log(2) * 0.0059 / (1.25 * np.pi * 0.053 ** 3 * lambda0), rel=1e-12)
+    (tmp_path / "bad.json").write_text('{"lambda0": "fast", "lambda1": 1}')
+    for args, words in ((("--fit", "bad.json"), "lambda0 must be a number > 0"),
+                        (("--fit", "none.json"), "no fit file 'none.json'"),
+                        (("--fit", "fit.json", "--lambda0", "3"), "either --fit or --lambda0")):
+        bad = cli("predict", *args)
+        assert bad.returncode == 2 and words in bad.stderr, bad.stderr

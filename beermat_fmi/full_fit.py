@@ -1,0 +1,171 @@
+"""Chosen coefficients of the full 12-state model fitted to trajectories (multiple shooting, IPOPT).
+
+The paper guessed the full model's coefficients (c_magnus, c_drag0, c_dyn,
+...); here any of the aerodynamic coefficients can be fitted to the (t, x, y,
+z) samples of several flights, each flight with its own initial state
+(position, velocity, axis; see FREE_STATE) as nuisance parameters, started as a horizontal throw with spin omega0 (from the
+metadata) about the vertical axis. The same engine as the effective theory's
+fit (:mod:`beermat_fmi.shooting`): RK4 steps of the CasADi model in the chart
+that is regular at the start (x chart for a horizontal disk: D stays far from
+e_x while it tilts to backspin), Gauss-Newton covariance scaled by RSS/dof.
+
+:func:`fmu_forward_check` flies the fitted coefficients and initial states
+through the full-model FMU (FMPy, its own embedded solver) as an independent
+check: its positions must match the data to the noise and the fit's own
+prediction to far below it.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from beermat_fmi import shooting
+from beermat_fmi.model.charts import best_chart, state_from_axis
+from beermat_fmi.model.full import PARAMETER_NAMES, STATE_NAMES, full_model
+from beermat_fmi.model.parameters import Aerodynamics, FullParameters
+
+FITTABLE = Aerodynamics.field_names()
+DEFAULT_COEFFICIENTS = ("c_magnus", "c_drag0", "c_dyn")
+#: fitted initial-state components: position, velocity and axis. Held: psi (no force depends on
+#: it); the tilt rates p_theta, p_phi at 0 (a throw without wobble) and the spin p_psi at omega0
+#: from the metadata (as in the effective fit): positions do not determine them (Gauss-Newton
+#: singular values 1e-4 ... 1e-6 of the largest on 0.5 s flights) and the spin trades off
+#: against c_magnus
+FREE_STATE = np.array([name not in ("psi", "p_theta", "p_phi", "p_psi") for name in STATE_NAMES])
+
+
+@dataclass
+class FullFit:
+    coefficients: dict
+    errors: dict
+    correlation: np.ndarray
+    rms: float                  # m, sqrt(RSS/dof)
+    dof: int
+    chart: int
+    initial_states: list        # per flight, in ``chart``
+    iterations: int
+    parameters: FullParameters  # the base parameters with the fitted coefficients
+
+    def as_dict(self) -> dict:
+        out = dict(self.coefficients)
+        out.update({f"{k}_err": v for k, v in self.errors.items()})
+        out.update(rms=self.rms, dof=self.dof, iterations=self.iterations, chart="xyz"[self.chart],
+                   correlation=self.correlation.tolist())
+        return out
+
+
+@functools.lru_cache(maxsize=None)
+def rk4_step(names: tuple, chart: int, laminar: str = "invariant") -> ca.Function:
+    """Function (x, c, a, h) -> x after one RK4 step of the full model without wind; ``c`` the
+    coefficients ``names``, ``a`` the full parameter vector (its entries for ``names`` unused)."""
+    rhs = full_model(chart, laminar).rhs
+    x, c, a, h = (ca.SX.sym("x", 12), ca.SX.sym("c", len(names)), ca.SX.sym("a", len(PARAMETER_NAMES)),
+                  ca.SX.sym("h"))
+    p = ca.vertcat(*[c[names.index(n)] if n in names else a[i] for i, n in enumerate(PARAMETER_NAMES)])
+    wind = ca.DM.zeros(3)
+    f = lambda y: rhs(y, wind, p)
+    k1 = f(x)
+    k2 = f(x + h / 2 * k1)
+    k3 = f(x + h / 2 * k2)
+    k4 = f(x + h * k3)
+    return ca.Function(f"rk4_full_{'xyz'[chart]}", [x, c, a, h], [x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)])
+
+
+def _check_names(names) -> tuple:
+    names = tuple(names)
+    unknown = [n for n in names if n not in FITTABLE]
+    if not names or unknown or len(set(names)) != len(names):
+        raise ValueError(f"coefficients to fit: distinct names out of {', '.join(FITTABLE)}; got {', '.join(names)}")
+    return names
+
+
+def initial_state_guess(data, chart: int) -> np.ndarray:
+    """A horizontal disk at the first sample, velocity from the first six samples, spin omega0 about e_z."""
+    k = min(5, data.t.size - 1)
+    v = [np.polyfit(data.t[:k + 1], c[:k + 1], 1)[0] for c in (data.x, data.y, data.z)]
+    omega0 = float(data.meta["omega0"])
+    D = np.array([0.0, 0.0, 1.0])
+    return state_from_axis([data.x[0], data.y[0], data.z[0]], v, D, omega0 * D, chart)
+
+
+def fit_full(flights, names=DEFAULT_COEFFICIENTS, *, base: FullParameters | None = None,
+             start: dict | None = None, laminar: str = "invariant") -> FullFit:
+    """Fit the full model's coefficients ``names`` to flights (FlightData with x, y, z and meta omega0).
+
+    ``base`` gives every other parameter (the paper's beer mat by default) and, unless ``start``
+    overrides them, the starting values of the fitted ones.
+    """
+    names = _check_names(names)
+    base = base or FullParameters()
+    flat = base.flat()
+    c0 = np.array([float((start or {}).get(n, flat[n])) for n in names])
+    if not np.all(np.isfinite(c0)) or np.any(c0 < 0):
+        raise ValueError(f"start values must be finite and >= 0, got {dict(zip(names, c0))}")
+    if not flights:
+        raise ValueError("no flights to fit")
+    chart = best_chart(np.array([0.0, 0.0, 1.0]))
+    step = rk4_step(names, chart, laminar)
+    ith = STATE_NAMES.index("theta")
+    lower = np.full(12, -np.inf)
+    upper = np.full(12, np.inf)
+    # keep D well away from the chart's pole: |D_chart| = |cos theta| <= 0.95
+    lower[ith], upper[ith] = math.acos(0.95), math.acos(-0.95)
+    problems = []
+    for fl in flights:
+        name = fl.source or "a flight"
+        if fl.x is None or fl.z is None:
+            raise ValueError(f"{name}: the full-model fit needs x, y and z")
+        if "omega0" not in fl.meta:
+            raise ValueError(f"{name}: metadata '# omega0: ...' (rad/s) is needed")
+        problems.append(shooting.ShootingFlight(fl.t, np.stack([fl.x, fl.y, fl.z], 1), step,
+                                                initial_state_guess(fl, chart), list(base.vector()),
+                                                FREE_STATE, lower, upper))
+    typical = np.where(c0 > 0, c0, 1.0)
+    res = shooting.fit(problems, c0, 1e-6 * typical, 1e3 * typical, np.ones(len(names), bool))
+    coefficients = dict(zip(names, map(float, res.c)))
+    return FullFit(coefficients, dict(zip(names, map(float, res.errors))), res.correlation(), res.rms, res.dof,
+                   chart, res.x0, res.iterations, base.replace(**coefficients))
+
+
+def fmu_start_values(fit: FullFit, i: int) -> dict:
+    """Start values of the full-model FMU for flight i: fitted coefficients and initial state
+    (the FMU takes the axis and rates in the z chart)."""
+    inv = full_model(fit.chart).invariants
+    x = fit.initial_states[i]
+    D = np.array(inv(x, fit.parameters.vector())[3]).ravel()
+    omega = np.array(inv(x, fit.parameters.vector())[2]).ravel()
+    z = state_from_axis(x[0:3], x[6:9], D, omega, "z")
+    values = dict(zip(("x0", "y0", "z0", "vx0", "vy0", "vz0"), map(float, x[[0, 1, 2, 6, 7, 8]])))
+    values.update(theta0=float(z[3]), phi0=float(z[4]), dtheta0=float(z[9]), dphi0=float(z[10]),
+                  dpsi0=float(z[11]))
+    values.update(fit.parameters.flat())
+    return values
+
+
+def fmu_forward_check(fit: FullFit, flights, fmu="full", fmi_version: int = 3) -> list[dict]:
+    """Each flight flown through the FMU (Co-Simulation, FMPy) with the fit's coefficients and
+    initial state: rms against the data and the largest distance from the fit's own prediction (m)."""
+    from beermat_fmi.simulate import simulate
+    names = tuple(fit.coefficients)
+    step = rk4_step(names, fit.chart)
+    out = []
+    for i, fl in enumerate(flights):
+        t = fl.t - fl.t[0]
+        dt = float(np.mean(np.diff(t)))
+        values = fmu_start_values(fit, i)
+        values.update(rtol=1e-10, floor=False)
+        result = simulate(fmu, interface="cs", fmi_version=fmi_version, values=values,
+                          stop_time=float(t[-1]) + 1e-9, output_interval=dt, outputs=["x", "y", "z"])
+        n = t.size
+        fmu_xyz = np.stack([result["x"][:n], result["y"][:n], result["z"][:n]], 1)
+        pred = shooting.simulate(step, fit.initial_states[i], list(fit.coefficients.values()),
+                                 list(fit.parameters.vector()), dt, n)[:, :3]
+        data = np.stack([fl.x, fl.y, fl.z], 1)
+        out.append({"rms_data": float(np.sqrt(np.mean(np.sum((fmu_xyz - data) ** 2, 1)) / 3)),
+                    "max_from_fit": float(np.max(np.abs(fmu_xyz - pred)))})
+    return out
