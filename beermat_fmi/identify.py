@@ -12,6 +12,7 @@ lambda1 = 10.61 instead; weighting by the per-flight errors gives 13.3, 8.1.
 from __future__ import annotations
 
 import csv
+import functools
 import math
 from dataclasses import dataclass
 from importlib import resources
@@ -131,17 +132,48 @@ def _softplus(s):
     return ca.fmax(s, 0) + ca.log(1 + ca.exp(-ca.fabs(s)))
 
 
-def _least_squares(residual: ca.SX, q: ca.SX, q0, lbq, ubq) -> tuple[np.ndarray, np.ndarray, float]:
-    """Minimise |r(q)|^2 with IPOPT; (q, covariance scaled by RSS/dof, RSS)."""
-    solver = ca.nlpsol("fit", "ipopt", {"x": q, "f": 0.5 * ca.sumsqr(residual)},
+def _y_model(q, t, e):          # q: tau, t_i, c2eps; e: g
+    return -q[2] * e[0] * q[0] * q[1] * _softplus((t - q[0]) / q[1])
+
+
+def _x_model(q, t, e):          # q: tau_x, x offset; e: v0, t0
+    return q[1] + e[0] * q[0] * (1 - ca.exp(-(t - e[1]) / q[0]))
+
+
+def _z_model(q, t, e):          # q: eps, tau_z, c_rel, h; e: tau, t_i, g, t0
+    tt = t - e[3]
+    return (q[3] - e[2] * (1 - q[0]) * q[1] * (tt - q[1] * (1 - ca.exp(-tt / q[1])))
+            - e[2] * (q[2] - 1 + q[0]) * q[1] * e[1] * _softplus((tt - e[0]) / e[1]))
+
+
+_MODELS = {"y": (_y_model, 3, 1), "x": (_x_model, 2, 2), "z": (_z_model, 4, 4)}
+
+
+@functools.lru_cache(maxsize=32)
+def _fit_functions(kind: str, n: int):
+    """IPOPT solver and (Jacobian, residual) Function of a closed form over n samples (cached)."""
+    model, nq, ne = _MODELS[kind]
+    q, t, d, e = ca.SX.sym("q", nq), ca.SX.sym("t", n), ca.SX.sym("d", n), ca.SX.sym("e", ne)
+    p = ca.vertcat(t, d, e)
+    r = model(q, t, e) - d
+    solver = ca.nlpsol(f"fit_{kind}", "ipopt", {"x": q, "p": p, "f": 0.5 * ca.sumsqr(r)},
                        {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": 1e-12})
-    sol = solver(x0=q0, lbx=lbq, ubx=ubq)
-    qhat = np.array(sol["x"]).ravel()
-    J = np.array(ca.Function("J", [q], [ca.jacobian(residual, q)])(qhat))
-    r = np.array(ca.Function("r", [q], [residual])(qhat)).ravel()
-    dof = r.size - q.numel()
-    rss = float(r @ r)
-    cov = np.linalg.pinv(J.T @ J) * rss / dof
+    return solver, ca.Function(f"jac_{kind}", [q, p], [ca.jacobian(r, q), r])
+
+
+def _least_squares(kind: str, t, data, extra, starts, lbq, ubq) -> tuple[np.ndarray, np.ndarray, float]:
+    """Minimise |model(q) - data|^2 with IPOPT from each start; (q, covariance scaled by RSS/dof, RSS)."""
+    solver, jac = _fit_functions(kind, len(t))
+    p = np.concatenate([t, data, extra])
+    best = None
+    for q0 in starts:
+        qhat = np.array(solver(x0=q0, p=p, lbx=lbq, ubx=ubq)["x"]).ravel()
+        J, r = (np.array(v) for v in jac(qhat, p))
+        rss = float(r.ravel() @ r.ravel())
+        if best is None or rss < best[2]:
+            best = (qhat, J, rss)
+    qhat, J, rss = best
+    cov = np.linalg.pinv(J.T @ J) * rss / (len(t) - qhat.size)
     return qhat, cov, rss
 
 
@@ -159,25 +191,16 @@ def fit_flight(data, g: float = G) -> FlightFit:
     t, y = np.asarray(data.t, float), np.asarray(data.y, float)
     if t.size < 6:
         raise ValueError(f"{t.size} samples: at least 6 are needed to fit 3 parameters")
-    q = ca.SX.sym("q", 3)                        # tau, t_i, c2eps
-    model = -q[2] * g * q[0] * q[1] * _softplus((ca.DM(t) - q[0]) / q[1])
-    resid = model - ca.DM(y)
     tau0, ti0, c0 = y_start_values(t, y)
-    best = None
-    for scale in (1.0, 0.4, 2.5):                # a few starts for t_i
-        qhat, cov, rss = _least_squares(resid, q, [tau0, ti0 * scale, c0], [1e-4, 1e-5, -100.0],
-                                        [10 * t[-1], 2 * t[-1], 100.0])
-        if best is None or rss < best[2]:
-            best = (qhat, cov, rss)
-    qhat, cov, rss = best
+    qhat, cov, rss = _least_squares("y", t, y, [g], [[tau0, ti0 * f, c0] for f in (1.0, 0.4, 2.5)],
+                                    [1e-4, 1e-5, -100.0], [10 * t[-1], 2 * t[-1], 100.0])
     dof = t.size - 3
     err = np.sqrt(np.maximum(np.diag(cov), 0))
     tau_x = tau_x_err = None
     if data.x is not None and "v0" in data.meta:
         v0 = float(data.meta["v0"])
-        p = ca.SX.sym("p", 2)                    # tau_x, x offset
-        xr = p[1] + v0 * p[0] * (1 - ca.exp(-(ca.DM(t) - t[0]) / p[0])) - ca.DM(np.asarray(data.x))
-        ph, pc, _ = _least_squares(xr, p, [1.0, float(data.x[0])], [1e-3, -1e3], [1e3, 1e3])
+        ph, pc, _ = _least_squares("x", t, np.asarray(data.x, float), [v0, t[0]], [[1.0, float(data.x[0])]],
+                                   [1e-3, -1e3], [1e3, 1e3])
         tau_x, tau_x_err = float(ph[0]), float(math.sqrt(max(pc[0, 0], 0)))
     z_fit = _fit_z(t, np.asarray(data.z, float), float(qhat[0]), float(qhat[1]), g) if data.z is not None else None
     return FlightFit(float(qhat[0]), float(err[0]), float(qhat[1]), float(err[1]), float(qhat[2]), float(err[2]),
@@ -186,17 +209,9 @@ def fit_flight(data, g: float = G) -> FlightFit:
 
 def _fit_z(t: np.ndarray, z: np.ndarray, tau: float, t_i: float, g: float) -> dict:
     """The appendix's z(t) (eps, tau_z, c_rel, h) with tau, t_i of the y fit."""
-    q = ca.SX.sym("q", 4)                        # eps, tau_z, c_rel, h
-    tt = ca.DM(t - t[0])
-    model = (q[3] - g * (1 - q[0]) * q[1] * (tt - q[1] * (1 - ca.exp(-tt / q[1])))
-             - g * (q[2] - 1 + q[0]) * q[1] * t_i * _softplus((tt - tau) / t_i))
-    best = None
-    for tau_z0 in (0.05, 0.2, 1.0):
-        qhat, cov, rss = _least_squares(model - ca.DM(z), q, [0.3, tau_z0, 2.0, float(z[0])],
-                                        [0.0, 1e-3, 0.0, -1e3], [1.0, 100.0, 1e3, 1e3])
-        if best is None or rss < best[2]:
-            best = (qhat, cov, rss)
-    qhat, cov, _ = best
+    qhat, cov, _ = _least_squares("z", t, z, [tau, t_i, g, t[0]],
+                                  [[0.3, tau_z0, 2.0, float(z[0])] for tau_z0 in (0.05, 0.2, 1.0)],
+                                  [0.0, 1e-3, 0.0, -1e3], [1.0, 100.0, 1e3, 1e3])
     err = np.sqrt(np.maximum(np.diag(cov), 0))
     names = ("eps", "tau_z", "c_rel", "h")
     return {**dict(zip(names, map(float, qhat))), **{f"{n}_err": float(e) for n, e in zip(names, err)}}

@@ -16,7 +16,12 @@ problem (nodes eliminated), scaled by RSS/dof as GSL does.
 from __future__ import annotations
 
 import functools
+import hashlib
+import os
+import subprocess
+import tempfile
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -26,7 +31,6 @@ SUBSTEPS = 2            # RK4 steps per sample interval (2 ms samples -> 1 ms st
 #: added to the diagonal of the Gauss-Newton Hessian (m^2 per unit of a scaled variable): damps the
 #: steps along the nearly unobservable directions; changes the path, not the optimum
 LEVENBERG = 1e-6
-ROUGH_TOL = 1e-6        # IPOPT tolerance of the damped first phase
 
 
 @dataclass
@@ -85,6 +89,45 @@ def _interval_function(step: ca.Function, substeps: int) -> ca.Function:
     return ca.Function(f"interval_{substeps}", [x, c, a, dt], [y])
 
 
+@functools.lru_cache(maxsize=64)
+def _segment_function(step: ca.Function, substeps: int) -> ca.Function:
+    """Function (x, c, a, dt) -> (positions at the NODE_EVERY samples from x on, state after them)."""
+    interval = _interval_function(step, substeps)
+    x, c, a, dt = ca.MX.sym("x", step.size1_in(0)), ca.MX.sym("c", step.size1_in(1)), \
+        ca.MX.sym("a", step.size1_in(2)), ca.MX.sym("dt")
+    y, positions = x, []
+    for _ in range(NODE_EVERY):
+        positions.append(y[0:3])
+        y = interval(y, c, a, dt)
+    return ca.Function("segment", [x, c, a, dt], [ca.vertcat(*positions), y])
+
+
+@functools.lru_cache(maxsize=64)
+def compiled(f: ca.Function) -> ca.Function:
+    """f and its Jacobian as generated C compiled by the system compiler (kept in the cache folder,
+    keyed by the code): the fit evaluates them ~8x faster than CasADi's virtual machine. Without a
+    C compiler, f itself."""
+    from beermat_fmi.fmu_build import compiler
+    with tempfile.TemporaryDirectory() as tmp:
+        source = Path(tmp) / f"{f.name()}.c"
+        cg = ca.CodeGenerator(source.name)
+        cg.add(f)
+        cg.add(f.jacobian())
+        code = cg.dump()
+        library = compiler.cache_dir() / (f"casadi-{f.name()}-{hashlib.sha256(code.encode()).hexdigest()[:16]}"
+                                          f"{compiler.shared_library_suffix()}")
+        if not library.exists():
+            source.write_text(code)
+            partial = Path(tmp) / library.name
+            try:
+                subprocess.run([compiler.compiler(), "-O2", "-fPIC", "-shared", str(source), "-o", str(partial),
+                                "-lm"], check=True, capture_output=True)
+            except (compiler.CompileError, subprocess.CalledProcessError, OSError):
+                return f
+            os.replace(partial, library)
+    return ca.external(f.name(), str(library))
+
+
 def propagate(step: ca.Function, x, c, a, dt: float, substeps: int = SUBSTEPS):
     """The state one sample interval dt later (``substeps`` steps)."""
     return _interval_function(step, substeps)(x, c, a, dt)
@@ -133,21 +176,28 @@ def fit(flights: list[ShootingFlight], c_start, c_lower, c_upper, c_free, *, max
         free = np.ones(nx, bool) if fl.free_state is None else np.asarray(fl.free_state, bool)
         low = np.full(nx, -np.inf) if fl.lower is None else np.asarray(fl.lower, float)
         high = np.full(nx, np.inf) if fl.upper is None else np.asarray(fl.upper, float)
-        node = ca.MX.sym(f"x0_{len(starts)}", nx)
+        # nodes at samples 0, NODE_EVERY, 2 NODE_EVERY, ... (all but the last sample); the segments
+        # between nodes go through one mapped Function, the last one is integrated sample by sample
+        node_at = list(range(0, n - 1, NODE_EVERY))
+        nodes = [ca.MX.sym(f"x{len(starts)}_{m}", nx) for m in node_at]
         starts.append(sum(v.numel() for v in w_vars))
-        w_vars.append(node); w0 += list(fl.x0)
+        w_vars += nodes
+        w0 += list(fl.x0)
         lbw += list(np.where(free, low, fl.x0)); ubw += list(np.where(free, high, fl.x0))
-        state = node
-        for k in range(n):
+        for m in node_at[1:]:
+            w0 += list(np.clip(guess[m], low, high)); lbw += list(low); ubw += list(high)
+        full = len(node_at) - 1
+        if full:
+            seg = compiled(_segment_function(fl.step, fl.substeps)).map(full)
+            positions, ends = seg(ca.horzcat(*nodes[:-1]), c, a, dt)
+            observed = fl.positions[:full * NODE_EVERY].reshape(full, 3 * NODE_EVERY).T
+            residuals.append(ca.vec(positions - ca.DM(observed)))
+            cons.append(ca.vec(ends - ca.horzcat(*nodes[1:])))
+        state = nodes[-1]
+        for k in range(node_at[-1], n):
             residuals.append(state[0:3] - ca.DM(fl.positions[k]))
-            if k == n - 1:
-                break
-            state = propagate(fl.step, state, c, a, dt, fl.substeps)
-            if (k + 1) % NODE_EVERY == 0 and k + 1 < n - 1:
-                nxt = ca.MX.sym(f"s{len(w_vars)}", nx)
-                w_vars.append(nxt); w0 += list(np.clip(guess[k + 1], low, high)); lbw += list(low); ubw += list(high)
-                cons.append(state - nxt)
-                state = nxt
+            if k < n - 1:
+                state = propagate(fl.step, state, c, a, dt, fl.substeps)
     w, res = ca.vertcat(*w_vars), ca.vertcat(*residuals)
     g = ca.vertcat(*cons) if cons else ca.MX(0, 1)
     lam_f, lam_g, mu = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g.numel()), ca.MX.sym("levenberg")
@@ -158,20 +208,10 @@ def fit(flights: list[ShootingFlight], c_start, c_lower, c_upper, c_free, *, max
     options = {"hess_lag": hess, "print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes",
                "ipopt.max_iter": max_iter}
     nlp = {"x": w, "p": mu, "f": 0.5 * ca.sumsqr(res), "g": g}
-    # damped steps far from the optimum, then plain Gauss-Newton from there (fast local convergence)
-    rough = ca.nlpsol("shooting_fit", "ipopt", nlp, {**options, "ipopt.tol": ROUGH_TOL})
-    sol = rough(x0=w0, lbx=lbw, ubx=ubw, lbg=0, ubg=0, p=LEVENBERG)
-    iterations = int(rough.stats()["iter_count"])
-    if rough.stats()["success"]:
-        fine = ca.nlpsol("shooting_fit", "ipopt", nlp, {**options, "ipopt.tol": tol,
-                                                        "ipopt.warm_start_init_point": "yes",
-                                                        "ipopt.mu_init": 1e-9})
-        sol = fine(x0=sol["x"], lam_x0=sol["lam_x"], lam_g0=sol["lam_g"], lbx=lbw, ubx=ubw, lbg=0, ubg=0,
-                   p=LEVENBERG * 1e-6)
-        stats = fine.stats()
-        iterations += int(stats["iter_count"])
-    else:
-        stats = rough.stats()
+    solver = ca.nlpsol("shooting_fit", "ipopt", nlp, {**options, "ipopt.tol": tol})
+    sol = solver(x0=w0, lbx=lbw, ubx=ubw, lbg=0, ubg=0, p=LEVENBERG)
+    stats = solver.stats()
+    iterations = int(stats["iter_count"])
     if not stats["success"]:
         raise RuntimeError(f"trajectory fit did not converge: {stats['return_status']} "
                            f"after {iterations} iterations")

@@ -167,34 +167,40 @@ def best_on_grid(problems, start: EffectiveConstants) -> EffectiveConstants:
 
 
 def fit_effective(flights, *, m: float = 0.0059, r: float = 0.053, rho: float = 1.25, g: float = 9.81,
-                  start: EffectiveConstants | None = None, fix_c_damp_theta: bool = True) -> EffectiveFit:
+                  start: EffectiveConstants | None = None, fix_c_damp_theta: bool = True,
+                  also_fixed: tuple = ()) -> EffectiveFit:
     """Fit the effective ODE's constants to flights (FlightData with x, y, z and meta omega0).
 
-    ``start`` defaults to :func:`start_from_closed_forms`; with c_damp_theta fixed, its value is
-    the start's (0.02 s unless given).
+    ``start`` defaults to :func:`start_from_closed_forms`; fixed constants keep their start values
+    (c_damp_theta 0.02 s unless given); ``also_fixed`` names more constants to hold (e.g. c_pot
+    for a single flight, whose one decay rate cannot separate c_pot from c_rot).
     """
+    unknown = sorted(set(also_fixed) - set(CONSTANTS))
+    if unknown:
+        raise ValueError(f"unknown constant(s) {', '.join(unknown)}; valid: {', '.join(CONSTANTS)}")
+    damping_free = not fix_c_damp_theta and "c_damp_theta" not in also_fixed
     start_damping = EffectiveConstants().c_damp_theta if start is None else start.c_damp_theta
-    c_damp_max = start_damping * (1.0 if fix_c_damp_theta else DAMPING_RANGE)
+    c_damp_max = start_damping * (DAMPING_RANGE if damping_free else 1.0)
     problems = shooting_flights(flights, rk4_step(m, r, rho, g), c_damp_max)
     if start is None:
         start = best_on_grid(problems, start_from_closed_forms(flights, problems, m=m, r=r, rho=rho,
                                                                c_damp_theta=start_damping))
     c0 = np.array([getattr(start, n) for n in CONSTANTS])
     idp = CONSTANTS.index("c_damp_theta")
-    free = np.ones(5, bool)
-    free[idp] = not fix_c_damp_theta
+    free = np.array([n not in also_fixed for n in CONSTANTS])
+    free[idp] = damping_free
     typical = np.where(c0 > 0, c0, 1.0)
     lower, upper = 1e-6 * typical, 1e3 * typical
     lower[CONSTANTS.index("eps")], upper[CONSTANTS.index("eps")] = 0.0, 1.0
     lower[idp], upper[idp] = start_damping / DAMPING_RANGE, c_damp_max
     res = shooting.fit(problems, c0, lower, upper, free)
     interval = table = None
-    if not fix_c_damp_theta:
-        interval, table = _profile_c_damp_theta(problems, res, lower, upper)
-    return _report(res, interval, table, (lower[idp], upper[idp]))
+    if free[idp]:
+        interval, table = _profile_c_damp_theta(problems, res, lower, upper, free)
+    return _report(res, interval, table, (lower[idp], upper[idp]), [n for n, f in zip(CONSTANTS, free) if not f])
 
 
-def _refit_at(problems, previous: shooting.ShootingResult, value: float, lower, upper):
+def _refit_at(problems, previous: shooting.ShootingResult, value: float, lower, upper, free):
     """Best fit with c_damp_theta fixed at value, warm started from ``previous`` at the same
     lambda0, lambda1 (c_pot, c_rot scaled with c_damp_theta) and initial states."""
     idp = CONSTANTS.index("c_damp_theta")
@@ -202,13 +208,13 @@ def _refit_at(problems, previous: shooting.ShootingResult, value: float, lower, 
     factor = value / c[idp]
     for name in ("c_pot", "c_rot", "c_damp_theta"):
         c[CONSTANTS.index(name)] *= factor
-    free = np.ones(5, bool)
+    free = free.copy()
     free[idp] = False
     warm = [dataclasses.replace(p, x0=x0) for p, x0 in zip(problems, previous.x0)]
     return shooting.fit(warm, c, np.minimum(lower, c), np.maximum(upper, c), free)
 
 
-def _profile_c_damp_theta(problems, best: shooting.ShootingResult, lower, upper):
+def _profile_c_damp_theta(problems, best: shooting.ShootingResult, lower, upper, free):
     """Profile likelihood of c_damp_theta over its search range: Delta chi^2 = (RSS - RSS_min) /
     (RSS_min/dof), walking out from the best fit (each refit warm started from its neighbour), and
     the interval where it is <= 1 (a None bound: still <= 1 at the range's end, not determined)."""
@@ -220,7 +226,7 @@ def _profile_c_damp_theta(problems, best: shooting.ShootingResult, lower, upper)
         previous = best
         for value in side:
             try:
-                previous = _refit_at(problems, previous, float(value), lower, upper)
+                previous = _refit_at(problems, previous, float(value), lower, upper, free)
             except RuntimeError:
                 break                                   # reported: the profile stops here
             points[float(value)] = max((previous.rss - rss_min) / sigma2, 0.0)
@@ -242,11 +248,11 @@ def _profile_c_damp_theta(problems, best: shooting.ShootingResult, lower, upper)
     return interval, [[float(v), float(d)] for v, d in zip(values, dchi2)]
 
 
-def _report(res: shooting.ShootingResult, interval, table, damping_range) -> EffectiveFit:
+def _report(res: shooting.ShootingResult, interval, table, damping_range, fixed_names) -> EffectiveFit:
     c_hat, cov_c = res.c, res.cov
     err = res.errors
     ip, ir, idp = CONSTANTS.index("c_pot"), CONSTANTS.index("c_rot"), CONSTANTS.index("c_damp_theta")
-    fixed = cov_c[idp, idp] == 0.0
+    fixed = "c_damp_theta" in fixed_names
 
     def ratio(i):                   # lambda_i = 2 pi c_i / c_damp_theta, error by the delta method
         value = 2 * math.pi * c_hat[i] / c_hat[idp]
@@ -267,5 +273,5 @@ def _report(res: shooting.ShootingResult, interval, table, damping_range) -> Eff
                 f"{f'not determined below {damping_range[1]:.3g}' if hi is None else f'{hi:.3g}'}] s "
                 f"(searched in [{damping_range[0]:.3g}, {damping_range[1]:.3g}] s)")
     return EffectiveFit(dict(zip(CONSTANTS, map(float, c_hat))), dict(zip(CONSTANTS, map(float, err))),
-                        res.correlation(), l0, l0e, l1, l1e, res.rms, ["c_damp_theta"] if fixed else [], note,
+                        res.correlation(), l0, l0e, l1, l1e, res.rms, fixed_names, note,
                         res.iterations, interval, table)

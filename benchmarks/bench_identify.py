@@ -1,0 +1,146 @@
+"""Identification benchmark: the CasADi fits against SciPy on the same problems and data.
+
+1. One flight, closed-form y(t): beermat_fmi.identify.fit_flight (CasADi/IPOPT, three starts)
+   against scipy.optimize.least_squares (one start, LM).
+2. Trajectory-level fit of the effective ODE, one flight and five flights (c_pot, c_rot, eps,
+   c_damp_x and each flight's initial state; c_damp_theta fixed): beermat_fmi.trajectory_fit
+   (multiple shooting, Gauss-Newton, IPOPT) against single shooting with scipy least_squares over
+   solve_ivp (DOP853, rtol 1e-9, finite-difference Jacobian), from the same start (one flight:
+   c_pot fixed too, a single decay rate cannot separate it from c_rot). The CasADi side is timed
+   after a first call that compiles its segment Function (kept in the cache folder).
+   Target: the five-flight CasADi fit >= 10x faster at the same optimum (lambda0 within 0.1 sigma);
+   the one-flight ratio is printed as well.
+
+Run: python3 benchmarks/bench_identify.py   (a few minutes). Compare the ratios, not the seconds.
+"""
+
+import math
+import time
+
+import numpy as np
+from scipy.integrate import solve_ivp
+from scipy.optimize import least_squares
+
+from beermat_fmi.flightdata import FlightData
+from beermat_fmi.identify import fit_flight, y_start_values
+from beermat_fmi.model import EffectiveConstants, EffectiveParameters
+from beermat_fmi.model import effective as eff
+from beermat_fmi.model.effective import y_closed_form
+from beermat_fmi.throws import rpm_to_throw
+from beermat_fmi import trajectory_fit as tf
+
+THROWS = ((5000, 0), (10000, 5000), (15000, 0), (13000, 5000), (8000, 2000))
+M, R, RHO, G = 0.0059, 0.053, 1.25, 9.81
+FREE = {1: ("c_rot", "eps", "c_damp_x"), 5: ("c_pot", "c_rot", "eps", "c_damp_x")}   # one throw: one decay rate
+
+
+def flights(n: int, seed: int = 0, t_end: float = 0.5) -> list:
+    rhs, _, _ = eff.effective_model()
+    rng = np.random.default_rng(seed)
+    out = []
+    for ul, ur in THROWS[:n]:
+        v0, w0 = rpm_to_throw(ul, ur)
+        p = EffectiveParameters(omega0=w0).vector()
+        t = np.arange(0, t_end, 0.002)
+        sol = solve_ivp(lambda _t, y: np.array(rhs(y, p)).ravel(), (0, t[-1]), [0, 0, 0.98, v0, 0, 0, 0, 0],
+                        t_eval=t, rtol=1e-11, atol=1e-12, method="DOP853")
+        X = sol.y[:3] + rng.normal(0, 0.0025, (3, t.size))
+        out.append(FlightData(t, X[0], X[1], X[2], {"omega0": w0}))
+    return out
+
+
+def rhs_numpy(y, c, omega0):
+    """The effective ODE in NumPy (checked against the CasADi model below)."""
+    c_pot, c_rot, c_damp, eps, c_damp_x = c
+    A = math.pi * R ** 2
+    K = RHO * R * A / (M * R ** 2 / 4)
+    vel, vt, dvt = y[3:6], y[6], y[7]
+    v2 = vel @ vel
+    acc = -G * np.array([0.0, -eps * math.sin(vt) * math.cos(vt), 1 - eps * math.cos(vt) ** 2]) \
+        - c_damp_x * RHO * A / M * vel
+    ddvt = -K * (c_pot * v2 + c_rot * A * omega0 ** 2) * math.cos(vt) - 2 * c_damp * omega0 ** 2 * dvt
+    return np.concatenate([vel, acc, [dvt, ddvt]])
+
+
+def scipy_single_shooting(data, start: EffectiveConstants, free: tuple):
+    """least_squares over (free constants, each flight's x0 but its tilt rate) with solve_ivp."""
+    c_fixed = np.array([getattr(start, n) for n in tf.CONSTANTS])
+    idx = [tf.CONSTANTS.index(n) for n in free]
+    problems = tf.shooting_flights(data, tf.rk4_step(M, R, RHO, G), start.c_damp_theta)
+    q0 = np.concatenate([c_fixed[idx]] + [p.x0[:7] for p in problems])
+    scale = np.abs(q0) + 0.1
+
+    def residuals(qs):
+        q = qs * scale
+        c = c_fixed.copy()
+        c[idx] = q[:len(idx)]
+        out = []
+        for i, p in enumerate(problems):
+            x0 = np.append(q[len(idx) + 7 * i: len(idx) + 7 * i + 7], 0.0)
+            sol = solve_ivp(lambda t, x, c, w: rhs_numpy(x, c, w), (p.t[0], p.t[-1]), x0, t_eval=p.t, args=(c, p.args[0]),
+                            method="DOP853", rtol=1e-9, atol=1e-11)
+            if not sol.success or sol.y.shape[1] != p.t.size:
+                return np.full(sum(pp.t.size * 3 for pp in problems), 1e3)
+            out.append((sol.y[:3].T - p.positions).ravel())
+        return np.concatenate(out)
+    res = least_squares(residuals, q0 / scale, x_scale="jac", xtol=1e-10, ftol=1e-10)
+    q = res.x * scale
+    J = res.jac / scale
+    cov = np.linalg.inv(J.T @ J) * (res.fun @ res.fun) / (res.fun.size - q.size)
+    c = c_fixed.copy()
+    c[idx] = q[:len(idx)]
+    scale_l = 2 * math.pi / start.c_damp_theta
+    ir, ip = tf.CONSTANTS.index("c_rot"), tf.CONSTANTS.index("c_pot")
+    return (scale_l * c[ir], scale_l * math.sqrt(cov[free.index("c_rot"), free.index("c_rot")]),
+            scale_l * c[ip], res.nfev)
+
+
+def timed(f, repeats=1):
+    best = math.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        out = f()
+        best = min(best, time.perf_counter() - t0)
+    return best, out
+
+
+def main():
+    one = flights(1)[0]
+    y = one.y
+    state, c = np.array([0, 0, 1, 3, 0.2, 0.1, -0.3, 2.0]), [0.03, 0.04, 0.02, 0.5, 0.5]
+    p = EffectiveParameters(omega0=60.0, constants=EffectiveConstants(*c)).vector()
+    assert np.allclose(rhs_numpy(state, c, 60.0), np.array(eff.effective_model()[0](state, p)).ravel(), rtol=1e-13)
+
+    t_cas, fit = timed(lambda: fit_flight(FlightData(one.t, None, y, None)), 5)
+    q0 = y_start_values(one.t, y)
+    t_sci, ref = timed(lambda: least_squares(lambda q: y_closed_form(one.t, *q) - y, q0, method="lm",
+                                             xtol=1e-12, ftol=1e-12), 5)
+    print(f"one flight, closed form: CasADi {t_cas * 1e3:7.1f} ms (3 starts), scipy least_squares "
+          f"{t_sci * 1e3:7.1f} ms (1 start): ratio scipy/CasADi {t_sci / t_cas:.2f}; "
+          f"same tau to {abs(fit.tau - ref.x[0]) / fit.tau_err:.1e} sigma")
+
+    start = EffectiveConstants(c_pot=0.9 * EffectiveConstants().c_pot, c_rot=1.1 * EffectiveConstants().c_rot,
+                               eps=0.45, c_damp_x=0.55)
+    verdicts = []
+    for n_flights in (1, 5):
+        n = n_flights
+        data = flights(n, seed=n)
+        fixed = tuple(n for n in ("c_pot", "c_rot", "eps", "c_damp_x") if n not in FREE[n_flights])
+        tf.fit_effective(data, start=start, also_fixed=fixed)        # compiles the segment (cached)
+        t_ms, ms = timed(lambda: tf.fit_effective(data, start=start, also_fixed=fixed))
+        t_ss, (l0, l0_err, l1, nfev) = timed(lambda: scipy_single_shooting(data, start, FREE[n_flights]))
+        same = abs(ms.lambda0 - l0) / ms.lambda0_err
+        ratio = t_ss / t_ms
+        verdicts.append((n, ratio >= 10 and same < 0.1))
+        print(f"{n} flight(s), effective ODE: CasADi multiple shooting {t_ms:6.2f} s ({ms.iterations} iterations), "
+              f"scipy single shooting {t_ss:6.2f} s ({nfev} residual evaluations): ratio {ratio:5.1f}x "
+              f"(target >= 10); lambda0 {ms.lambda0:.3f} vs {l0:.3f} ({same:.2g} sigma), "
+              f"lambda1 {ms.lambda1:.3f} vs {l1:.3f}; error of lambda0 {ms.lambda0_err:.3f} vs {l0_err:.3f}")
+    five = dict(verdicts)[5]
+    print(f"target (five-flight trajectory fit, CasADi >= 10x faster at the same optimum): "
+          f"{'met' if five else 'NOT met'}; one flight: {'met' if dict(verdicts)[1] else 'not met'} "
+          f"(there building the NLP, not solving it, dominates the CasADi time)")
+
+
+if __name__ == "__main__":
+    main()
