@@ -163,8 +163,9 @@ def _identify_flight(args: argparse.Namespace) -> int:
 def _identify_effective(args: argparse.Namespace) -> int:
     from beermat_fmi.flightdata import read_flight
     from beermat_fmi.trajectory_fit import fit_effective
+    fixed = tuple(n.strip() for n in (args.fix or "").split(",") if n.strip())
     fit = fit_effective([read_flight(f) for f in args.files], m=args.mass, r=args.radius,
-                        fix_c_damp_theta=not args.free_c_damp)
+                        fix_c_damp_theta=not args.free_c_damp, also_fixed=fixed)
     out = fit.as_dict()
     if args.json:
         print(json.dumps(out))
@@ -303,7 +304,10 @@ def build_parser() -> argparse.ArgumentParser:
     effective.add_argument("--mass", type=float, default=0.0059, help="kg (default: the beer mat)")
     effective.add_argument("--radius", type=float, default=0.053, help="m")
     effective.add_argument("--free-c-damp", action="store_true",
-                           help="estimate c_damp_theta too (poorly determined by positions)")
+                           help="estimate c_damp_theta too (poorly determined by positions; its error then "
+                                "comes from the profile likelihood)")
+    effective.add_argument("--fix", metavar="NAME,...",
+                           help="also hold these constants at their defaults (e.g. c_pot for a single flight)")
     effective.add_argument("--json", action="store_true")
     effective.set_defaults(func=_identify_effective)
     full = isub.add_parser("full", help="chosen coefficients of the full model from several flights",

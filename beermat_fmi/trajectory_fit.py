@@ -150,13 +150,13 @@ def start_from_closed_forms(flights, problems, *, m: float, r: float, rho: float
                               c_damp_x=float(np.clip(np.median(c_damp_x), 1e-3, 1e2)))
 
 
-def best_on_grid(problems, start: EffectiveConstants) -> EffectiveConstants:
+def best_on_grid(problems, start: EffectiveConstants, fixed=()) -> EffectiveConstants:
     """The start with c_rot, c_pot scaled by the factors of GRID_FACTORS that fits best when simply
     flown from each flight's first samples: the tilt constants' least squares have local minima on
     the bounds (e.g. c_pot = 0) that a start from the noisy closed-form lambdas can fall into."""
     best, best_rss = start, math.inf
-    for f0 in GRID_FACTORS:
-        for f1 in GRID_FACTORS:
+    for f0 in ([1.0] if "c_rot" in fixed else GRID_FACTORS):
+        for f1 in ([1.0] if "c_pot" in fixed else GRID_FACTORS):
             trial = start.replace(c_rot=start.c_rot * f0, c_pot=start.c_pot * f1)
             c = [getattr(trial, n) for n in CONSTANTS]
             rss = sum(float(np.sum((shooting.simulate(p.step, p.x0, c, p.args, p.dt, p.t.size, p.substeps)[:, :3]
@@ -183,8 +183,9 @@ def fit_effective(flights, *, m: float = 0.0059, r: float = 0.053, rho: float = 
     c_damp_max = start_damping * (DAMPING_RANGE if damping_free else 1.0)
     problems = shooting_flights(flights, rk4_step(m, r, rho, g), c_damp_max)
     if start is None:
-        start = best_on_grid(problems, start_from_closed_forms(flights, problems, m=m, r=r, rho=rho,
-                                                               c_damp_theta=start_damping))
+        start = start_from_closed_forms(flights, problems, m=m, r=r, rho=rho, c_damp_theta=start_damping)
+        start = best_on_grid(problems, start.replace(**{n: getattr(EffectiveConstants(), n) for n in also_fixed}),
+                             also_fixed)
     c0 = np.array([getattr(start, n) for n in CONSTANTS])
     idp = CONSTANTS.index("c_damp_theta")
     free = np.array([n not in also_fixed for n in CONSTANTS])
@@ -272,6 +273,9 @@ def _report(res: shooting.ShootingResult, interval, table, damping_range, fixed_
                 f"[{f'not determined above {damping_range[0]:.3g}' if lo is None else f'{lo:.3g}'}, "
                 f"{f'not determined below {damping_range[1]:.3g}' if hi is None else f'{hi:.3g}'}] s "
                 f"(searched in [{damping_range[0]:.3g}, {damping_range[1]:.3g}] s)")
+    others = [n for n in fixed_names if n != "c_damp_theta"]
+    if others:
+        note += f"; also fixed at their start values: {', '.join(others)}"
     return EffectiveFit(dict(zip(CONSTANTS, map(float, c_hat))), dict(zip(CONSTANTS, map(float, err))),
                         res.correlation(), l0, l0e, l1, l1e, res.rms, fixed_names, note,
                         res.iterations, interval, table)

@@ -41,7 +41,7 @@ def _noisy(flights, seed):
 @pytest.mark.slow
 def test_recovers_the_coefficients_with_honest_errors(clean_flights, fmus):
     pulls = []
-    for seed in range(4):
+    for seed in range(8):
         flights = _noisy(clean_flights, seed)
         fit = fit_full(flights, start=START)
         assert fit.rms == pytest.approx(SIGMA, rel=0.05)

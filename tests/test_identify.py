@@ -151,12 +151,12 @@ def test_trajectory_fit_recovers_the_identifiable_constants():
 
 @pytest.mark.slow
 def test_trajectory_fit_error_bars_are_honest_over_noise_draws():
-    """Automatic start (closed forms, then a grid), 12 noise draws of 3 throws: pulls are unit Gaussian."""
+    """Automatic start (closed forms, then a grid), 20 noise draws of 3 throws: pulls are unit Gaussian."""
     from beermat_fmi.model import EffectiveConstants
     from beermat_fmi.trajectory_fit import fit_effective
     true = EffectiveConstants()
     pulls = []
-    for seed in range(12):
+    for seed in range(20):
         fit = fit_effective(_effective_flights(100 + seed, throws=((5000, 0), (10000, 5000), (15000, 0)),
                                                t_end=0.5))
         pulls += [(fit.lambda0 - true.lambda0) / fit.lambda0_err, (fit.lambda1 - true.lambda1) / fit.lambda1_err,
@@ -240,3 +240,16 @@ def test_predict_takes_lambda_from_a_fit(tmp_path):
                         (("--fit", "fit.json", "--lambda0", "3"), "either --fit or --lambda0")):
         bad = cli("predict", *args)
         assert bad.returncode == 2 and words in bad.stderr, bad.stderr
+
+
+def test_one_flight_with_c_pot_held_gives_lambda0():
+    """A single throw has one decay rate: with c_pot held at its default, c_rot (lambda0) is determined."""
+    from beermat_fmi.model import EffectiveConstants
+    from beermat_fmi.trajectory_fit import fit_effective
+    true = EffectiveConstants()
+    fit = fit_effective(_effective_flights(2, throws=((15000, 0),), t_end=0.5), also_fixed=("c_pot",))
+    assert fit.constants["c_pot"] == true.c_pot and fit.errors["c_pot"] == 0.0
+    assert "also fixed at their start values: c_pot" in fit.note
+    assert abs(fit.lambda0 - true.lambda0) < 3 * fit.lambda0_err and fit.lambda0_err < 0.2 * true.lambda0
+    with pytest.raises(ValueError, match="unknown constant.*c_lift"):
+        fit_effective(_effective_flights(2, throws=((15000, 0),), t_end=0.1), also_fixed=("c_lift",))
