@@ -3,7 +3,8 @@
 The paper guessed the full model's coefficients (c_magnus, c_drag0, c_dyn,
 ...); here any of the aerodynamic coefficients can be fitted to the (t, x, y,
 z) samples of several flights, each flight with its own initial state
-(position, velocity, axis; see FREE_STATE) as nuisance parameters, started as a horizontal throw with spin omega0 (from the
+(position, velocity, axis; see FREE_STATE) as nuisance parameters,
+started as a horizontal throw with spin omega0 (from the
 metadata) about the vertical axis. The same engine as the effective theory's
 fit (:mod:`beermat_fmi.shooting`): RK4 steps of the CasADi model in the chart
 that is regular at the start (x chart for a horizontal disk: D stays far from
@@ -84,13 +85,11 @@ def _check_names(names) -> tuple:
     return names
 
 
-def initial_state_guess(data, chart: int) -> np.ndarray:
+def initial_state_guess(t, positions, omega0: float, chart: int) -> np.ndarray:
     """A horizontal disk at the first sample, velocity from the first six samples, spin omega0 about e_z."""
-    k = min(5, data.t.size - 1)
-    v = [np.polyfit(data.t[:k + 1], c[:k + 1], 1)[0] for c in (data.x, data.y, data.z)]
-    omega0 = float(data.meta["omega0"])
+    p0, v0 = shooting.start_of(t, positions)
     D = np.array([0.0, 0.0, 1.0])
-    return state_from_axis([data.x[0], data.y[0], data.z[0]], v, D, omega0 * D, chart)
+    return state_from_axis(p0, v0, D, omega0 * D, chart)
 
 
 def fit_full(flights, names=DEFAULT_COEFFICIENTS, *, base: FullParameters | None = None,
@@ -117,14 +116,10 @@ def fit_full(flights, names=DEFAULT_COEFFICIENTS, *, base: FullParameters | None
     lower[ith], upper[ith] = math.acos(0.95), math.acos(-0.95)
     problems = []
     for fl in flights:
-        name = fl.source or "a flight"
-        if fl.x is None or fl.z is None:
-            raise ValueError(f"{name}: the full-model fit needs x, y and z")
-        if "omega0" not in fl.meta:
-            raise ValueError(f"{name}: metadata '# omega0: ...' (rad/s) is needed")
-        problems.append(shooting.ShootingFlight(fl.t, np.stack([fl.x, fl.y, fl.z], 1), step,
-                                                initial_state_guess(fl, chart), list(base.vector()),
-                                                FREE_STATE, lower, upper))
+        positions, omega0 = shooting.trajectory_data(fl, "full-model fit")
+        x0 = initial_state_guess(fl.t, positions, omega0, chart)
+        problems.append(shooting.ShootingFlight(fl.t, positions, step, x0, list(base.vector()), FREE_STATE,
+                                                lower, upper))
     typical = np.where(c0 > 0, c0, 1.0)
     res = shooting.fit(problems, c0, 1e-6 * typical, 1e3 * typical, np.ones(len(names), bool))
     coefficients = dict(zip(names, map(float, res.c)))

@@ -147,6 +147,22 @@ def simulate(step: ca.Function, x0, c, a, dt: float, n: int, substeps: int = SUB
     return np.vstack([x0, rest.T])
 
 
+def trajectory_data(fl, fit: str) -> tuple[np.ndarray, float]:
+    """(positions (n, 3) in m, omega0 in rad/s) of a FlightData for a trajectory-level fit."""
+    name = fl.source or "a flight"
+    if fl.x is None or fl.z is None:
+        raise ValueError(f"{name}: the {fit} needs x, y and z")
+    if "omega0" not in fl.meta:
+        raise ValueError(f"{name}: metadata '# omega0: ...' (rad/s) is needed")
+    return np.stack([fl.x, fl.y, fl.z], 1), float(fl.meta["omega0"])
+
+
+def start_of(t: np.ndarray, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Position of the first sample and velocity of a line through the first six (m, m/s)."""
+    k = min(5, t.size - 1)
+    return positions[0], np.polyfit(t[:k + 1], positions[:k + 1], 1)[0]
+
+
 def check_flights(flights) -> None:
     for i, fl in enumerate(flights):
         dt = np.diff(fl.t)

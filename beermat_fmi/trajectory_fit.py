@@ -87,14 +87,6 @@ def rk4_step(m: float, r: float, rho: float, g: float) -> ca.Function:
     return ca.Function("rk4_effective", [x, c, a, h], [x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)])
 
 
-def initial_state_guess(data) -> np.ndarray:
-    """x, y, z of the first sample, velocity from a line through the first six; tilt 0 (sidespin)."""
-    t = data.t
-    k = min(5, t.size - 1)
-    v = [np.polyfit(t[:k + 1], c[:k + 1], 1)[0] for c in (data.x, data.y, data.z)]
-    return np.array([data.x[0], data.y[0], data.z[0], *v, 0.0, 0.0])
-
-
 def substeps_for(dt: float, omega0: float, c_damp_theta_max: float) -> int:
     """RK4 steps per sample keeping h 2 c_damp_theta omega0^2 <= 2 (the fast tilt mode; RK4 is
     unstable beyond 2.8): the effective ODE gets stiff with strong damping and fast spin."""
@@ -107,14 +99,11 @@ def shooting_flights(flights, step, c_damp_theta_max: float) -> list[shooting.Sh
         raise ValueError("no flights to fit")
     out = []
     for fl in flights:
-        name = fl.source or "a flight"
-        if fl.x is None or fl.z is None:
-            raise ValueError(f"{name}: the trajectory fit needs x, y and z")
-        if "omega0" not in fl.meta:
-            raise ValueError(f"{name}: metadata '# omega0: ...' (rad/s) is needed")
-        omega0, dt = float(fl.meta["omega0"]), float(np.mean(np.diff(fl.t)))
-        out.append(shooting.ShootingFlight(fl.t, np.stack([fl.x, fl.y, fl.z], 1), step,
-                                           initial_state_guess(fl), [omega0], FREE_STATE, STATE_LOWER,
+        positions, omega0 = shooting.trajectory_data(fl, "trajectory fit")
+        p0, v0 = shooting.start_of(fl.t, positions)
+        x0 = np.concatenate([p0, v0, [0.0, 0.0]])          # tilt 0 (sidespin), at rest
+        dt = float(np.mean(np.diff(fl.t)))
+        out.append(shooting.ShootingFlight(fl.t, positions, step, x0, [omega0], FREE_STATE, STATE_LOWER,
                                            STATE_UPPER, substeps_for(dt, omega0, c_damp_theta_max)))
     return out
 
@@ -143,9 +132,11 @@ def start_from_closed_forms(flights, problems, *, m: float, r: float, rho: float
             pass
     if not (lambda0 > 0 and lambda1 > 0):       # one flight, or throws too alike: share lambda by ratio
         k = rho * r / m
-        scale = float(np.mean(lam) / np.mean(k * (default.lambda1 * np.square(ratio) + default.lambda0 * math.pi * r ** 2)))
+        model = k * (default.lambda1 * np.square(ratio) + default.lambda0 * math.pi * r ** 2)
+        scale = float(np.mean(lam) / np.mean(model))
         lambda0, lambda1 = default.lambda0 * scale, default.lambda1 * scale
-    return EffectiveConstants(c_pot=lambda1 * c_damp_theta / (2 * math.pi), c_rot=lambda0 * c_damp_theta / (2 * math.pi),
+    per_lambda = c_damp_theta / (2 * math.pi)
+    return EffectiveConstants(c_pot=lambda1 * per_lambda, c_rot=lambda0 * per_lambda,
                               c_damp_theta=c_damp_theta, eps=float(np.clip(np.median(eps), 0.05, 0.95)),
                               c_damp_x=float(np.clip(np.median(c_damp_x), 1e-3, 1e2)))
 

@@ -77,7 +77,7 @@ def scipy_single_shooting(data, start: EffectiveConstants, free: tuple):
         out = []
         for i, p in enumerate(problems):
             x0 = np.append(q[len(idx) + 7 * i: len(idx) + 7 * i + 7], 0.0)
-            sol = solve_ivp(lambda t, x, c, w: rhs_numpy(x, c, w), (p.t[0], p.t[-1]), x0, t_eval=p.t, args=(c, p.args[0]),
+            sol = solve_ivp(lambda t, x: rhs_numpy(x, c, p.args[0]), (p.t[0], p.t[-1]), x0, t_eval=p.t,
                             method="DOP853", rtol=1e-9, atol=1e-11)
             if not sol.success or sol.y.shape[1] != p.t.size:
                 return np.full(sum(pp.t.size * 3 for pp in problems), 1e3)
