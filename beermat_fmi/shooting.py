@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import math
 import os
 import subprocess
 import tempfile
@@ -154,7 +155,20 @@ def trajectory_data(fl, fit: str) -> tuple[np.ndarray, float]:
         raise ValueError(f"{name}: the {fit} needs x, y and z")
     if "omega0" not in fl.meta:
         raise ValueError(f"{name}: metadata '# omega0: ...' (rad/s) is needed")
-    return np.stack([fl.x, fl.y, fl.z], 1), float(fl.meta["omega0"])
+    positions = np.stack([np.asarray(c, float) for c in (fl.x, fl.y, fl.z)], 1)
+    t = np.asarray(fl.t, float)
+    if t.shape != positions[:, 0].shape:
+        raise ValueError(f"{name}: t has {t.size} samples, x, y, z {positions.shape[0]}")
+    bad = ~np.isfinite(positions).all(1) | ~np.isfinite(t)
+    if bad.any():
+        raise ValueError(f"{name}: sample {int(np.argmax(bad)) + 1} is not finite")
+    try:
+        omega0 = float(fl.meta["omega0"])
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}: omega0 must be a number (rad/s), got {fl.meta['omega0']!r}") from None
+    if not math.isfinite(omega0) or omega0 == 0:
+        raise ValueError(f"{name}: omega0 must be finite and non-zero (rad/s), got {omega0!r}")
+    return positions, omega0
 
 
 def start_of(t: np.ndarray, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

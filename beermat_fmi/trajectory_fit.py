@@ -100,6 +100,8 @@ def shooting_flights(flights, step, c_damp_theta_max: float) -> list[shooting.Sh
     out = []
     for fl in flights:
         positions, omega0 = shooting.trajectory_data(fl, "trajectory fit")
+        if omega0 < 0:
+            raise ValueError(f"{fl.source or 'a flight'}: the effective theory needs omega0 > 0 rad/s, got {omega0}")
         p0, v0 = shooting.start_of(fl.t, positions)
         x0 = np.concatenate([p0, v0, [0.0, 0.0]])          # tilt 0 (sidespin), at rest
         dt = float(np.mean(np.diff(fl.t)))

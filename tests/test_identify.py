@@ -253,3 +253,19 @@ def test_one_flight_with_c_pot_held_gives_lambda0():
     assert abs(fit.lambda0 - true.lambda0) < 3 * fit.lambda0_err and fit.lambda0_err < 0.2 * true.lambda0
     with pytest.raises(ValueError, match="unknown constant.*c_lift"):
         fit_effective(_effective_flights(2, throws=((15000, 0),), t_end=0.1), also_fixed=("c_lift",))
+
+
+@pytest.mark.parametrize("change, words", [
+    (lambda f: FlightData(f.t, f.x, np.where(np.arange(f.t.size) == 7, np.nan, f.y), f.z, f.meta),
+     "sample 8 is not finite"),
+    (lambda f: FlightData(f.t, f.x, f.y, f.z, {"omega0": "fast"}), "omega0 must be a number"),
+    (lambda f: FlightData(f.t, f.x, f.y, f.z, {"omega0": -50.0}), "needs omega0 > 0"),
+    (lambda f: FlightData(f.t, f.x, f.y, f.z, {"omega0": 0.0}), "finite and non-zero"),
+    (lambda f: FlightData(f.t[:-3], f.x, f.y, f.z, f.meta), "t has 22 samples, x, y, z 25"),
+    (lambda f: FlightData(f.t ** 2, f.x, f.y, f.z, f.meta), "equally spaced"),
+])
+def test_trajectory_fit_rejects_bad_flights(change, words):
+    from beermat_fmi.trajectory_fit import fit_effective
+    good = _effective_flights(0, throws=((5000, 0),), t_end=0.05)[0]
+    with pytest.raises(ValueError, match=words):
+        fit_effective([change(good)], also_fixed=("c_pot",))
