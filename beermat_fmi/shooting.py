@@ -26,6 +26,8 @@ from pathlib import Path
 
 import casadi as ca
 import numpy as np
+from scipy import sparse
+from scipy.sparse.linalg import splu
 
 NODE_EVERY = 5
 SUBSTEPS = 2            # RK4 steps per sample interval (2 ms samples -> 1 ms steps)
@@ -105,7 +107,7 @@ def _segment_function(step: ca.Function, substeps: int) -> ca.Function:
 
 @functools.lru_cache(maxsize=64)
 def compiled(f: ca.Function) -> ca.Function:
-    """f and its Jacobian as generated C compiled by the system compiler (kept in the cache folder,
+    """f, its Jacobian and its adjoint as generated C compiled by the system compiler (kept in the cache folder,
     keyed by the code): the fit evaluates them ~8x faster than CasADi's virtual machine. Without a
     C compiler, f itself."""
     from beermat_fmi.fmu_build import compiler
@@ -114,6 +116,7 @@ def compiled(f: ca.Function) -> ca.Function:
         cg = ca.CodeGenerator(source.name)
         cg.add(f)
         cg.add(f.jacobian())
+        cg.add(f.reverse(1))
         code = cg.dump()
         library = compiler.cache_dir() / (f"casadi-{f.name()}-{hashlib.sha256(code.encode()).hexdigest()[:16]}"
                                           f"{compiler.shared_library_suffix()}")
@@ -248,7 +251,39 @@ def fit(flights: list[ShootingFlight], c_start, c_lower, c_upper, c_free, *, max
     what = np.array(sol["x"]).ravel()
     c_hat = what[:nc] * scale
     x0_hat = [what[s:s + fl.x0.size] for s, fl in zip(starts, flights)]
-    return _single_shooting_statistics(flights, c_hat, x0_hat, c_free, iterations)
+    parts = ca.Function("kkt_parts", [w, mu], [res, Jr, ca.jacobian(g, w)])
+    r, J, G = parts(what, 0.0)
+    r = np.array(r).ravel()
+    free_w = np.array(lbw) < np.array(ubw)
+    try:
+        cov_scaled, dof = _kkt_covariance(r, J.sparse(), G.sparse(), free_w, nc)
+    except (RuntimeError, ValueError, np.linalg.LinAlgError):      # singular: not all free parameters identifiable
+        return _single_shooting_statistics(flights, c_hat, x0_hat, c_free, iterations)
+    offsets = np.cumsum([0] + [3 * fl.t.size for fl in flights])
+    residuals = [r[a:b].reshape(-1, 3) for a, b in zip(offsets[:-1], offsets[1:])]
+    return ShootingResult(c_hat, cov_scaled * np.outer(scale, scale), x0_hat, float(r @ r), dof, iterations,
+                          residuals)
+
+
+def _kkt_covariance(r, J, G, free, nc) -> tuple[np.ndarray, int]:
+    """Gauss-Newton covariance (scaled by RSS/dof) of the first nc variables of the multiple-shooting
+    problem: the (1,1) block of [[J^T J, G^T], [G, 0]]^-1 over the free variables, which equals the
+    single-shooting covariance with the nodes eliminated by the continuity constraints G."""
+    J, G = J[:, free], G[:, free]
+    n_free = int(free.sum())
+    dof = r.size - (n_free - G.shape[0])
+    if dof <= 0:
+        raise ValueError(f"{r.size} residuals for {n_free - G.shape[0]} parameters: more samples are needed")
+    K = sparse.bmat([[J.T @ J, G.T], [G, None]], format="csc")
+    c_rows = np.flatnonzero(free[:nc])                    # the free constants are the first free variables
+    rhs = np.zeros((K.shape[0], c_rows.size))
+    rhs[np.arange(c_rows.size), np.arange(c_rows.size)] = 1.0
+    X = splu(K).solve(rhs)[:c_rows.size]
+    if not np.all(np.isfinite(X)) or np.any(np.diag(X) <= 0):
+        raise np.linalg.LinAlgError("KKT matrix singular")
+    cov = np.zeros((nc, nc))
+    cov[np.ix_(c_rows, c_rows)] = 0.5 * (X + X.T) * float(r @ r) / dof
+    return cov, dof
 
 
 def _single_shooting_statistics(flights, c_hat, x0_hat, c_free, iterations) -> ShootingResult:

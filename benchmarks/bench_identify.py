@@ -139,7 +139,7 @@ def main():
     five = dict(verdicts)[5]
     print(f"target (five-flight trajectory fit, CasADi >= 10x faster at the same optimum): "
           f"{'met' if five else 'NOT met'}; one flight: {'met' if dict(verdicts)[1] else 'not met'} "
-          f"(there building the NLP, not solving it, dominates the CasADi time)")
+          f"(a small problem: single shooting converges in a few evaluations there)")
 
 
 if __name__ == "__main__":

@@ -269,3 +269,19 @@ def test_trajectory_fit_rejects_bad_flights(change, words):
     good = _effective_flights(0, throws=((5000, 0),), t_end=0.05)[0]
     with pytest.raises(ValueError, match=words):
         fit_effective([change(good)], also_fixed=("c_pot",))
+
+
+def test_multiple_shooting_covariance_equals_single_shooting():
+    """The KKT covariance of the multiple-shooting fit = the Gauss-Newton covariance with every flight
+    integrated from its fitted start (nodes eliminated), built independently."""
+    from beermat_fmi import shooting
+    from beermat_fmi.trajectory_fit import fit_effective, rk4_step, shooting_flights
+    flights = _effective_flights(3, throws=((5000, 0), (15000, 0)), t_end=0.3)
+    fit = fit_effective(flights)
+    problems = shooting_flights(flights, rk4_step(0.0059, 0.053, 1.25, 9.81), 0.02)
+    c = np.array(list(fit.constants.values()))
+    best = shooting.fit(problems, c, c * 1e-3, c * 1e3, np.array([True, True, False, True, True]))
+    single = shooting._single_shooting_statistics(problems, best.c, best.x0, [True, True, False, True, True], 0)
+    assert best.cov == pytest.approx(single.cov, rel=1e-6, abs=1e-18)
+    assert best.rss == pytest.approx(single.rss, rel=1e-8) and best.dof == single.dof
+    assert np.allclose(np.concatenate(best.residuals), np.concatenate(single.residuals), atol=1e-9)
