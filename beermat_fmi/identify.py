@@ -157,7 +157,8 @@ def _fit_functions(kind: str, n: int):
     p = ca.vertcat(t, d, e)
     r = model(q, t, e) - d
     solver = ca.nlpsol(f"fit_{kind}", "ipopt", {"x": q, "p": p, "f": 0.5 * ca.sumsqr(r)},
-                       {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": 1e-12})
+                       {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": 1e-12,
+                        "ipopt.max_iter": 300})
     return solver, ca.Function(f"jac_{kind}", [q, p], [ca.jacobian(r, q), r])
 
 
@@ -168,10 +169,15 @@ def _least_squares(kind: str, t, data, extra, starts, lbq, ubq) -> tuple[np.ndar
     best = None
     for q0 in starts:
         qhat = np.array(solver(x0=q0, p=p, lbx=lbq, ubx=ubq)["x"]).ravel()
+        if not solver.stats()["success"]:
+            continue
         J, r = (np.array(v) for v in jac(qhat, p))
         rss = float(r.ravel() @ r.ravel())
         if best is None or rss < best[2]:
             best = (qhat, J, rss)
+    if best is None:
+        raise RuntimeError(f"the closed-form {kind}(t) fit did not converge from any of {len(starts)} starts "
+                           f"(IPOPT: {solver.stats()['return_status']}); does the flight look like the model?")
     qhat, J, rss = best
     cov = np.linalg.pinv(J.T @ J) * rss / (len(t) - qhat.size)
     return qhat, cov, rss

@@ -246,8 +246,9 @@ def fit(flights: list[ShootingFlight], c_start, c_lower, c_upper, c_free, *, max
     stats = solver.stats()
     iterations = int(stats["iter_count"])
     if not stats["success"]:
-        raise RuntimeError(f"trajectory fit did not converge: {stats['return_status']} "
-                           f"after {iterations} iterations")
+        rms = math.sqrt(2 * float(sol["f"]) / max(res.numel(), 1))
+        raise RuntimeError(f"trajectory fit did not converge (IPOPT: {stats['return_status']} after {iterations} "
+                           f"iterations, rms {1e3 * rms:.3g} mm at the last iterate)")
     what = np.array(sol["x"]).ravel()
     c_hat = what[:nc] * scale
     x0_hat = [what[s:s + fl.x0.size] for s, fl in zip(starts, flights)]

@@ -119,14 +119,20 @@ def start_from_closed_forms(flights, problems, *, m: float, r: float, rho: float
     ratio, lam, eps, c_damp_x = [], [], [], []
     for fl, problem in zip(flights, problems):
         v0 = float(np.linalg.norm(problem.x0[3:6]))
-        fit = fit_flight(FlightData(fl.t - fl.t[0], fl.x, fl.y, fl.z, {"v0": v0}))
+        try:
+            fit = fit_flight(FlightData(fl.t - fl.t[0], fl.x, fl.y, fl.z, {"v0": v0}))
+        except RuntimeError:
+            continue                        # this flight does not inform the start
         ratio.append(v0 / problem.args[0])
         lam.append(fit.lam)
         eps.append(fit.z_fit["eps"])
         c_damp_x.append(m / (fit.tau_x * rho * math.pi * r ** 2))
     default = EffectiveConstants()
+    if not lam:
+        return default.replace(c_damp_theta=c_damp_theta, c_pot=default.c_pot * c_damp_theta / default.c_damp_theta,
+                               c_rot=default.c_rot * c_damp_theta / default.c_damp_theta)
     lambda0, lambda1 = default.lambda0, default.lambda1
-    if len(flights) >= 3:
+    if len(lam) >= 3:
         try:
             both = fit_lambda(np.array(ratio), np.array(lam), m=m, r=r, rho=rho)
             lambda0, lambda1 = both.lambda0, both.lambda1
@@ -175,23 +181,41 @@ def fit_effective(flights, *, m: float = 0.0059, r: float = 0.053, rho: float = 
     start_damping = EffectiveConstants().c_damp_theta if start is None else start.c_damp_theta
     c_damp_max = start_damping * (DAMPING_RANGE if damping_free else 1.0)
     problems = shooting_flights(flights, rk4_step(m, r, rho, g), c_damp_max)
+    paper = EffectiveConstants()
+    paper = paper.replace(c_damp_theta=start_damping, c_pot=paper.c_pot * start_damping / paper.c_damp_theta,
+                          c_rot=paper.c_rot * start_damping / paper.c_damp_theta)   # the paper's lambda0, lambda1
     if start is None:
-        start = start_from_closed_forms(flights, problems, m=m, r=r, rho=rho, c_damp_theta=start_damping)
-        start = best_on_grid(problems, start.replace(**{n: getattr(EffectiveConstants(), n) for n in also_fixed}),
-                             also_fixed)
-    c0 = np.array([getattr(start, n) for n in CONSTANTS])
+        auto = start_from_closed_forms(flights, problems, m=m, r=r, rho=rho, c_damp_theta=start_damping)
+        auto = best_on_grid(problems, auto.replace(**{n: getattr(paper, n) for n in also_fixed}), also_fixed)
+        starts = {"the closed-form fits": auto, "the paper's constants": paper}
+    else:
+        starts = {"the given constants": start}
     idp = CONSTANTS.index("c_damp_theta")
     free = np.array([n not in also_fixed for n in CONSTANTS])
     free[idp] = damping_free
-    typical = np.where(c0 > 0, c0, 1.0)
+    typical = np.array([getattr(paper, n) for n in CONSTANTS])
     lower, upper = 1e-6 * typical, 1e3 * typical
     lower[CONSTANTS.index("eps")], upper[CONSTANTS.index("eps")] = 0.0, 1.0
     lower[idp], upper[idp] = start_damping / DAMPING_RANGE, c_damp_max
-    res = shooting.fit(problems, c0, lower, upper, free)
+    res, failures = None, []
+    for label, candidate in starts.items():     # the best of the starts (local minima exist)
+        c0 = np.clip([getattr(candidate, n) for n in CONSTANTS], lower, upper)
+        try:
+            trial = shooting.fit(problems, c0, lower, upper, free)
+        except RuntimeError as err:
+            failures.append(f"from {label}: {err}")
+            continue
+        if res is None or trial.rss < res.rss:
+            res, started = trial, label
+    if res is None:
+        raise RuntimeError("; ".join(failures) + ". The effective ODE may not describe these flights "
+                           "(it has, e.g., no Magnus side drift of a fast spin).")
     interval = table = None
     if free[idp]:
         interval, table = _profile_c_damp_theta(problems, res, lower, upper, free)
-    return _report(res, interval, table, (lower[idp], upper[idp]), [n for n, f in zip(CONSTANTS, free) if not f])
+    fit = _report(res, interval, table, (lower[idp], upper[idp]), [n for n, f in zip(CONSTANTS, free) if not f])
+    fit.note += f"; started from {started}"
+    return fit
 
 
 def _refit_at(problems, previous: shooting.ShootingResult, value: float, lower, upper, free):

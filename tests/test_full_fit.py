@@ -108,3 +108,22 @@ def test_cli_identify_full(clean_flights, fmus, tmp_path):
     bad = subprocess.run([sys.executable, "-m", "beermat_fmi", "identify", "full", *files, "--coefficients", "mass"],
                          capture_output=True, text=True, cwd=tmp_path)
     assert bad.returncode == 2 and "coefficients to fit" in bad.stderr
+
+
+@pytest.mark.slow
+def test_effective_theory_fitted_to_full_model_flights(fmus, clean_flights):
+    """The effective ODE on the full model's flights: slow throws converge with a residual above the
+    noise (the theories differ); fast ones, with the full model's Magnus side drift of ~0.5 m, give a
+    clear error instead of constants."""
+    from beermat_fmi.trajectory_fit import fit_effective
+    slow = []
+    for ul, ur in ((5000, 0), (6000, 1000), (7000, 0), (5000, 2000)):
+        v0, w0 = rpm_to_throw(ul, ur)
+        values = {**throw_start_values(v0, w0), "rtol": 1e-10, "floor": False}
+        r = simulate(fmus["full", 3], values=values, stop_time=0.5, output_interval=0.002, outputs=["x", "y", "z"])
+        slow.append(FlightData(r["time"][:250], r["x"][:250], r["y"][:250], r["z"][:250], {"omega0": w0}))
+    fit = fit_effective(_noisy(slow, 11))
+    assert 1.5 * SIGMA < fit.rms < 4 * SIGMA and "started from" in fit.note
+    assert fit.lambda0 > 0 and fit.lambda1 > 0
+    with pytest.raises(RuntimeError, match=r"did not converge.*rms .* mm.*may not describe these flights"):
+        fit_effective(_noisy(clean_flights, 12))
