@@ -9,8 +9,11 @@ samples, continuity as equality constraints, the Gauss-Newton Hessian
 J^T J of the residuals (constraint curvature dropped; a small Levenberg term
 on the diagonal), so no second derivatives of the model are ever built.
 
-Uncertainties: the Gauss-Newton covariance of the equivalent single-shooting
-problem (nodes eliminated), scaled by RSS/dof as GSL does.
+Uncertainties: the Gauss-Newton covariance scaled by RSS/dof as GSL does, from
+the sparse KKT matrix of the multiple-shooting problem; it equals the
+covariance of the equivalent single-shooting problem (nodes eliminated),
+which :func:`_single_shooting_statistics` computes directly (the fallback
+where the KKT matrix is singular, and the test's reference).
 """
 
 from __future__ import annotations
