@@ -329,3 +329,29 @@ def test_solver_failure_reports_the_time(fmus):
     o = Opened(fmus[("full", 2)], 2, "cs").init(solver="DOPRI54", c_dyn=1e12, rtol=1e-12, atol=1e-14)
     status = expect_error(o.do_step, 0.0, 1.0)
     assert status == 3 and "failed" in o.messages() and "at t = " in o.messages()
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_directional_derivative_in_initialization_mode_is_at_the_initial_state(fmus, version):
+    """The standard allows GetDirectionalDerivative in Initialization Mode (initial unknowns): it must
+    equal the value right after ExitInitializationMode, at the same initial state."""
+    ics = dict(theta0=0.7, phi0=0.3, dtheta0=2.0, dphi0=-1.0, vx0=4.0)
+    o = Opened(fmus[("full", version)], version, "me")
+    f = o.fmu
+    if version == 2:
+        f.setupExperiment(startTime=0.0)
+    o.set(**ics)
+    f.enterInitializationMode() if version == 2 else f.enterInitializationMode(startTime=0.0)
+    knowns = [o.vr[n] for n in ("theta", "vx", "p_phi", "wind_x")]
+    unknowns = [o.vr[n] for n in ("der(theta)", "der(vx)", "der(p_theta)", "alpha")]
+    seed = [0.3, -1.2, 0.5, 2.0]
+    during = np.array(f.getDirectionalDerivative(unknowns, knowns, seed))
+    if version == 3:
+        adjoint_during = np.array(f.getAdjointDerivative(unknowns, knowns, seed, nSensitivity=len(knowns)))
+    f.exitInitializationMode()
+    after = np.array(f.getDirectionalDerivative(unknowns, knowns, seed))
+    assert np.all(np.isfinite(during)) and np.abs(during).max() > 0
+    assert during == pytest.approx(after, rel=1e-14, abs=0)
+    if version == 3:
+        assert adjoint_during == pytest.approx(np.array(f.getAdjointDerivative(unknowns, knowns, seed,
+                                                                                nSensitivity=len(knowns))), rel=1e-14)

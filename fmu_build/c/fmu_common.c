@@ -570,8 +570,10 @@ static int unknown_slot(Instance *inst, unsigned vr, int *index) {
 int fmu_directional(Instance *inst, const unsigned *unknowns, size_t n_unknown,
                     const unsigned *knowns, size_t n_known, const double *seed, double *sens) {
     double sx[MODEL_NX] = {0}, su[MODEL_NU > 0 ? MODEL_NU : 1] = {0}, out[MODEL_NX + MODEL_NY];
-    if (fmu_check_mode(inst, MODE_EVENT | MODE_CONT | MODE_STEP | MODE_TERMINATED, "GetDirectionalDerivative"))
+    if (fmu_check_mode(inst, MODE_INIT | MODE_EVENT | MODE_CONT | MODE_STEP | MODE_TERMINATED,
+                       "GetDirectionalDerivative"))
         return ST_ERROR;
+    if (inst->mode == MODE_INIT && initial_state(inst)) return ST_ERROR;   /* at the initial state */
     if ((n_unknown && (!unknowns || !sens)) || (n_known && (!knowns || !seed)))
         return error(inst, "GetDirectionalDerivative: null pointer");
     for (size_t j = 0; j < n_known; j++) {
@@ -593,8 +595,10 @@ int fmu_directional(Instance *inst, const unsigned *unknowns, size_t n_unknown,
 int fmu_adjoint(Instance *inst, const unsigned *unknowns, size_t n_unknown,
                 const unsigned *knowns, size_t n_known, const double *seed, double *sens) {
     double bar[MODEL_NX + MODEL_NY] = {0}, bx[MODEL_NX], bu[MODEL_NU > 0 ? MODEL_NU : 1];
-    if (fmu_check_mode(inst, MODE_EVENT | MODE_CONT | MODE_STEP | MODE_TERMINATED, "GetAdjointDerivative"))
+    if (fmu_check_mode(inst, MODE_INIT | MODE_EVENT | MODE_CONT | MODE_STEP | MODE_TERMINATED,
+                       "GetAdjointDerivative"))
         return ST_ERROR;
+    if (inst->mode == MODE_INIT && initial_state(inst)) return ST_ERROR;
     if ((n_unknown && (!unknowns || !seed)) || (n_known && (!knowns || !sens)))
         return error(inst, "GetAdjointDerivative: null pointer");
     for (size_t i = 0; i < n_unknown; i++) {
