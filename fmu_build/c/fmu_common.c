@@ -70,16 +70,19 @@ static void apply_start_values(Instance *inst) {
     memset(inst->x, 0, sizeof inst->x);
 }
 
+/* a setting's value by its code (S_...): the value references are a generated table */
+static int setting_vr(int code) {
+    return (code >= 0 && code < FMU_N_SETTING_VRS) ? fmu_setting_vr[code] : -1;
+}
+
 static int setting_int(const Instance *inst, int code) {
-    for (int vr = 0; vr < FMU_NVARS; vr++)
-        if (fmu_vars[vr].kind == K_SETTING && fmu_vars[vr].index == code) return inst->ival[vr];
-    return 0;
+    int vr = setting_vr(code);
+    return vr >= 0 ? inst->ival[vr] : 0;
 }
 
 static double setting_real(const Instance *inst, int code) {
-    for (int vr = 0; vr < FMU_NVARS; vr++)
-        if (fmu_vars[vr].kind == K_SETTING && fmu_vars[vr].index == code) return inst->real[vr];
-    return NAN;
+    int vr = setting_vr(code);
+    return vr >= 0 ? inst->real[vr] : NAN;
 }
 
 Instance *fmu_instantiate(int fmi_version, int cosim, const char *name, const char *token,
