@@ -51,6 +51,7 @@ class FullFit:
     initial_states: list        # per flight, in ``chart``
     iterations: int
     parameters: FullParameters  # the base parameters with the fitted coefficients
+    residuals: list = None      # per flight (n, 3): fitted minus observed positions, m
 
     def as_dict(self) -> dict:
         out = dict(self.coefficients)
@@ -124,7 +125,7 @@ def fit_full(flights, names=DEFAULT_COEFFICIENTS, *, base: FullParameters | None
     res = shooting.fit(problems, c0, 1e-6 * typical, 1e3 * typical, np.ones(len(names), bool))
     coefficients = dict(zip(names, map(float, res.c)))
     return FullFit(coefficients, dict(zip(names, map(float, res.errors))), res.correlation(), res.rms, res.dof,
-                   chart, res.x0, res.iterations, base.replace(**coefficients))
+                   chart, res.x0, res.iterations, base.replace(**coefficients), res.residuals)
 
 
 def fmu_start_values(fit: FullFit, i: int) -> dict:

@@ -61,6 +61,7 @@ class EffectiveFit:
     iterations: int = 0
     c_damp_theta_interval: tuple | None = None      # profile likelihood, None bound: not determined
     profile: list | None = None                     # (c_damp_theta, Delta chi^2)
+    residuals: list | None = None                   # per flight (n, 3): fitted minus observed, m
 
     def as_dict(self) -> dict:
         out = dict(self.constants)
@@ -295,4 +296,4 @@ def _report(res: shooting.ShootingResult, interval, table, damping_range, fixed_
         note += f"; also fixed at their start values: {', '.join(others)}"
     return EffectiveFit(dict(zip(CONSTANTS, map(float, c_hat))), dict(zip(CONSTANTS, map(float, err))),
                         res.correlation(), l0, l0e, l1, l1e, res.rms, fixed_names, note,
-                        res.iterations, interval, table)
+                        res.iterations, interval, table, res.residuals)
