@@ -285,3 +285,16 @@ def test_multiple_shooting_covariance_equals_single_shooting():
     assert best.cov == pytest.approx(single.cov, rel=1e-6, abs=1e-18)
     assert best.rss == pytest.approx(single.rss, rel=1e-8) and best.dof == single.dof
     assert np.allclose(np.concatenate(best.residuals), np.concatenate(single.residuals), atol=1e-9)
+
+
+def test_compiled_segments_give_the_same_fit_as_casadi_itself(monkeypatch):
+    from beermat_fmi import shooting
+    from beermat_fmi.trajectory_fit import fit_effective
+    flights = _effective_flights(4, throws=((5000, 0), (15000, 0)), t_end=0.3)
+    compiled = fit_effective(flights)
+    monkeypatch.setattr(shooting, "compiled", lambda f: f)        # CasADi's virtual machine
+    plain = fit_effective(flights)
+    for a, b in ((compiled.lambda0, plain.lambda0), (compiled.lambda1, plain.lambda1)):
+        assert abs(a - b) < 1e-3 * compiled.lambda0_err          # the same optimum (to IPOPT's tolerance)
+    assert compiled.lambda0_err == pytest.approx(plain.lambda0_err, rel=1e-3)
+    assert compiled.rms == pytest.approx(plain.rms, rel=1e-8)
