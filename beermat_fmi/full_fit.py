@@ -70,12 +70,7 @@ def rk4_step(names: tuple, chart: int, laminar: str = "invariant") -> ca.Functio
                   ca.SX.sym("h"))
     p = ca.vertcat(*[c[names.index(n)] if n in names else a[i] for i, n in enumerate(PARAMETER_NAMES)])
     wind = ca.DM.zeros(3)
-    f = lambda y: rhs(y, wind, p)
-    k1 = f(x)
-    k2 = f(x + h / 2 * k1)
-    k3 = f(x + h / 2 * k2)
-    k4 = f(x + h * k3)
-    return ca.Function(f"rk4_full_{'xyz'[chart]}", [x, c, a, h], [x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)])
+    return ca.Function(f"rk4_full_{'xyz'[chart]}", [x, c, a, h], [shooting.rk4(lambda y: rhs(y, wind, p), x, h)])
 
 
 def _check_names(names) -> tuple:

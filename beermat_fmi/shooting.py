@@ -84,6 +84,15 @@ class ShootingResult:
         return corr
 
 
+def rk4(f, x, h):
+    """One classical Runge-Kutta step of dx/dt = f(x) (symbolic or numeric)."""
+    k1 = f(x)
+    k2 = f(x + h / 2 * k1)
+    k3 = f(x + h / 2 * k2)
+    k4 = f(x + h * k3)
+    return x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
 @functools.lru_cache(maxsize=64)
 def _interval_function(step: ca.Function, substeps: int) -> ca.Function:
     """Function (x, c, a, dt) -> the state one sample interval dt later (``substeps`` steps)."""

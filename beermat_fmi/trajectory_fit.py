@@ -80,12 +80,7 @@ def rk4_step(m: float, r: float, rho: float, g: float) -> ca.Function:
     rhs, _, _ = eff.effective_model()
     x, c, a, h = ca.SX.sym("x", 8), ca.SX.sym("c", 5), ca.SX.sym("a", 1), ca.SX.sym("h")
     p = ca.vertcat(m, r, rho, g, a, c)
-    f = lambda y: rhs(y, p)
-    k1 = f(x)
-    k2 = f(x + h / 2 * k1)
-    k3 = f(x + h / 2 * k2)
-    k4 = f(x + h * k3)
-    return ca.Function("rk4_effective", [x, c, a, h], [x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)])
+    return ca.Function("rk4_effective", [x, c, a, h], [shooting.rk4(lambda y: rhs(y, p), x, h)])
 
 
 def substeps_for(dt: float, omega0: float, c_damp_theta_max: float) -> int:
