@@ -52,6 +52,7 @@ class FullFit:
     iterations: int
     parameters: FullParameters  # the base parameters with the fitted coefficients
     residuals: list = None      # per flight (n, 3): fitted minus observed positions, m
+    laminar: str = "invariant"  # the laminar damping form fitted
 
     def as_dict(self) -> dict:
         out = dict(self.coefficients)
@@ -120,21 +121,20 @@ def fit_full(flights, names=DEFAULT_COEFFICIENTS, *, base: FullParameters | None
     res = shooting.fit(problems, c0, 1e-6 * typical, 1e3 * typical, np.ones(len(names), bool))
     coefficients = dict(zip(names, map(float, res.c)))
     return FullFit(coefficients, dict(zip(names, map(float, res.errors))), res.correlation(), res.rms, res.dof,
-                   chart, res.x0, res.iterations, base.replace(**coefficients), res.residuals)
+                   chart, res.x0, res.iterations, base.replace(**coefficients), res.residuals, laminar)
 
 
 def fmu_start_values(fit: FullFit, i: int) -> dict:
     """Start values of the full-model FMU for flight i: fitted coefficients and initial state
     (the FMU takes the axis and rates in the z chart)."""
-    inv = full_model(fit.chart).invariants
     x = fit.initial_states[i]
-    D = np.array(inv(x, fit.parameters.vector())[3]).ravel()
-    omega = np.array(inv(x, fit.parameters.vector())[2]).ravel()
+    _, _, omega, D, _ = (np.array(v).ravel() for v in full_model(fit.chart).invariants(x, fit.parameters.vector()))
     z = state_from_axis(x[0:3], x[6:9], D, omega, "z")
     values = dict(zip(("x0", "y0", "z0", "vx0", "vy0", "vz0"), map(float, x[[0, 1, 2, 6, 7, 8]])))
     values.update(theta0=float(z[3]), phi0=float(z[4]), dtheta0=float(z[9]), dphi0=float(z[10]),
                   dpsi0=float(z[11]))
     values.update(fit.parameters.flat())
+    values["laminar"] = fit.laminar
     return values
 
 
@@ -142,8 +142,6 @@ def fmu_forward_check(fit: FullFit, flights, fmu="full", fmi_version: int = 3) -
     """Each flight flown through the FMU (Co-Simulation, FMPy) with the fit's coefficients and
     initial state: rms against the data and the largest distance from the fit's own prediction (m)."""
     from beermat_fmi.simulate import simulate
-    names = tuple(fit.coefficients)
-    step = rk4_step(names, fit.chart)
     out = []
     for i, fl in enumerate(flights):
         t = fl.t - fl.t[0]
@@ -154,9 +152,8 @@ def fmu_forward_check(fit: FullFit, flights, fmu="full", fmi_version: int = 3) -
                           stop_time=float(t[-1]) + 1e-9, output_interval=dt, outputs=["x", "y", "z"])
         n = t.size
         fmu_xyz = np.stack([result["x"][:n], result["y"][:n], result["z"][:n]], 1)
-        pred = shooting.simulate(step, fit.initial_states[i], list(fit.coefficients.values()),
-                                 list(fit.parameters.vector()), dt, n)[:, :3]
         data = np.stack([fl.x, fl.y, fl.z], 1)
+        pred = data + fit.residuals[i]
         out.append({"rms_data": float(np.sqrt(np.mean(np.sum((fmu_xyz - data) ** 2, 1)) / 3)),
                     "max_from_fit": float(np.max(np.abs(fmu_xyz - pred)))})
     return out
