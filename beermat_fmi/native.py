@@ -20,9 +20,10 @@ import numpy as np
 
 from beermat_fmi import fmu_build, model as _model_pkg
 from beermat_fmi.fmu_build import codegen, compiler
+from beermat_fmi.fmu_build.shared_lists import SOLVER_METHODS, SOLVER_STATS
 
-METHODS = {"auto": 0, "ROW23": 1, "DOPRI54": 2}
-_STAT_NAMES = ("steps", "rejected", "nfev", "njev", "nlu", "nswitch", "steps_dopri", "steps_row")
+METHODS = {name: code for code, name in enumerate(SOLVER_METHODS)}
+_STAT_NAMES = SOLVER_STATS
 _DP = ctypes.POINTER(ctypes.c_double)
 _IP = ctypes.POINTER(ctypes.c_int)
 _LP = ctypes.POINTER(ctypes.c_long)
@@ -71,7 +72,7 @@ class NativeModel:
         self._lib = lib
         sizes = (ctypes.c_int * 6)()
         lib.bm_sizes(sizes)
-        self.n_x, self.n_u, self.n_p, self.n_y, self.n_chart, self.event_index = list(sizes)
+        self.n_x, self.n_u, self.n_p, self.n_y, self.n_chart, self.stop_event = list(sizes)
         lib.bm_simulate.restype = ctypes.c_int
         lib.bm_simulate.argtypes = [ctypes.c_int, ctypes.c_double, ctypes.c_double, ctypes.c_double,
                                     ctypes.c_double, ctypes.c_int, _DP, _DP, _DP,
@@ -90,7 +91,7 @@ class NativeModel:
                                        _DP, _DP, _DP, ctypes.c_double, ctypes.c_int, _DP, _LP]
         x0, p = self._vec(x0, self.n_x, "x0"), self._vec(p, self.n_p, "p")
         u = self._vec(np.zeros(self.n_u) if u is None else u, self.n_u, "u")
-        x_end, stats = np.empty(self.n_x), np.zeros(8, dtype=np.int_)
+        x_end, stats = np.empty(self.n_x), np.zeros(len(SOLVER_STATS), dtype=np.int_)
         sec = lib.bm_time_flight(int(repeats), solver_method(method), rtol, atol, int(chart),
                                  x0.ctypes.data_as(_DP), u.ctypes.data_as(_DP), p.ctypes.data_as(_DP),
                                  float(t_end), int(stop_at_event), x_end.ctypes.data_as(_DP),
@@ -133,6 +134,22 @@ class NativeModel:
     def outputs(self, x, p, u=None, chart: int = 0, t: float = 0.0) -> np.ndarray:
         return self._call("bm_outputs", self.n_y, chart, t, x, u, p)
 
+    def one_step(self, x0, p, h: float, *, method: str = "ROW23", u=None, t0: float = 0.0,
+                 chart: int = 0) -> tuple[np.ndarray, np.ndarray]:
+        """One step of fixed size h (s) from x0: (the new state, the method's error estimate)."""
+        x0, p = self._vec(x0, self.n_x, "x0"), self._vec(p, self.n_p, "p")
+        u = self._vec(np.zeros(self.n_u) if u is None else u, self.n_u, "u")
+        y1, err = np.empty(self.n_x), np.empty(self.n_x)
+        msg = ctypes.create_string_buffer(512)
+        lib = self._lib
+        lib.bm_one_step.argtypes = [ctypes.c_int, ctypes.c_double, ctypes.c_double, ctypes.c_int, _DP, _DP, _DP,
+                                    _DP, _DP, ctypes.c_char_p, ctypes.c_int]
+        if lib.bm_one_step(solver_method(method), float(h), float(t0), int(chart), x0.ctypes.data_as(_DP),
+                           u.ctypes.data_as(_DP), p.ctypes.data_as(_DP), y1.ctypes.data_as(_DP),
+                           err.ctypes.data_as(_DP), msg, len(msg)) != 0:
+            raise SolverError(msg.value.decode())
+        return y1, err
+
     def simulate(self, x0, p, t_out, *, u=None, t0: float = 0.0, chart: int = 0,
                  method: str = "auto", rtol: float = 1e-6, atol: float = 1e-9, h_fixed: float = 0.0,
                  stop_at_event: bool = False, log_steps: int = 0) -> NativeResult:
@@ -150,7 +167,7 @@ class NativeModel:
         x_out = np.empty((n, self.n_x))
         chart_out = np.empty(n, dtype=np.intc)
         result = np.empty(2 + self.n_x)
-        stats = np.zeros(8, dtype=np.int_)
+        stats = np.zeros(len(SOLVER_STATS), dtype=np.int_)
         cap = int(log_steps)
         log_t, log_h = np.empty(max(cap, 1)), np.empty(max(cap, 1))
         log_m = np.empty(max(cap, 1), dtype=np.intc)
@@ -206,7 +223,3 @@ def full_native(laminar: str = "invariant") -> NativeModel:
     _model_pkg.full.laminar_form(laminar)
     return native_model(f"BeerMat-{laminar}", lambda: full_spec(laminar))
 
-
-def effective_native() -> NativeModel:
-    from beermat_fmi.fmu_build.specs import effective_spec
-    return native_model("BeerMatEffective", effective_spec)

@@ -20,7 +20,7 @@ import numpy as np
 
 from beermat_fmi.integrate import fly as toolkit_fly
 from beermat_fmi.model import FullParameters, InitialConditions, full_model, initial_state
-from beermat_fmi.model.charts import SWITCH_THRESHOLD, axis_of, best_chart, change_chart
+from beermat_fmi.model.charts import axis_of, change_chart, select_chart
 from beermat_fmi.model.scipy_flight import fly as scipy_fly
 from beermat_fmi.native import full_native
 
@@ -113,8 +113,8 @@ def cvodes_flight(problem, integrators, chunk):
     """CVODES in chunks, the chart checked between chunks (as a Co-Simulation master would)."""
     chart, x, t, stats = problem.chart, problem.x0.copy(), 0.0, {"nfev": 0, "njev": 0, "nlu": 0}
     while t < problem.t_end - 1e-12:
-        if abs(np.cos(x[3])) > SWITCH_THRESHOLD:
-            new = best_chart(axis_of(x, chart))
+        new = select_chart(axis_of(x, chart), chart)          # the project's one chart rule
+        if new != chart:
             x, chart = change_chart(x, chart, new), new
         I = integrators[chart]
         x = np.array(I(x0=x, p=problem.p)["xf"]).ravel()

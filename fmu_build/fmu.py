@@ -20,13 +20,14 @@ import casadi as ca
 import fmpy
 
 from . import codegen, compiler
-from .interface import LAMINAR, SOLVERS, FmuInterface, Variable, effective_interface, full_interface
+from .interface import FmuInterface, Variable, effective_interface, full_interface
+from .shared_lists import CAUSALITIES, SETTINGS, VARIABLE_KINDS, VARIABLE_TYPES
 
 MODELS = {"full": full_interface, "effective": effective_interface}
 FMI_HEADERS = {2: ["fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"],
                3: ["fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h"]}
 SHARED_C = ["solver.c", "solver.h", "model.h", "model_problem.c", "model_problem.h", "fmu_common.c",
-            "fmu_common.h", "fmu_types.h"]
+            "fmu_common.h", "fmu_types.h", "state_io.h"]
 BASE_UNITS = {"m": {"m": 1}, "kg": {"kg": 1}, "s": {"s": 1}, "m/s": {"m": 1, "s": -1},
               "m/s2": {"m": 1, "s": -2}, "rad": {"rad": 1}, "rad/s": {"rad": 1, "s": -1},
               "rad/s2": {"rad": 1, "s": -2}, "kg/m3": {"kg": 1, "m": -3},
@@ -41,19 +42,14 @@ def fmu_filename(interface: FmuInterface, fmi_version: int) -> str:
     return f"{interface.identifier}-fmi{fmi_version}.fmu"
 
 
-def _with_event_variable(itf: FmuInterface) -> FmuInterface:
-    if not any(v.kind == "event" for v in itf.variables) and itf.spec.event_index is not None:
-        itf.variables.append(Variable("floor_indicator", "Float64", "local", "continuous", "event", 0, None, "m",
-                                      "event indicator of the floor: the height z while flying, 1 once landed",
-                                      initial="calculated"))
-        itf.__post_init__()
-    return itf
-
-
 def load_interface(model: str) -> FmuInterface:
     if model not in MODELS:
         raise ValueError(f"unknown model {model!r}; valid: {', '.join(MODELS)}")
-    return _with_event_variable(MODELS[model]())
+    itf = MODELS[model]()
+    events = sorted(v.index for v in itf.by_kind("event"))
+    if events != list(range(itf.spec.n_event)):
+        raise BuildError(f"{itf.identifier}: event indicator variables {events} for {itf.spec.n_event} indicators")
+    return itf
 
 
 def token(itf: FmuInterface) -> str:
@@ -82,8 +78,10 @@ def _fmu_functions(itf: FmuInterface) -> tuple[list, list, list]:
     init = []
     for k, fn in enumerate(itf.init):
         ic = ca.SX.sym("ic", fn.size1_in(0))
-        outs = fn(ic)
-        init.append(ca.Function(f"{spec.identifier}_init{k}", [ic], list(outs) if fn.n_out() > 1 else [outs]))
+        init.append(ca.Function(f"{spec.identifier}_init{k}", [ic], [fn(ic)]))
+    if itf.initial_chart is not None:
+        ic = ca.SX.sym("ic", itf.initial_chart.size1_in(0))
+        init.append(ca.Function(f"{spec.identifier}_init_chart", [ic], [itf.initial_chart(ic)]))
     return dd, ad, init
 
 
@@ -94,33 +92,28 @@ def _c_number(x: float) -> str:
 def _fmu_c(itf: FmuInterface, dd, ad, init) -> tuple[str, str]:
     """fmu_model.h and <Id>_fmu.c: the variable table and the generated FMU functions."""
     spec = itf.spec
-    kinds = {"time": "K_TIME", "param": "K_PARAM", "ic": "K_IC", "input": "K_INPUT", "state": "K_STATE",
-             "der": "K_DER", "output": "K_OUTPUT", "setting": "K_SETTING", "event": "K_EVENT"}
-    types = {"Float64": "T_FLOAT64", "Boolean": "T_BOOLEAN", "String": "T_STRING", "Int32": "T_INT32"}
-    caus = {"independent": "C_INDEPENDENT", "parameter": "C_PARAMETER", "input": "C_INPUT",
-            "output": "C_OUTPUT", "local": "C_LOCAL"}
-    has_laminar = any(v.name == "laminar" for v in itf.variables)
-    rows = []
+    rows, option_arrays = [], []
     for v in itf.variables:
+        options, n_options = "0", 0
         if v.type == "String":
-            start = (SOLVERS if v.name == "solver" else LAMINAR).index(v.start)
+            start = v.options.index(v.start)
+            options, n_options = f"options_{v.vr}", len(v.options)
+            option_arrays.append(f"static const char *const {options}[{n_options}] = "
+                                 f"{{{', '.join(chr(34) + o + chr(34) for o in v.options)}}};\n")
         elif v.type == "Boolean":
             start = int(bool(v.start))
         else:
             start = 0.0 if v.start is None else v.start
-        rows.append(f'    {{"{v.name}", {types[v.type]}, {kinds[v.kind]}, {v.index}, {caus[v.causality]}, '
-                    f'{_c_number(start)}, {_c_number(v.low or 0.0)}, {_c_number(v.high or 0.0)}, '
-                    f'{int(v.low is not None)}, {int(v.low_open)}, {int(v.high is not None)}}},')
-    state_out = [-1] * spec.n_x
-    from beermat_fmi.model import effective, full
-    names_y = full.OUTPUT_NAMES if spec.n_chart > 1 else effective.OUTPUT_NAMES
-    names_x = full.STATE_NAMES if spec.n_chart > 1 else effective.STATE_NAMES
-    for i, n in enumerate(names_x):
-        if n in names_y:
-            state_out[i] = names_y.index(n)
+        rows.append(f'    {{"{v.name}", T_{v.type.upper()}, K_{v.kind.upper()}, {v.index}, '
+                    f'C_{v.causality.upper()}, {_c_number(start)}, {_c_number(v.low or 0.0)}, '
+                    f'{_c_number(v.high or 0.0)}, {int(v.low is not None)}, {int(v.low_open)}, '
+                    f'{int(v.high is not None)}, {options}, {n_options}}},')
+    assert all(v.type in VARIABLE_TYPES and v.kind in VARIABLE_KINDS and v.causality in CAUSALITIES
+               for v in itf.variables)
+    state_out = [spec.output_names.index(n) if n in spec.output_names else -1 for n in spec.state_names]
     nominals = [v.nominal or 1.0 for v in itf.by_kind("state")]
     codes = {v.index: vr for vr, v in enumerate(itf.variables) if v.kind == "setting"}
-    setting_vr = [codes.get(code, -1) for code in range(max(codes) + 1)]
+    setting_vr = [codes.get(code, -1) for code in range(len(SETTINGS))]
     header = f"""/* generated by beermat_fmi.fmu_build.fmu for {itf.identifier} */
 #ifndef FMU_MODEL_H
 #define FMU_MODEL_H
@@ -128,18 +121,11 @@ def _fmu_c(itf: FmuInterface, dd, ad, init) -> tuple[str, str]:
 #include "model_config.h"
 #define FMU_NVARS {len(itf.variables)}
 #define FMU_NIC {len(itf.ic_names)}
-#define FMU_NEVENT {0 if spec.event_index is None else 1}
 #define FMU_TOKEN "{token(itf)}"
-#define FMU_HAS_LAMINAR {int(has_laminar)}
-#define FMU_N_SOLVERS {len(SOLVERS)}
-#define FMU_N_LAMINAR {len(LAMINAR)}
-static const char *const fmu_solver_names[FMU_N_SOLVERS] = {{{", ".join(f'"{s}"' for s in SOLVERS)}}};
-static const char *const fmu_laminar_names[FMU_N_LAMINAR] = {{{", ".join(f'"{s}"' for s in LAMINAR)}}};
 extern const FmuVar fmu_vars[FMU_NVARS];
 extern const double fmu_nominals[MODEL_NX];
 extern const int fmu_state_output_index[MODEL_NX];
-#define FMU_N_SETTING_VRS {len(setting_vr)}
-extern const int fmu_setting_vr[FMU_N_SETTING_VRS];
+extern const int fmu_setting_vr[FMU_N_SETTINGS];
 int fmu_model_initial_state(const double *ic, int *chart, double *x);
 int fmu_model_directional(int chart, double t, const double *x, const double *u, const double *p,
                           const double *sx, const double *su, double *dxdot, double *dy);
@@ -147,21 +133,18 @@ int fmu_model_adjoint(int chart, double t, const double *x, const double *u, con
                       const double *bxdot, const double *by, double *bx, double *bu);
 #endif
 """
-    charted = spec.n_chart > 1
+    charted = itf.initial_chart is not None
     init_code = (f"""
 int fmu_model_initial_state(const double *ic, int *chart, double *x) {{
-    double D[3], xk[MODEL_NX];
+    double code;
     const double *arg[1] = {{ic}};
-    double *res[2] = {{D, xk}};
-    int best = 0;
-    if (call_{init[0].name()}(arg, res)) return -1;
-    for (int i = 1; i < 3; i++)
-        if (fabs(D[i]) < fabs(D[best])) best = i;
-    switch (best) {{
-{"".join(f"    case {k}: if (call_{f.name()}(arg, res)) return -1; break;{chr(10)}" for k, f in enumerate(init))}    default: return -1;
+    double *res[1] = {{&code}};
+    if (call_{init[-1].name()}(arg, res)) return -1;
+    res[0] = x;
+    switch ((int)code) {{
+{"".join(f"    case {k}: if (call_{f.name()}(arg, res)) return -1; break;{chr(10)}" for k, f in enumerate(init[:-1]))}    default: return -1;
     }}
-    memcpy(x, xk, sizeof xk);
-    *chart = best;
+    *chart = (int)code;
     return 0;
 }}
 """ if charted else f"""
@@ -180,12 +163,13 @@ int fmu_model_initial_state(const double *ic, int *chart, double *x) {{
 #include "fmu_model.h"
 #include "{spec.identifier}_casadi.h"
 {"".join(codegen._caller(f) for f in [*dd, *ad, *init])}
+{"".join(option_arrays)}
 const FmuVar fmu_vars[FMU_NVARS] = {{
 {chr(10).join(rows)}
 }};
 const double fmu_nominals[MODEL_NX] = {{{", ".join(_c_number(n) for n in nominals)}}};
 const int fmu_state_output_index[MODEL_NX] = {{{", ".join(map(str, state_out))}}};
-const int fmu_setting_vr[FMU_N_SETTING_VRS] = {{{", ".join(map(str, setting_vr))}}};   /* by setting code */
+const int fmu_setting_vr[FMU_N_SETTINGS] = {{{", ".join(map(str, setting_vr))}}};   /* by setting code */
 {init_code}
 int fmu_model_directional(int chart, double t, const double *x, const double *u, const double *p,
                           const double *sx, const double *su, double *dxdot, double *dy) {{
@@ -218,18 +202,26 @@ def _dependencies(itf: FmuInterface) -> dict:
     ic = ca.SX.sym("ic", len(itf.ic_names))
     dx_xu, dy_xu, dx0, dy0, x0d = set(), set(), set(), set(), set()
     known_init = ca.vertcat(ic, p, u)
+    stop0, chart0 = set(), set()       # discrete initial unknowns: which knowns they depend on at all
+    events = spec.event_rates()
     for k in range(spec.n_chart):
         f, y = spec.rhs[k](t, x, u, p), spec.outputs[k](t, x, u, p)
         xu = ca.vertcat(x, u)
         for S, target in ((ca.jacobian(f, xu).sparsity(), dx_xu), (ca.jacobian(y, xu).sparsity(), dy_xu)):
             target.update(zip(S.get_triplet()[0], S.get_triplet()[1]))
-        fn = itf.init[k]
-        xk = fn(ic)[1] if fn.n_out() > 1 else fn(ic)
+        xk = itf.init[k](ic)
         f0, y0 = spec.rhs[k](t, xk, u, p), spec.outputs[k](t, xk, u, p)
         for expr, target in ((f0, dx0), (y0, dy0), (xk, x0d)):
             S = ca.jacobian(expr, known_init).sparsity()
             target.update(zip(S.get_triplet()[0], S.get_triplet()[1]))
-    return dict(dx_xu=dx_xu, dy_xu=dy_xu, dx0=dx0, dy0=dy0, x0=x0d,
+        if spec.stop_event is not None:
+            g, gdot = events[k](t, xk, u, p)
+            stop = ca.vertcat(g[spec.stop_event], gdot[spec.stop_event])
+            stop0.update(j for j in range(known_init.numel()) if ca.depends_on(stop, known_init[j]))
+    if itf.initial_chart is not None:
+        c0 = itf.initial_chart(ic)
+        chart0.update(j for j in range(ic.numel()) if ca.depends_on(c0, ic[j]))
+    return dict(dx_xu=dx_xu, dy_xu=dy_xu, dx0=dx0, dy0=dy0, x0=x0d, stop0=stop0, chart0=chart0,
                 n_ic=len(itf.ic_names), n_p=spec.n_p, n_x=spec.n_x)
 
 
@@ -264,7 +256,7 @@ def _structure(itf: FmuInterface):
             outputs.append((v, deps(dep["dy_xu"], v.index, xu_var)))
         elif v.kind == "state":
             outputs.append((v, [v]))
-        else:       # the discrete chart: no direct dependence on current knowns
+        else:       # discrete outputs (chart, landing, statistics): no direct dependence on current knowns
             outputs.append((v, []))
     derivatives = [(v, deps(dep["dx_xu"], v.index, xu_var)) for v in itf.by_kind("der")]
     initial = []
@@ -275,9 +267,12 @@ def _structure(itf: FmuInterface):
             initial.append((v, deps(dep["dx0"], v.index, init_var)))
         elif v.kind == "output":
             initial.append((v, deps(dep["dy0"], v.index, init_var)))
-        elif v.kind == "setting" and v.causality == "output":   # chart: from the initial axis; landing: none
-            initial.append((v, [w for w in itf.by_kind("ic") if w.name in ("theta0", "phi0")]
-                            if v.name == "chart" else []))
+        elif v.kind in ("stopped", "stop_time"):
+            initial.append((v, deps(((0, j) for j in dep["stop0"]), 0, init_var)))
+        elif v.kind == "chart":
+            initial.append((v, deps(((0, j) for j in dep["chart0"]), 0, init_var)))
+        elif v.kind == "statistic":
+            initial.append((v, []))
     return outputs, derivatives, sorted(initial, key=lambda e: e[0].vr)
 
 
@@ -336,7 +331,7 @@ def model_description(itf: FmuInterface, fmi_version: int, sources: list[str]) -
     cats = ('  <LogCategories>\n    <Category name="logEvents" description="events: initialization, chart changes, landing"/>\n'
             '    <Category name="logStatusError" description="errors"/>\n  </LogCategories>\n')
     default = '  <DefaultExperiment startTime="0" stopTime="2" tolerance="1e-06" stepSize="0.002"/>\n'
-    n_event = 0 if itf.spec.event_index is None else 1
+    n_event = itf.spec.n_event
     if fmi_version == 2:
         head = (f'<?xml version="1.0" encoding="UTF-8"?>\n<fmiModelDescription fmiVersion="2.0"'
                 f'{_attrs(modelName=ident, guid=token(itf), description=itf.description, generationTool="beermat-fmi", variableNamingConvention="flat", numberOfEventIndicators=n_event)}>\n'
@@ -428,6 +423,8 @@ def write_sources(itf: FmuInterface, fmi_version: int, dest: Path) -> list[str]:
     header, body = _fmu_c(itf, dd, ad, init)
     (dest / "fmu_model.h").write_text(header)
     (dest / f"{itf.identifier}_fmu.c").write_text(body)
+    codegen.write_namespace(dest, itf.identifier, [dest / f"{itf.identifier}_model.c", dest / f"{itf.identifier}_fmu.c",
+                                                   *(codegen.C_DIR / n for n in codegen.INTERNAL_C)])
     for name in SHARED_C + [f"fmi{fmi_version}Functions.c"]:
         shutil.copy(codegen.C_DIR / name, dest / name)
     headers = Path(fmpy.__file__).parent / "c-code"

@@ -20,10 +20,14 @@ from beermat_fmi.model.parameters import (Aerodynamics, Disk, EffectiveConstants
                                           Torque)
 
 from .codegen import ModelSpec
+from .shared_lists import FMU_STATISTICS, SETTINGS, SOLVER_METHODS, SOLVER_STATS
 from .specs import effective_spec, full_spec
 
-SOLVERS = ("auto", "ROW23", "DOPRI54")
+SOLVERS = SOLVER_METHODS
 LAMINAR = full.LAMINAR_FORMS
+#: the tolerances' declared ranges: where the embedded solvers mean something
+RTOL_RANGE = (1e-12, 0.1)
+ATOL_RANGE = (1e-15, 0.1)
 
 
 @dataclass
@@ -32,8 +36,8 @@ class Variable:
     type: str                   # Float64, Boolean, String, Int32
     causality: str              # independent, parameter, input, output, local
     variability: str            # fixed, continuous, discrete
-    kind: str                   # time, param, ic, input, state, der, output, setting
-    index: int = 0              # into p, ic, u, x or y (or setting code)
+    kind: str                   # one of shared_lists.VARIABLE_KINDS
+    index: int = 0              # into p, ic, u, x, y or g (or the setting's or statistic's code)
     start: object = None
     unit: str = ""
     description: str = ""
@@ -43,6 +47,7 @@ class Variable:
     initial: str | None = None  # exact, calculated
     derivative_of: int | None = None   # vr of the state (derivatives)
     nominal: float | None = None
+    options: tuple = ()         # String variables: the allowed values
     vr: int = -1
 
 
@@ -53,8 +58,8 @@ class FmuInterface:
     spec: ModelSpec
     variables: list[Variable]
     ic_names: tuple
-    init: list                  # per chart: ic -> (D, x)  (charted) or ic -> x
-    settings: dict = field(default_factory=dict)
+    init: list                  # per chart: ic -> x (the initial state in that chart)
+    initial_chart: ca.Function | None = None    # ic -> the chart to start in (charted models)
 
     def __post_init__(self):
         for vr, v in enumerate(self.variables):
@@ -84,25 +89,41 @@ def _meta_vars(groups, kind: str, names=None) -> list[Variable]:
     return out
 
 
-def _common_settings() -> list[Variable]:
-    return [
-        Variable("t_landing", "Float64", "output", "discrete", "setting", 7, None, "s",
+def _setting(name, type_, start, description, **kw) -> Variable:
+    return Variable(name, type_, "parameter", "fixed", "setting", SETTINGS.index(kw.pop("code", name)), start,
+                    description=description, initial="exact", **kw)
+
+
+def _common_settings(event_names: dict) -> list[Variable]:
+    """Solver settings, the floor as the terminal event, statistics and event indicators."""
+    r_lo, r_hi = RTOL_RANGE
+    a_lo, a_hi = ATOL_RANGE
+    settings = [
+        Variable("t_landing", "Float64", "output", "discrete", "stop_time", 0, None, "s",
                  "time of the landing on the floor (0 while flying)", initial="calculated"),
-        Variable("landed", "Boolean", "output", "discrete", "setting", 8, None, "",
+        Variable("landed", "Boolean", "output", "discrete", "stopped", 0, None, "",
                  "the disk has landed on the floor", initial="calculated"),
-        Variable("rtol", "Float64", "parameter", "fixed", "setting", 0, 1e-6, "",
-                 "relative tolerance of the Co-Simulation solver", 0.0, True, None, "exact"),
-        Variable("atol", "Float64", "parameter", "fixed", "setting", 1, 1e-9, "",
-                 "absolute tolerance of the Co-Simulation solver", 0.0, True, None, "exact"),
-        Variable("floor", "Boolean", "parameter", "fixed", "setting", 2, True, "",
-                 "the floor z = 0 ends the flight (false: fly through it)", initial="exact"),
-        Variable("terminate_on_landing", "Boolean", "parameter", "fixed", "setting", 3, False, "",
-                 "on landing terminate the simulation (false: the disk rests on the floor, outputs frozen)",
-                 initial="exact"),
-        Variable("solver", "String", "parameter", "fixed", "setting", 4, "auto", "",
-                 "Co-Simulation solver: auto (DOPRI54, switching to ROW23 when stiff), ROW23 or DOPRI54",
-                 initial="exact"),
+        _setting("rtol", "Float64", 1e-6, f"relative tolerance of the Co-Simulation solver ({r_lo:g} .. {r_hi:g}; "
+                 "an importer's tolerance sets it unless it is set explicitly)", low=r_lo, high=r_hi),
+        _setting("atol", "Float64", 1e-9, f"absolute tolerance of the Co-Simulation solver ({a_lo:g} .. {a_hi:g}, "
+                 "in the units of each state)", low=a_lo, high=a_hi),
+        _setting("floor", "Boolean", True, "the floor z = 0 ends the flight (false: fly through it); "
+                 "a start below it is an error, one on it moving down lands at the start", code="stop_event"),
+        _setting("terminate_on_landing", "Boolean", False, "on landing terminate the simulation (false: the disk "
+                 "rests on the floor, outputs frozen)", code="terminate_on_stop"),
+        _setting("solver", "String", "auto", "Co-Simulation solver: auto (DOPRI54, switching to ROW23 when stiff), "
+                 "ROW23 or DOPRI54", options=SOLVER_METHODS),
     ]
+    stats = [Variable(name, "Int32", "output", "discrete", "statistic", SOLVER_STATS.index(stat), None, "",
+                      f"{text} (Co-Simulation; 0 in Model Exchange)", initial="calculated")
+             for name, stat, text in FMU_STATISTICS]
+    events = [Variable(name, "Float64", "local", "continuous", "event", i, None, unit, text, initial="calculated")
+              for i, (name, unit, text) in event_names.items()]
+    return settings + stats + events
+
+
+_FLOOR_EVENT = (0, ("floor_indicator", "m", "event indicator of the floor: the height z while flying, "
+                    "1 once landed or without floor"))
 
 
 _UNITS = {"x": "m", "y": "m", "z": "m", "theta": "rad", "phi": "rad", "psi": "rad",
@@ -146,19 +167,21 @@ def full_interface() -> FmuInterface:
     outputs = [Variable(n, "Float64", "output", "continuous", "output", full.OUTPUT_NAMES.index(n), None,
                         "" if out_text[n][0] == "1" else out_text[n][0], out_text[n][1], initial="calculated")
                for n in out_text]
-    settings = _common_settings() + [
-        Variable("laminar", "String", "parameter", "fixed", "setting", 5, "invariant", "",
+    chart_event = (1, ("chart_indicator", "", "event indicator of the chart boundary: 0.8 - |cos theta| "
+                       "(the chart changes where it falls through 0), 1 once landed"))
+    settings = _common_settings(dict([_FLOOR_EVENT, chart_event])) + [
+        Variable("laminar", "String", "parameter", "fixed", "option", spec.n_p - 1, "invariant", "",
                  "laminar damping: invariant (torque, chart-free; default) or paper (the appendix literally)",
-                 initial="exact"),
-        Variable("chart", "Int32", "output", "discrete", "setting", 6, None, "",
+                 initial="exact", options=LAMINAR),
+        Variable("chart", "Int32", "output", "discrete", "chart", 0, None, "",
                  "coordinate chart of the angles: 0 x, 1 y, 2 z", initial="calculated")]
     time = [Variable("time", "Float64", "independent", "continuous", "time", 0, None, "s", "simulation time")]
-    init = [charts.initial_state_function(k) for k in range(3)]
+    init = [_second_output(charts.initial_state_function(k)) for k in range(3)]
     return FmuInterface("BeerMat", "Flying spinning thin disk: the full 12-state rigid-body model of "
                         "Ostmeyer, Schuermann, Urbach, Eur. Phys. J. Plus 136, 769 (2021)",
                         spec, time + params + ics + [v for v in settings if v.type == "Float64"] + inputs
                         + states + outputs + [v for v in settings if v.type != "Float64"],
-                        charts.IC_NAMES, init)
+                        charts.IC_NAMES, init, charts.initial_chart_function())
 
 
 def effective_interface() -> FmuInterface:
@@ -180,10 +203,10 @@ def effective_interface() -> FmuInterface:
     ics = _meta_vars((EffectiveInitialConditions,), "ic", [f"{n}0" for n in ic_names])
     states = _states_and_derivatives(effective.STATE_NAMES, ("x", "y", "z", "vx", "vy", "vz", "vartheta"))
     outputs = [Variable("lambda", "Float64", "output", "continuous", "output", 7, None, "1/s",
-                        "decay rate of the tilt linearised about backspin at the current speed",
+                        "slow decay rate of the tilt linearised about backspin at the current speed (minus the largest real part of its eigenvalues; defined in every regime)",
                         initial="calculated")]
     time = [Variable("time", "Float64", "independent", "continuous", "time", 0, None, "s", "simulation time")]
-    settings = _common_settings()
+    settings = _common_settings(dict([_FLOOR_EVENT]))
     ic = ca.SX.sym("ic", len(ic_names))
     init = [ca.Function("initial_state_effective", [ic], [ic], ["ic"], ["x"])]
     return FmuInterface("BeerMatEffective", "Effective theory of a flying spinning thin disk "
@@ -191,6 +214,12 @@ def effective_interface() -> FmuInterface:
                         spec, time + phys + consts + ics + [v for v in settings if v.type == "Float64"]
                         + states + outputs + [v for v in settings if v.type != "Float64"],
                         tuple(f"{n}0" for n in ic_names), init)
+
+
+def _second_output(fn: ca.Function) -> ca.Function:
+    """ic -> x of an initial-state Function ic -> (D, x)."""
+    ic = ca.SX.sym("ic", fn.size1_in(0))
+    return ca.Function(fn.name(), [ic], [fn(ic)[1]], ["ic"], ["x"])
 
 
 def full_spec_with_laminar_option() -> ModelSpec:
@@ -207,5 +236,9 @@ def full_spec_with_laminar_option() -> ModelSpec:
     for k in range(3):
         t, x, u, p = ca.SX.sym("t"), ca.SX.sym("x", inv.n_x), ca.SX.sym("u", inv.n_u), ca.SX.sym("p", n_p)
         outputs.append(ca.Function(f"BeerMat_out{k}", [t, x, u, p], [inv.outputs[k](t, x, u, p[:inv.n_p])]))
-    inv.rhs, inv.outputs, inv.n_p = rhs, outputs, n_p
+    events = []
+    for k in range(3):
+        t, x, u, p = ca.SX.sym("t"), ca.SX.sym("x", inv.n_x), ca.SX.sym("u", inv.n_u), ca.SX.sym("p", n_p)
+        events.append(ca.Function(f"BeerMat_g{k}", [t, x, u, p], [inv.events[k](t, x, u, p[:inv.n_p])]))
+    inv.rhs, inv.outputs, inv.events, inv.n_p = rhs, outputs, events, n_p
     return inv

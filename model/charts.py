@@ -67,22 +67,62 @@ def axis_of(x: np.ndarray, chart: int | str) -> np.ndarray:
     return D
 
 
+# ---- the chart-selection rule: defined here once, used by the generated C, the SciPy reference
+# ---- flight, the benchmarks and the numeric helpers below
+
+def chart_boundary(theta, threshold=SWITCH_THRESHOLD):
+    """threshold - |D_k| = threshold - |cos theta| of the current chart k: > 0 while k is kept
+    (CasADi or float); its fall through 0 is the chart change, a state event."""
+    return threshold - (ca.fabs(ca.cos(theta)) if isinstance(theta, (ca.SX, ca.MX)) else abs(math.cos(theta)))
+
+
+@functools.lru_cache(maxsize=None)
+def chart_rule() -> ca.Function:
+    """CasADi Function (D, chart, threshold) -> the chart to use next.
+
+    Keep ``chart`` while |D_chart| <= threshold, else take the chart whose
+    axis is most nearly perpendicular to D (argmin |D_k|, lowest index on
+    ties). The hysteresis band between 1/sqrt(3) and ``threshold`` means a
+    freshly selected chart is kept for a finite time: no chattering.
+    """
+    D, k, threshold = ca.SX.sym("D", 3), ca.SX.sym("chart"), ca.SX.sym("threshold")
+    a = ca.fabs(D)
+    best01 = ca.if_else(a[1] < a[0], 1, 0)
+    best = ca.if_else(a[2] < ca.fmin(a[0], a[1]), 2, best01)
+    current = ca.if_else(k == 0, a[0], ca.if_else(k == 1, a[1], a[2]))
+    return ca.Function("chart_rule", [D, k, threshold], [ca.if_else(current <= threshold, k, best)],
+                       ["D", "chart", "threshold"], ["next"])
+
+
 def best_chart(D: np.ndarray) -> int:
-    """The chart whose axis is most nearly perpendicular to D (lowest index on ties)."""
-    return int(np.argmin(np.abs(np.asarray(D, dtype=float))))
+    """The chart whose axis is most nearly perpendicular to D (the rule with no chart kept)."""
+    return int(chart_rule()(np.asarray(D, dtype=float), 0, -1.0))
 
 
 def select_chart(D: np.ndarray, current: int | str,
                  threshold: float = SWITCH_THRESHOLD) -> int:
-    """Chart to use next: keep ``current`` while |D_current| <= threshold, else the best.
-
-    The hysteresis band between 1/sqrt(3) and ``threshold`` means a freshly
-    selected chart is kept for a finite time, so there is no chattering.
-    """
+    """Chart to use next by :func:`chart_rule`: keep ``current`` while |D_current| <= threshold."""
     k = chart_index(current)
     if not 1 / math.sqrt(3) < threshold < 1:
         raise ValueError(f"threshold must lie in (1/sqrt(3), 1), got {threshold!r}")
-    return k if abs(D[k]) <= threshold else best_chart(D)
+    return int(chart_rule()(np.asarray(D, dtype=float), k, threshold))
+
+
+@functools.lru_cache(maxsize=None)
+def next_chart_function(chart: int | str, threshold: float = SWITCH_THRESHOLD) -> ca.Function:
+    """CasADi Function x (in chart k) -> the chart to use next, by :func:`chart_rule`."""
+    k = chart_index(chart)
+    x = ca.SX.sym("x", len(STATE_NAMES))
+    D = axis_frame(x[STATE_NAMES.index("theta")], x[STATE_NAMES.index("phi")], k)[0]
+    return ca.Function(f"next_chart_{'xyz'[k]}", [x], [chart_rule()(D, k, threshold)], ["x"], ["next"])
+
+
+@functools.lru_cache(maxsize=None)
+def initial_chart_function() -> ca.Function:
+    """CasADi Function ic -> the best chart for the initial axis (ic ordered as IC_NAMES)."""
+    ic = ca.SX.sym("ic", len(IC_NAMES))
+    D, _ = _initial_axis_and_omega(ic)
+    return ca.Function("initial_chart", [ic], [chart_rule()(D, 0, -1.0)], ["ic"], ["chart"])
 
 
 def paper_chart_change(i: int, f: int, theta: float, phi: float,

@@ -35,13 +35,19 @@ def _named(p):
 
 
 def decay_rate_expression(P: dict, v):
-    """Exact slow rate lambda of the tilt linearised about backspin (1/s); NaN if underdamped."""
+    """Slow decay rate lambda of the tilt linearised about backspin (1/s), for every parameter set.
+
+    The linearised tilt obeys d'' + 2 damp d' + stiff d = 0 with eigenvalues
+    -damp +- sqrt(damp^2 - stiff); lambda is minus the largest real part:
+    damp - sqrt(damp^2 - stiff) when overdamped, damp when underdamped.
+    """
     A = ca.pi * P["r"] ** 2
     I = P["m"] * P["r"] ** 2 / 4
     K = P["rho"] * P["r"] * A / I
     damp = P["c_damp_theta"] * P["omega0"] ** 2
     stiff = K * (P["c_pot"] * v ** 2 + P["c_rot"] * A * P["omega0"] ** 2)
-    return damp - ca.sqrt(damp ** 2 - stiff)
+    disc = damp ** 2 - stiff
+    return ca.if_else(disc > 0, damp - ca.sqrt(ca.fmax(disc, 0)), damp)
 
 
 @functools.lru_cache(maxsize=None)

@@ -187,9 +187,9 @@ def invariants_expression(s: Symbols, chart: int):
 class FullModel:
     """Named CasADi Functions of the full model in one chart.
 
-    rhs(x, wind, p) -> xdot; jac_x(x, wind, p) -> d xdot/dx (AD); jac_t is
-    zero (autonomous); outputs(x, wind, p) -> y; invariants(x, p) ->
-    (energy, L, omega, D, spin); torques(x, wind, p) -> (lift torque, force).
+    rhs(x, wind, p) -> xdot; jac_x(x, wind, p) -> d xdot/dx (AD; the model is
+    autonomous, so d xdot/dt = 0); outputs(x, wind, p) -> y; invariants(x, p)
+    -> (energy, L, omega, D, spin); aero(x, wind, p) -> (lift torque, force).
     """
     chart: int
     laminar: str

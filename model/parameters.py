@@ -159,13 +159,6 @@ class FullParameters:
         return Disk.field_names() + Environment.field_names() + \
             Aerodynamics.field_names() + Torque.field_names()
 
-    @classmethod
-    def info(cls, name: str) -> dict:
-        for group_cls in (Disk, Environment, Aerodynamics, Torque):
-            if name in group_cls.field_names():
-                return group_cls.field_info(name)
-        raise ParameterError(f"unknown parameter {name!r}; valid: {', '.join(cls.names())}")
-
     def flat(self) -> dict[str, float]:
         out: dict[str, float] = {}
         for group in self.GROUPS:

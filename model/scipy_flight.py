@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from .charts import SWITCH_THRESHOLD, best_chart, change_chart, initial_state, axis_of
+from .charts import SWITCH_THRESHOLD, axis_of, best_chart, change_chart, chart_boundary, initial_state
 from .full import OUTPUT_NAMES, full_model
 from .parameters import FullParameters, InitialConditions
 
@@ -95,7 +95,7 @@ def fly(params: FullParameters, t_end: float, initial: InitialConditions | tuple
             return np.asarray(model.jac_x(y, wind, p))
 
         def chart_event(_t, y):
-            return switch_threshold - abs(math.cos(y[3]))
+            return chart_boundary(y[3], switch_threshold)
         chart_event.terminal, chart_event.direction = True, -1
 
         def floor_event(_t, y):

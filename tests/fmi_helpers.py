@@ -1,5 +1,6 @@
 """Driving an FMU through FMPy's low-level API, with its log messages captured."""
 
+import shutil
 from ctypes import byref
 
 from fmpy import extract, read_model_description
@@ -14,9 +15,12 @@ from fmpy import calloc, free
 class Opened:
     """An instance with its model description, value references by name and captured log."""
 
-    def __init__(self, path, version, kind="cs", name="instance", instantiate=True, **kwargs):
-        self.md = read_model_description(path)
-        self.dir = extract(path)
+    def __init__(self, path, version, kind="cs", name="instance", instantiate=True, unzipped=None, md=None,
+                 **kwargs):
+        """unzipped, md: an extraction and model description to share (close() then keeps the folder)."""
+        self.md = md or read_model_description(path)
+        self.own_dir = unzipped is None
+        self.dir = extract(path) if unzipped is None else unzipped
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
         self.log = []
         ident = (self.md.coSimulation if kind == "cs" else self.md.modelExchange).modelIdentifier
@@ -78,6 +82,41 @@ class Opened:
 
     def free(self):
         self.fmu.freeInstance()
+
+    def close(self):
+        """Free the instance, unload the library and remove the extracted FMU."""
+        try:
+            self.fmu.freeInstance()
+        finally:
+            if self.own_dir:
+                self.fmu.freeLibrary()
+                shutil.rmtree(self.dir, ignore_errors=True)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def save_state(self) -> bytes:
+        """The FMU state, serialised."""
+        f = self.fmu
+        state = f.getFMUState()
+        data = f.serializeFMUState(state)
+        f.freeFMUState(state)
+        return data
+
+    def restore_state(self, data: bytes):
+        """Deserialise a state and set it (an error raises FMICallException)."""
+        f = self.fmu
+        if self.version == 2:
+            state = f.deSerializeFMUstate(data)
+        else:
+            from fmpy.fmi3 import fmi3FMUState
+            state = fmi3FMUState()
+            f.deserializeFMUState(data, state)
+        f.setFMUState(state)
+        f.freeFMUState(state)
 
 
 def expect_error(call, *args, **kwargs):

@@ -43,3 +43,9 @@ def blow_up():
     """y' = y^2, y(0) = 1: y = 1/(1 - t), singular at t = 1."""
     t, x, p = _sym(1, 0)
     return native_model("test-blowup", lambda: ode_spec("blow", t, x, p, x[0] ** 2))
+
+
+def dahlquist():
+    """y' = lambda y (lambda = p): one step of size h multiplies y by the method's R(h lambda)."""
+    t, x, p = _sym(1, 1)
+    return native_model("test-dahlquist", lambda: ode_spec("dahl", t, x, p, p[0] * x[0]))

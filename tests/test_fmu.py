@@ -280,8 +280,8 @@ def test_rebuild_from_sources_gives_the_same_results(fmus, key, tmp_path):
 @pytest.mark.parametrize("version", [2, 3])
 @pytest.mark.parametrize("name, value, words", [
     ("m", -0.01, "m must be > 0"), ("m", 0.0, "m must be > 0"), ("r", 0.0, "r must be > 0"),
-    ("m", float("nan"), "m must be finite"), ("rtol", 0.0, "rtol must be > 0"),
-    ("rtol", -1e-6, "rtol must be > 0"), ("theta0", 4.0, "theta0 must be <= 3.14159"),
+    ("m", float("nan"), "m must be finite"), ("rtol", 0.0, "rtol must be >= 1e-12"),
+    ("rtol", -1e-6, "rtol must be >= 1e-12"), ("theta0", 4.0, "theta0 must be <= 3.14159"),
 ])
 def test_bad_parameter_values_are_rejected_with_a_message(fmus, version, name, value, words):
     o = Opened(fmus[("full", version)], version, "cs")
@@ -294,7 +294,7 @@ def test_unknown_solver_and_laminar_form(fmus, version):
     o = Opened(fmus[("full", version)], version, "cs")
     assert expect_error(o.set, solver="RK4") == 3
     assert "unknown solver 'RK4'; valid: auto, ROW23, DOPRI54" in o.messages()
-    assert expect_error(o.set, laminar="turbulent") == 3 and "unknown laminar form" in o.messages()
+    assert expect_error(o.set, laminar="turbulent") == 3 and "unknown laminar 'turbulent'; valid: invariant, paper" in o.messages()
     o.set(solver="ROW23", laminar="paper")
     if version == 2:
         o.fmu.setupExperiment()

@@ -1,11 +1,18 @@
-"""Call-sequence fuzzing of the FMUs (Hypothesis): random legal and illegal FMI calls with wild values.
+"""Call-sequence fuzzing of the FMUs (Hypothesis): random legal and illegal FMI calls with wild values,
+start times far from 0, starts below the floor, tolerances anywhere in (0, 1e300], wind changed
+between steps, corrupted FMU states, and states restored in another process.
 
-CI runs a bounded number of examples; a longer run:
-    BEERMAT_FUZZ_EXAMPLES=2000 pytest tests/test_fuzz.py
+CI runs a bounded number of examples; the long run (every property, 4 FMU variants each):
+    BEERMAT_FUZZ_EXAMPLES=25000 pytest tests/test_fuzz.py -k never_crash
 """
 
+import json
 import math
 import os
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -35,6 +42,16 @@ ACTION = st.one_of(
                      ("get_state",), ("set_state",), ("serialize",)]),
 )
 LEGAL_STATUSES = {0, 1, 2, 3}
+START_TIME = st.one_of(st.sampled_from([0.0, -5.0, 1e3, 1e6, 5.25e5, 1.7e9, 1e9]), st.floats(-1e9, 1e9))
+TOLERANCE = st.one_of(st.floats(1e-320, 1e300), st.sampled_from([1e-12, 0.1, 1e-13, 0.2, 1e300, 5e-324]))
+EDGE = st.one_of(
+    st.tuples(st.just("enter_init_at"), START_TIME, st.one_of(st.none(), TOLERANCE)),
+    st.tuples(st.just("set_named"), st.sampled_from(["rtol", "atol"]), TOLERANCE),
+    st.tuples(st.just("set_named"), st.sampled_from(["z0", "vz0"]), st.floats(-2, 0.5)),
+    st.tuples(st.just("set_named"), st.sampled_from(["wind_x", "wind_y", "wind_z"]), st.floats(-20, 20)),
+    st.tuples(st.just("step_from_now"), st.floats(1e-6, 0.5)),
+    st.tuples(st.just("deserialize"), st.binary(max_size=64), st.integers(0, 10 ** 6)),
+)
 
 
 def _act(o, action, saved):
@@ -61,8 +78,9 @@ def _act(o, action, saved):
         dx = np.empty(o.nx)
         (f.getDerivatives if v == 2 else f.getContinuousStateDerivatives)(dx.ctypes.data_as(o.dp), o.nx)
     elif name == "indicators" and o.kind == "me":
-        g = np.empty(1)
-        f.getEventIndicators(g.ctypes.data_as(o.dp), 1)
+        n = o.md.numberOfEventIndicators
+        g = np.empty(max(n, 1))
+        f.getEventIndicators(g.ctypes.data_as(o.dp), n)
     elif name == "completed" and o.kind == "me":
         f.completedIntegratorStep()
     elif name == "enter_event" and o.kind == "me":
@@ -87,6 +105,28 @@ def _act(o, action, saved):
         (f.setFMUstate if v == 2 else f.setFMUState)(saved[-1])
     elif name == "serialize" and saved:
         (f.serializeFMUstate if v == 2 else f.serializeFMUState)(saved[-1])
+    elif name == "enter_init_at":
+        if v == 2:
+            f.setupExperiment(tolerance=action[2], startTime=action[1])
+            f.enterInitializationMode()
+        else:
+            f.enterInitializationMode(tolerance=action[2], startTime=action[1])
+    elif name == "set_named" and action[1] in o.vr:
+        (f.setReal if v == 2 else f.setFloat64)([o.vr[action[1]]], [action[2]])
+    elif name == "step_from_now" and o.kind == "cs":
+        t = (f.getReal if v == 2 else f.getFloat64)([o.vr["time"]])[0]
+        f.doStep(t, action[1])
+    elif name == "deserialize":                     # a real state truncated or with one byte flipped, or garbage
+        good = o.save_state()
+        k = action[2] % len(good)
+        blob = (action[1] if action[2] % 5 == 0 else good[:k] if action[2] % 3 == 0
+                else good[:k] + bytes([good[k] ^ 0x41]) + good[k + 1:])
+        try:
+            o.restore_state(blob)
+        except FMICallException as err:
+            assert err.status == 3 and o.log and o.log[-1][2]
+        else:
+            raise AssertionError("a corrupted state was accepted")
 
 
 @pytest.mark.parametrize("version", [2, 3])
@@ -95,10 +135,12 @@ def test_random_call_sequences_never_crash(fmus, version, kind):
     import ctypes
     path = fmus[("full", version)]
 
+    base = Opened(path, version, kind, instantiate=False)
+
     @SETTINGS
-    @given(st.lists(ACTION, max_size=25))
+    @given(st.lists(st.one_of(ACTION, EDGE), max_size=25))
     def run(actions):
-        o = Opened(path, version, kind)
+        o = Opened(path, version, kind, unzipped=base.dir, md=base.md)
         o.nx, o.dp = 12, ctypes.POINTER(ctypes.c_double)
         saved = []
         for action in actions:
@@ -112,7 +154,12 @@ def test_random_call_sequences_never_crash(fmus, version, kind):
         for s in saved:
             (o.fmu.freeFMUstate if version == 2 else o.fmu.freeFMUState)(s)
         o.free()                          # after anything, the instance can be freed
-    run()
+        RUNS["sequences"] += 1
+    try:
+        run()
+    finally:
+        base.close()
+    _report()
 
 
 @pytest.mark.parametrize("version", [2, 3])
@@ -159,4 +206,59 @@ def test_me_derivatives_at_random_states_equal_the_model(fmus, version):
         want = lib.rhs(xs, FullParameters().vector(), chart=chart)
         assert np.allclose(got, want, rtol=1e-13, atol=1e-13)
         o.free()
+    run()
+
+
+RUNS = {"sequences": 0}
+COUNT_FILE = os.environ.get("BEERMAT_FUZZ_COUNT_FILE")
+
+
+def _report():
+    """Add the sequences run to BEERMAT_FUZZ_COUNT_FILE (the long run's count), if set."""
+    if COUNT_FILE:
+        path = Path(COUNT_FILE)
+        before = int(path.read_text()) if path.exists() else 0
+        path.write_text(str(before + RUNS["sequences"]))
+        RUNS["sequences"] = 0
+
+
+WORKER = Path(__file__).parent / "state_worker.py"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("version", [2, 3])
+def test_states_restored_in_another_process_continue_as_the_original(fmus, version):
+    path = fmus[("full", version)]
+    examples = max(3, EXAMPLES // 10)         # each example starts a Python process
+
+    @settings(max_examples=examples, deadline=None, derandomize=True,
+              suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+    @given(START_TIME.filter(lambda t: abs(t) < 1e9), st.lists(st.floats(1e-3, 0.1), min_size=1, max_size=8),
+           st.tuples(st.floats(-3, 3), st.floats(-3, 3)), st.sampled_from(["auto", "DOPRI54", "ROW23"]))
+    def run(t0, steps, wind, solver):
+        with Opened(path, version, "cs") as o, tempfile.TemporaryDirectory() as tmp:
+            o.init(start_time=t0, solver=solver, wind_x=wind[0], wind_y=wind[1])
+            t = t0
+            for h in steps:
+                o.do_step(t, h)
+                t += h
+            state = Path(tmp) / "state.bin"
+            state.write_bytes(o.save_state())
+            o.set(wind_x=-wind[0])                # an input change after the save: the restore undoes it
+            expected = []
+            o.restore_state(state.read_bytes())
+            for k in range(5):
+                o.do_step(t + 0.02 * k, 0.02)
+                expected.append([v.hex() for v in o.get("x", "y", "z", "vx", "time")])
+            code = (f"import sys, json; sys.path.insert(0, {str(WORKER.parent)!r})\n"
+                    "from fmi_helpers import Opened\n"
+                    f"o = Opened({str(path)!r}, {version}, 'cs')\n"
+                    f"o.restore_state(open({str(state)!r}, 'rb').read())\n"
+                    "rows = []\n"
+                    f"for k in range(5):\n    o.do_step({t!r} + 0.02 * k, 0.02)\n"
+                    "    rows.append([v.hex() for v in o.get('x', 'y', 'z', 'vx', 'time')])\n"
+                    "o.close()\nprint(json.dumps(rows))\n")
+            proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+            assert proc.returncode == 0, proc.stderr[-2000:]
+            assert json.loads(proc.stdout) == expected
     run()

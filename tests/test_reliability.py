@@ -86,7 +86,9 @@ def test_calls_in_the_wrong_state_or_interface(fmus, version):
     cs.init()
     raw = getattr(cs.fmu.dll, f"fmi{version}EnterContinuousTimeMode")        # an ME function on a CS instance
     raw.restype = ctypes.c_int
-    assert raw(ctypes.c_void_p(cs.fmu.component)) == 3 and "in Co-Simulation" in cs.messages()
+    assert raw(ctypes.c_void_p(cs.fmu.component)) == 3
+    assert f"fmi{version}EnterContinuousTimeMode is a Model Exchange function; this instance is Co-Simulation" \
+        in cs.messages()
     cs.fmu.terminate()
     assert expect_error(cs.fmu.terminate) == 3 and "must not be called in Terminated" in cs.messages()
     assert expect_error(cs.do_step, 0.0, 0.01) == 3

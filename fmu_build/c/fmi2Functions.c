@@ -6,6 +6,16 @@
 #include "fmi2Functions.h"
 #include "fmu_common.h"
 
+/* A source-code FMU compiled together with others: define FMI2_FUNCTION_PREFIX (e.g. BeerMat_) and
+ * every FMI function gets it, as the standard's fmi2Functions.h does (FMPy's copy of that header
+ * never prefixes). The FMU's internal symbols carry its model identifier always (namespace.h). */
+#ifdef FMI2_FUNCTION_PREFIX
+#undef fmi2FullName
+#define fmi2Paste(a, b) a##b
+#define fmi2PasteB(a, b) fmi2Paste(a, b)
+#define fmi2FullName(name) fmi2PasteB(FMI2_FUNCTION_PREFIX, name)
+#endif
+
 #define INST ((Instance *)c)
 #define CHECK_NULL(c) do { if (!(c)) return fmi2Error; } while (0)
 
@@ -45,15 +55,14 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fm
                                fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
     CHECK_NULL(c);
     (void)stopTimeDefined; (void)stopTime;
-    if (fmu_check_mode(INST, MODE_INSTANTIATED, "fmi2SetupExperiment")) return fmi2Error;
+    if (fmu_setup_experiment(INST, startTime)) return fmi2Error;
     if (toleranceDefined && fmu_importer_tolerance(INST, tolerance)) return fmi2Error;
-    INST->time = INST->t_start = startTime;
     return fmi2OK;
 }
 
 fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
     CHECK_NULL(c);
-    return (fmi2Status)fmu_enter_initialization(INST, INST->t_start);
+    return (fmi2Status)fmu_enter_initialization(INST);
 }
 
 fmi2Status fmi2ExitInitializationMode(fmi2Component c) { CHECK_NULL(c); return (fmi2Status)fmu_exit_initialization(INST); }
@@ -103,21 +112,20 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *state) {
     CHECK_NULL(c);
     if (!state) return fmi2Error;
-    if (fmu_check_mode(INST, MODE_INSTANTIATED | MODES_GET, "fmi2GetFMUstate")) return fmi2Error;
-    if (*state) free(*state);
-    *state = fmu_get_state(INST);
-    return *state ? fmi2OK : fmi2Error;
+    void *result = fmu_get_state(INST, *state);   /* reuses a state given back to it */
+    if (!result) return fmi2Error;
+    *state = result;
+    return fmi2OK;
 }
 
 fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state) {
     CHECK_NULL(c);
-    if (fmu_check_mode(INST, MODE_INSTANTIATED | MODES_GET, "fmi2SetFMUstate")) return fmi2Error;
     return (fmi2Status)fmu_set_state(INST, state);
 }
 
 fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *state) {
     CHECK_NULL(c);
-    if (state && *state) { free(*state); *state = NULL; }
+    if (state && *state) { fmu_free_state(*state); *state = NULL; }
     return fmi2OK;
 }
 
@@ -153,10 +161,7 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
 /* ---- Model Exchange ---- */
 fmi2Status fmi2EnterEventMode(fmi2Component c) {
     CHECK_NULL(c);
-    if (INST->cosim) { fmu_logf(INST, ST_ERROR, "logStatusError", "fmi2EnterEventMode: not in Co-Simulation"); return fmi2Error; }
-    if (fmu_check_mode(INST, MODE_CONT, "fmi2EnterEventMode")) return fmi2Error;
-    INST->mode = MODE_EVENT;
-    return fmi2OK;
+    return (fmi2Status)fmu_enter_event_mode(INST);
 }
 
 fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *info) {
@@ -175,10 +180,7 @@ fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *info) {
 
 fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c) {
     CHECK_NULL(c);
-    if (INST->cosim) { fmu_logf(INST, ST_ERROR, "logStatusError", "fmi2EnterContinuousTimeMode: not in Co-Simulation"); return fmi2Error; }
-    if (fmu_check_mode(INST, MODE_EVENT, "fmi2EnterContinuousTimeMode")) return fmi2Error;
-    INST->mode = MODE_CONT;
-    return fmi2OK;
+    return (fmi2Status)fmu_enter_continuous_mode(INST);
 }
 
 fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean noSetFMUStatePriorToCurrentPoint,

@@ -95,19 +95,16 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean tolera
                                        fmi3Float64 startTime, fmi3Boolean stopTimeDefined, fmi3Float64 stopTime) {
     CHECK_NULL(instance);
     (void)stopTimeDefined; (void)stopTime;
-    if (toleranceDefined && INST->mode == MODE_INSTANTIATED && fmu_importer_tolerance(INST, tolerance))
-        return fmi3Error;
-    return (fmi3Status)fmu_enter_initialization(INST, startTime);
+    if (fmu_setup_experiment(INST, startTime)) return fmi3Error;
+    if (toleranceDefined && fmu_importer_tolerance(INST, tolerance)) return fmi3Error;
+    return (fmi3Status)fmu_enter_initialization(INST);
 }
 
 fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) { CHECK_NULL(instance); return (fmi3Status)fmu_exit_initialization(INST); }
 
 fmi3Status fmi3EnterEventMode(fmi3Instance instance) {
     CHECK_NULL(instance);
-    if (INST->cosim) return unsupported(instance, "fmi3EnterEventMode in Co-Simulation");
-    if (fmu_check_mode(INST, MODE_CONT, "fmi3EnterEventMode")) return fmi3Error;
-    INST->mode = MODE_EVENT;
-    return fmi3OK;
+    return (fmi3Status)fmu_enter_event_mode(INST);
 }
 
 fmi3Status fmi3Terminate(fmi3Instance instance) { CHECK_NULL(instance); return (fmi3Status)fmu_terminate(INST); }
@@ -238,21 +235,20 @@ fmi3Status fmi3GetVariableDependencies(fmi3Instance instance, fmi3ValueReference
 fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *state) {
     CHECK_NULL(instance);
     if (!state) return fmi3Error;
-    if (fmu_check_mode(INST, MODE_INSTANTIATED | MODES_GET, "fmi3GetFMUState")) return fmi3Error;
-    if (*state) free(*state);
-    *state = fmu_get_state(INST);
-    return *state ? fmi3OK : fmi3Error;
+    void *result = fmu_get_state(INST, *state);   /* reuses a state given back to it */
+    if (!result) return fmi3Error;
+    *state = result;
+    return fmi3OK;
 }
 
 fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState state) {
     CHECK_NULL(instance);
-    if (fmu_check_mode(INST, MODE_INSTANTIATED | MODES_GET, "fmi3SetFMUState")) return fmi3Error;
     return (fmi3Status)fmu_set_state(INST, state);
 }
 
 fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *state) {
     CHECK_NULL(instance);
-    if (state && *state) { free(*state); *state = NULL; }
+    if (state && *state) { fmu_free_state(*state); *state = NULL; }
     return fmi3OK;
 }
 
@@ -380,10 +376,7 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discrete
 /* ---- Model Exchange ---- */
 fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance instance) {
     CHECK_NULL(instance);
-    if (INST->cosim) return unsupported(instance, "fmi3EnterContinuousTimeMode in Co-Simulation");
-    if (fmu_check_mode(INST, MODE_EVENT, "fmi3EnterContinuousTimeMode")) return fmi3Error;
-    INST->mode = MODE_CONT;
-    return fmi3OK;
+    return (fmi3Status)fmu_enter_continuous_mode(INST);
 }
 
 fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance, fmi3Boolean noSetFMUStatePriorToCurrentPoint,
@@ -428,7 +421,7 @@ fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance instance, fmi3Float64 
 fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t *nEventIndicators) {
     CHECK_NULL(instance);
     if (!nEventIndicators) return fmi3Error;
-    *nEventIndicators = FMU_NEVENT;
+    *nEventIndicators = MODEL_NEVENT;
     return fmi3OK;
 }
 

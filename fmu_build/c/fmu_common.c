@@ -8,7 +8,50 @@
 #include <stdlib.h>
 #include <string.h>
 
-#define STATE_MAGIC 0x424d4653u   /* "BMFS" */
+#include "state_io.h"
+
+#define MODES_AFTER_INIT (MODE_EVENT | MODE_CONT | MODE_STEP | MODE_TERMINATED | MODE_ERROR)
+#define MODES_GET (MODE_INIT | MODES_AFTER_INIT)
+#define MODES_SET (MODE_INSTANTIATED | MODE_INIT | MODE_EVENT | MODE_CONT | MODE_STEP)
+#define MODES_ALL (MODE_INSTANTIATED | MODES_GET)
+#define IF_ME 1
+#define IF_CS 2
+#define IF_BOTH (IF_ME | IF_CS)
+
+/* where each FMI call may be made: its names in FMI 2 and FMI 3, the modes and the interfaces */
+static const struct { const char *fmi2, *fmi3; int modes, interfaces; } CALLS[F_COUNT] = {
+    [F_GET_FLOAT64] = {"fmi2GetReal", "fmi3GetFloat64", MODES_GET, IF_BOTH},
+    [F_SET_FLOAT64] = {"fmi2SetReal", "fmi3SetFloat64", MODES_SET, IF_BOTH},
+    [F_GET_INT] = {"fmi2GetInteger/fmi2GetBoolean", "fmi3GetInt32/fmi3GetBoolean", MODES_GET, IF_BOTH},
+    [F_SET_INT] = {"fmi2SetInteger/fmi2SetBoolean", "fmi3SetInt32/fmi3SetBoolean", MODES_SET, IF_BOTH},
+    [F_GET_STRING] = {"fmi2GetString", "fmi3GetString", MODES_GET, IF_BOTH},
+    [F_SET_STRING] = {"fmi2SetString", "fmi3SetString", MODES_SET, IF_BOTH},
+    [F_SETUP_EXPERIMENT] = {"fmi2SetupExperiment", "fmi3EnterInitializationMode", MODE_INSTANTIATED, IF_BOTH},
+    [F_ENTER_INIT] = {"fmi2EnterInitializationMode", "fmi3EnterInitializationMode", MODE_INSTANTIATED, IF_BOTH},
+    [F_EXIT_INIT] = {"fmi2ExitInitializationMode", "fmi3ExitInitializationMode", MODE_INIT, IF_BOTH},
+    [F_TERMINATE] = {"fmi2Terminate", "fmi3Terminate", MODE_EVENT | MODE_CONT | MODE_STEP, IF_BOTH},
+    [F_SET_TIME] = {"fmi2SetTime", "fmi3SetTime", MODE_EVENT | MODE_CONT, IF_ME},
+    [F_SET_STATES] = {"fmi2SetContinuousStates", "fmi3SetContinuousStates", MODE_EVENT | MODE_CONT, IF_ME},
+    [F_GET_STATES] = {"fmi2GetContinuousStates", "fmi3GetContinuousStates", MODES_AFTER_INIT, IF_ME},
+    [F_GET_DERIVATIVES] = {"fmi2GetDerivatives", "fmi3GetContinuousStateDerivatives", MODES_AFTER_INIT, IF_ME},
+    [F_GET_EVENT_INDICATORS] = {"fmi2GetEventIndicators", "fmi3GetEventIndicators", MODES_GET, IF_ME},
+    [F_GET_NOMINALS] = {"fmi2GetNominalsOfContinuousStates", "fmi3GetNominalsOfContinuousStates", MODES_ALL, IF_ME},
+    [F_COMPLETED_STEP] = {"fmi2CompletedIntegratorStep", "fmi3CompletedIntegratorStep", MODE_CONT, IF_ME},
+    [F_ENTER_EVENT] = {"fmi2EnterEventMode", "fmi3EnterEventMode", MODE_CONT, IF_ME},
+    [F_ENTER_CONT] = {"fmi2EnterContinuousTimeMode", "fmi3EnterContinuousTimeMode", MODE_EVENT, IF_ME},
+    [F_UPDATE_DISCRETE] = {"fmi2NewDiscreteStates", "fmi3UpdateDiscreteStates", MODE_EVENT, IF_ME},
+    [F_DO_STEP] = {"fmi2DoStep", "fmi3DoStep", MODE_STEP, IF_CS},
+    [F_DIRECTIONAL] = {"fmi2GetDirectionalDerivative", "fmi3GetDirectionalDerivative",
+                       MODE_INIT | MODE_EVENT | MODE_CONT | MODE_STEP | MODE_TERMINATED, IF_BOTH},
+    [F_ADJOINT] = {"fmi2GetDirectionalDerivative", "fmi3GetAdjointDerivative",
+                   MODE_INIT | MODE_EVENT | MODE_CONT | MODE_STEP | MODE_TERMINATED, IF_BOTH},
+    [F_GET_STATE] = {"fmi2GetFMUstate", "fmi3GetFMUState", MODES_ALL, IF_BOTH},
+    [F_SET_STATE] = {"fmi2SetFMUstate", "fmi3SetFMUState", MODES_ALL, IF_BOTH},
+};
+
+static const char *call_name(const Instance *inst, FmiCall call) {
+    return inst->fmi_version == 2 ? CALLS[call].fmi2 : CALLS[call].fmi3;
+}
 
 static const char *mode_name(int mode) {
     switch (mode) {
@@ -44,19 +87,42 @@ static int error(Instance *inst, const char *fmt, ...) {
     return ST_ERROR;
 }
 
-static int wrong_interface(Instance *inst, const char *function) {
-    return error(inst, "%s is a %s function; this instance is %s", function,
-                 inst->cosim ? "Model Exchange" : "Co-Simulation", inst->cosim ? "Co-Simulation" : "Model Exchange");
-}
-
-int fmu_check_mode(Instance *inst, int allowed, const char *function) {
+int fmu_check(Instance *inst, FmiCall call) {
     if (!inst) return ST_ERROR;
-    if (!(inst->mode & allowed))
-        return error(inst, "%s must not be called in %s", function, mode_name(inst->mode));
+    int iface = inst->cosim ? IF_CS : IF_ME;
+    if (!(CALLS[call].interfaces & iface))
+        return error(inst, "%s is a %s function; this instance is %s", call_name(inst, call),
+                     inst->cosim ? "Model Exchange" : "Co-Simulation", inst->cosim ? "Co-Simulation" : "Model Exchange");
+    if (!(inst->mode & CALLS[call].modes))
+        return error(inst, "%s must not be called in %s", call_name(inst, call), mode_name(inst->mode));
     return ST_OK;
 }
 
-/* ---- start values ---- */
+/* ---- variables and settings ---- */
+static int setting_vr(int code) {
+    return (code >= 0 && code < FMU_N_SETTINGS) ? fmu_setting_vr[code] : -1;
+}
+
+static int setting_int(const Instance *inst, int code, int fallback) {
+    int vr = setting_vr(code);
+    return vr >= 0 ? inst->ival[vr] : fallback;
+}
+
+static double setting_real(const Instance *inst, int code) {
+    int vr = setting_vr(code);
+    return vr >= 0 ? inst->real[vr] : NAN;
+}
+
+static const char *setting_name(int code) {
+    int vr = setting_vr(code);
+    return vr >= 0 ? fmu_vars[vr].name : "?";
+}
+
+/* the terminal event is on (its Boolean setting, true if the model has none) */
+static int stop_event_on(const Instance *inst) {
+    return MODEL_STOP_EVENT >= 0 && setting_int(inst, S_STOP_EVENT, 1);
+}
+
 static void apply_start_values(Instance *inst) {
     for (int vr = 0; vr < FMU_NVARS; vr++) {
         const FmuVar *v = &fmu_vars[vr];
@@ -65,24 +131,9 @@ static void apply_start_values(Instance *inst) {
         if (v->kind == K_INPUT) inst->u[v->index] = v->start;
     }
     inst->chart = 0;
-    inst->landed = inst->terminated = inst->derived_valid = inst->solver_ready = inst->rtol_user_set = 0;
-    inst->time = inst->t_start = inst->last_successful_time = inst->t_landing = 0.0;
+    inst->stopped = inst->terminated = inst->derived_valid = inst->solver_ready = inst->rtol_user_set = 0;
+    inst->time = inst->t_start = inst->last_successful_time = inst->t_stop = 0.0;
     memset(inst->x, 0, sizeof inst->x);
-}
-
-/* a setting's value by its code (S_...): the value references are a generated table */
-static int setting_vr(int code) {
-    return (code >= 0 && code < FMU_N_SETTING_VRS) ? fmu_setting_vr[code] : -1;
-}
-
-static int setting_int(const Instance *inst, int code) {
-    int vr = setting_vr(code);
-    return vr >= 0 ? inst->ival[vr] : 0;
-}
-
-static double setting_real(const Instance *inst, int code) {
-    int vr = setting_vr(code);
-    return vr >= 0 ? inst->real[vr] : NAN;
 }
 
 Instance *fmu_instantiate(int fmi_version, int cosim, const char *name, const char *token,
@@ -122,11 +173,11 @@ int fmu_reset(Instance *inst) {
 
 /* ---- model evaluation ---- */
 static void fill_parameters(Instance *inst) {
-    for (int vr = 0; vr < FMU_NVARS; vr++)
-        if (fmu_vars[vr].kind == K_PARAM) inst->p[fmu_vars[vr].index] = inst->real[vr];
-#if FMU_HAS_LAMINAR
-    inst->p[MODEL_NP - 1] = setting_int(inst, S_LAMINAR);
-#endif
+    for (int vr = 0; vr < FMU_NVARS; vr++) {
+        const FmuVar *v = &fmu_vars[vr];
+        if (v->kind == K_PARAM) inst->p[v->index] = inst->real[vr];
+        else if (v->kind == K_OPTION) inst->p[v->index] = inst->ival[vr];   /* a String option as its code */
+    }
 }
 
 /* a Float64 value must be finite and inside the variable's range; `context` prefixes the message */
@@ -148,21 +199,59 @@ static int validate(Instance *inst) {
     return ST_OK;
 }
 
+static int event_indicators(const Instance *inst, double *g, double *gdot) {
+#if MODEL_NEVENT > 0
+    return model_events(inst->chart, inst->time, inst->x, inst->u, inst->p, g, gdot);
+#else
+    (void)inst; (void)g; (void)gdot;
+    return 0;
+#endif
+}
+
+/* the name of event indicator i (its variable), for messages */
+static const char *event_name(int i) {
+    for (int vr = 0; vr < FMU_NVARS; vr++)
+        if (fmu_vars[vr].kind == K_EVENT && fmu_vars[vr].index == i) return fmu_vars[vr].name;
+    return "event indicator";
+}
+
+static void stop_motion(Instance *inst, const char *how) {
+    inst->stopped = 1;
+    inst->t_stop = inst->time;
+    inst->derived_valid = 0;
+    fmu_logf(inst, ST_OK, "logEvents", "stop event (%s) %s at t = %.17g s", event_name(MODEL_STOP_EVENT), how,
+             inst->time);
+}
+
+/* the initial state; with the stop event on, a start beyond it is an error and one on it (moving
+ * further) stops at once */
 static int initial_state(Instance *inst) {
     double ic[FMU_NIC > 0 ? FMU_NIC : 1];
     for (int vr = 0; vr < FMU_NVARS; vr++)
         if (fmu_vars[vr].kind == K_IC) ic[fmu_vars[vr].index] = inst->real[vr];
     fill_parameters(inst);
+    inst->stopped = 0;
+    inst->t_stop = 0.0;
     if (fmu_model_initial_state(ic, &inst->chart, inst->x) != 0) return error(inst, "initial state failed");
     for (int i = 0; i < MODEL_NX; i++)
         if (!isfinite(inst->x[i])) return error(inst, "the initial state is not finite (state %d)", i);
     inst->derived_valid = 0;
+#if MODEL_STOP_EVENT >= 0
+    if (stop_event_on(inst)) {
+        double g[MODEL_NEVENT], gdot[MODEL_NEVENT];
+        if (event_indicators(inst, g, gdot)) return error(inst, "evaluating the event indicators failed");
+        if (g[MODEL_STOP_EVENT] < 0)
+            return error(inst, "the initial state lies beyond the stop event: %s = %g < 0 (set %s = false to allow it)",
+                         event_name(MODEL_STOP_EVENT), g[MODEL_STOP_EVENT], setting_name(S_STOP_EVENT));
+        if (g[MODEL_STOP_EVENT] == 0 && gdot[MODEL_STOP_EVENT] <= 0) stop_motion(inst, "reached at the start");
+    }
+#endif
     return ST_OK;
 }
 
 static int update_derived(Instance *inst) {
     if (inst->derived_valid) return ST_OK;
-    if (inst->landed) memset(inst->xdot, 0, sizeof inst->xdot);
+    if (inst->stopped) memset(inst->xdot, 0, sizeof inst->xdot);
     else if (model_rhs(inst->chart, inst->time, inst->x, inst->u, inst->p, inst->xdot) != 0)
         return error(inst, "evaluating the derivatives failed at t = %.17g s", inst->time);
     if (model_outputs(inst->chart, inst->time, inst->x, inst->u, inst->p, inst->y) != 0)
@@ -175,22 +264,24 @@ static int update_derived(Instance *inst) {
 }
 
 /* ---- solver glue (Co-Simulation) ---- */
-static void bind_solver(Instance *inst) {
+static void log_chart_change(void *owner, double t, int from, int to) {
+    fmu_logf((Instance *)owner, ST_OK, "logEvents", "chart changed from %d to %d at t = %.17g s", from, to, t);
+}
+
+/* the solver's problem over this instance (after instantiation, a restore or a reset) */
+static OdeProblem bind_problem(Instance *inst) {
+    inst->ctx.chart = inst->chart;
     inst->ctx.u = inst->u;
     inst->ctx.p = inst->p;
-    inst->solver.prob.ctx = &inst->ctx;
-    inst->solver.log_t = inst->solver.log_h = NULL;
-    inst->solver.log_method = NULL;
-    inst->solver.log_cap = inst->solver.log_n = 0;
+    inst->ctx.stop_event = stop_event_on(inst) && !inst->stopped;
+    inst->ctx.on_chart_change = log_chart_change;
+    inst->ctx.owner = inst;
+    return model_problem(&inst->ctx);
 }
 
 static int start_solver(Instance *inst) {
-    OdeProblem prob;
-    inst->ctx.chart = inst->chart;
-    inst->ctx.floor = setting_int(inst, S_FLOOR);
-    bind_solver(inst);
-    prob = model_problem(&inst->ctx);
-    if (solver_init(&inst->solver, &prob, (SolverMethod)setting_int(inst, S_SOLVER),
+    OdeProblem prob = bind_problem(inst);
+    if (solver_init(&inst->solver, &prob, setting_int(inst, S_SOLVER, SOLVER_AUTO),
                     setting_real(inst, S_RTOL), setting_real(inst, S_ATOL), 0.0, inst->time, inst->x) != 0)
         return error(inst, "solver: %s", solver_message(&inst->solver));
     inst->solver.max_steps = 1000000L;   /* per communication step: fail, never hang */
@@ -199,16 +290,21 @@ static int start_solver(Instance *inst) {
 }
 
 /* ---- initialization ---- */
-int fmu_enter_initialization(Instance *inst, double start_time) {
-    if (fmu_check_mode(inst, MODE_INSTANTIATED, "EnterInitializationMode")) return ST_ERROR;
+int fmu_setup_experiment(Instance *inst, double start_time) {
+    if (fmu_check(inst, F_SETUP_EXPERIMENT)) return ST_ERROR;
     if (!isfinite(start_time)) return error(inst, "start time must be finite, got %g", start_time);
     inst->time = inst->t_start = inst->last_successful_time = start_time;
+    return ST_OK;
+}
+
+int fmu_enter_initialization(Instance *inst) {
+    if (fmu_check(inst, F_ENTER_INIT)) return ST_ERROR;
     inst->mode = MODE_INIT;
     return ST_OK;
 }
 
 int fmu_exit_initialization(Instance *inst) {
-    if (fmu_check_mode(inst, MODE_INIT, "ExitInitializationMode")) return ST_ERROR;
+    if (fmu_check(inst, F_EXIT_INIT)) return ST_ERROR;
     if (validate(inst) || initial_state(inst)) { inst->mode = MODE_ERROR; return ST_ERROR; }
     if (inst->cosim) {
         if (start_solver(inst)) { inst->mode = MODE_ERROR; return ST_ERROR; }
@@ -216,25 +312,14 @@ int fmu_exit_initialization(Instance *inst) {
     } else {
         inst->mode = MODE_EVENT;
     }
-    fmu_logf(inst, ST_OK, "logEvents", "initialized in chart %d at t = %g s", inst->chart, inst->time);
+    fmu_logf(inst, ST_OK, "logEvents", "initialized in chart %d at t = %.17g s", inst->chart, inst->time);
     return ST_OK;
 }
 
 int fmu_terminate(Instance *inst) {
-    if (fmu_check_mode(inst, MODE_EVENT | MODE_CONT | MODE_STEP, "Terminate"))
-        return ST_ERROR;
+    if (fmu_check(inst, F_TERMINATE)) return ST_ERROR;
     inst->mode = MODE_TERMINATED;
     return ST_OK;
-}
-
-/* the floor's event indicator: the height while flying, 1 once landed or without floor */
-static double floor_indicator(const Instance *inst) {
-#if MODEL_EVENT_INDEX >= 0
-    return (inst->landed || !setting_int(inst, S_FLOOR)) ? 1.0 : inst->x[MODEL_EVENT_INDEX];
-#else
-    (void)inst;
-    return 1.0;
-#endif
 }
 
 /* ---- variable access ---- */
@@ -249,7 +334,7 @@ static int settable(Instance *inst, const FmuVar *v, const char *function) {
     int allowed;
     switch (v->causality) {
     case C_PARAMETER: allowed = MODE_INSTANTIATED | MODE_INIT; break;
-    case C_INPUT: allowed = MODE_INSTANTIATED | MODE_INIT | MODE_EVENT | MODE_CONT | MODE_STEP; break;
+    case C_INPUT: allowed = MODES_SET; break;
     default:
         return error(inst, "%s: %s is not settable (causality %s)", function, v->name,
                      v->causality == C_OUTPUT ? "output" : v->causality == C_INDEPENDENT ? "independent" : "local");
@@ -259,19 +344,28 @@ static int settable(Instance *inst, const FmuVar *v, const char *function) {
     return ST_OK;
 }
 
-int fmu_get_float64(Instance *inst, const unsigned *vr, size_t n, double *value) {
-    if (fmu_check_mode(inst, MODES_GET, "GetFloat64/GetReal")) return ST_ERROR;
-    if (n > 0 && (!vr || !value)) return error(inst, "GetReal: null pointer for %zu values", n);
-    if (inst->mode == MODE_INIT) {
-        for (size_t i = 0; i < n; i++)
-            if (vr[i] < FMU_NVARS && ((fmu_vars[vr[i]].kind >= K_STATE && fmu_vars[vr[i]].kind <= K_OUTPUT)
-                                      || fmu_vars[vr[i]].kind == K_EVENT)) {
-                if (validate(inst) || initial_state(inst)) return ST_ERROR;
-                break;
-            }
-    }
+/* in Initialization Mode, values that depend on the initial state are computed from the start values */
+static int initial_values_for(Instance *inst, const unsigned *vr, size_t n) {
+    if (inst->mode != MODE_INIT) return ST_OK;
     for (size_t i = 0; i < n; i++) {
-        if (bad_vr(inst, vr[i], T_FLOAT64, "GetReal")) return ST_ERROR;
+        if (vr[i] >= FMU_NVARS) continue;
+        int kind = fmu_vars[vr[i]].kind;
+        if (kind == K_STATE || kind == K_DER || kind == K_OUTPUT || kind == K_EVENT || kind == K_CHART ||
+            kind == K_STOPPED || kind == K_STOP_TIME)
+            return validate(inst) || initial_state(inst) ? ST_ERROR : ST_OK;
+    }
+    return ST_OK;
+}
+
+static double event_value(Instance *inst, int index);
+
+int fmu_get_float64(Instance *inst, const unsigned *vr, size_t n, double *value) {
+    const char *fn = call_name(inst, F_GET_FLOAT64);
+    if (fmu_check(inst, F_GET_FLOAT64)) return ST_ERROR;
+    if (n > 0 && (!vr || !value)) return error(inst, "%s: null pointer for %zu values", fn, n);
+    if (initial_values_for(inst, vr, n)) return ST_ERROR;
+    for (size_t i = 0; i < n; i++) {
+        if (bad_vr(inst, vr[i], T_FLOAT64, fn)) return ST_ERROR;
         const FmuVar *v = &fmu_vars[vr[i]];
         switch (v->kind) {
         case K_TIME: value[i] = inst->time; break;
@@ -285,25 +379,30 @@ int fmu_get_float64(Instance *inst, const unsigned *vr, size_t n, double *value)
             value[i] = inst->y[v->index];
             break;
         case K_INPUT: value[i] = inst->u[v->index]; break;
-        case K_SETTING:
-            value[i] = v->index == S_T_LANDING ? inst->t_landing : inst->real[vr[i]];
-            break;
-        case K_EVENT: value[i] = floor_indicator(inst); break;
+        case K_STOP_TIME: value[i] = inst->t_stop; break;
+        case K_EVENT: value[i] = event_value(inst, v->index); if (isnan(value[i])) return ST_ERROR; break;
         default: value[i] = inst->real[vr[i]];
         }
     }
     return ST_OK;
 }
 
+/* an input, a parameter or a setting changed: the solver restarts from the current state */
+static void restart_solver(Instance *inst) {
+    if (inst->cosim && inst->solver_ready) solver_reset_state(&inst->solver, inst->time, inst->x);
+}
+
 int fmu_set_float64(Instance *inst, const unsigned *vr, size_t n, const double *value) {
-    if (fmu_check_mode(inst, MODE_INSTANTIATED | MODE_INIT | MODE_EVENT | MODE_CONT | MODE_STEP, "SetReal"))
-        return ST_ERROR;
-    if (n > 0 && (!vr || !value)) return error(inst, "SetReal: null pointer for %zu values", n);
+    const char *fn = call_name(inst, F_SET_FLOAT64);
+    if (fmu_check(inst, F_SET_FLOAT64)) return ST_ERROR;
+    if (n > 0 && (!vr || !value)) return error(inst, "%s: null pointer for %zu values", fn, n);
+    char context[64];
+    snprintf(context, sizeof context, "%s: ", fn);
     for (size_t i = 0; i < n; i++) {
-        if (bad_vr(inst, vr[i], T_FLOAT64, "SetReal")) return ST_ERROR;
+        if (bad_vr(inst, vr[i], T_FLOAT64, fn)) return ST_ERROR;
         const FmuVar *v = &fmu_vars[vr[i]];
-        if (settable(inst, v, "SetReal")) return ST_ERROR;
-        if (check_value(inst, v, value[i], "SetReal: ")) return ST_ERROR;
+        if (settable(inst, v, fn)) return ST_ERROR;
+        if (check_value(inst, v, value[i], context)) return ST_ERROR;
     }
     for (size_t i = 0; i < n; i++) {
         const FmuVar *v = &fmu_vars[vr[i]];
@@ -311,7 +410,7 @@ int fmu_set_float64(Instance *inst, const unsigned *vr, size_t n, const double *
             if (inst->u[v->index] != value[i]) {
                 inst->u[v->index] = value[i];
                 inst->derived_valid = 0;
-                if (inst->cosim && inst->solver_ready) solver_reset_state(&inst->solver, inst->time, inst->x);
+                restart_solver(inst);
             }
         } else {
             inst->real[vr[i]] = value[i];
@@ -322,83 +421,83 @@ int fmu_set_float64(Instance *inst, const unsigned *vr, size_t n, const double *
 }
 
 int fmu_importer_tolerance(Instance *inst, double tolerance) {
-    if (!inst->cosim || inst->rtol_user_set) return ST_OK;
-    if (!(tolerance > 0) || !isfinite(tolerance))
-        return error(inst, "the importer's tolerance must be > 0, got %g", tolerance);
-    for (int vr = 0; vr < FMU_NVARS; vr++)
-        if (fmu_vars[vr].kind == K_SETTING && fmu_vars[vr].index == S_RTOL) inst->real[vr] = tolerance;
+    int vr = setting_vr(S_RTOL);
+    if (!inst->cosim || inst->rtol_user_set || vr < 0) return ST_OK;
+    if (check_value(inst, &fmu_vars[vr], tolerance, "the importer's tolerance for ")) return ST_ERROR;
+    inst->real[vr] = tolerance;
     fmu_logf(inst, ST_OK, "logEvents", "rtol = %g from the importer's tolerance", tolerance);
     return ST_OK;
 }
 
 int fmu_get_int(Instance *inst, int type, const unsigned *vr, size_t n, int *value) {
-    if (fmu_check_mode(inst, MODES_GET, "GetBoolean/GetInteger")) return ST_ERROR;
-    if (n > 0 && (!vr || !value)) return error(inst, "GetBoolean/GetInteger: null pointer for %zu values", n);
+    const char *fn = call_name(inst, F_GET_INT);
+    if (fmu_check(inst, F_GET_INT)) return ST_ERROR;
+    if (n > 0 && (!vr || !value)) return error(inst, "%s: null pointer for %zu values", fn, n);
+    if (initial_values_for(inst, vr, n)) return ST_ERROR;
     for (size_t i = 0; i < n; i++) {
-        if (bad_vr(inst, vr[i], type, "GetBoolean/GetInteger")) return ST_ERROR;
+        if (bad_vr(inst, vr[i], type, fn)) return ST_ERROR;
         const FmuVar *v = &fmu_vars[vr[i]];
-        value[i] = v->kind != K_SETTING ? inst->ival[vr[i]] : v->index == S_CHART ? inst->chart
-                   : v->index == S_LANDED ? inst->landed : inst->ival[vr[i]];
+        switch (v->kind) {
+        case K_CHART: value[i] = inst->chart; break;
+        case K_STOPPED: value[i] = inst->stopped; break;
+        case K_STATISTIC: {
+            long s = inst->solver_ready ? inst->solver.stats[v->index] : 0;
+            value[i] = s > 2147483647L ? 2147483647 : (int)s;
+            break;
+        }
+        default: value[i] = inst->ival[vr[i]];
+        }
     }
     return ST_OK;
 }
 
 int fmu_set_int(Instance *inst, int type, const unsigned *vr, size_t n, const int *value) {
-    if (fmu_check_mode(inst, MODE_INSTANTIATED | MODE_INIT | MODE_EVENT | MODE_CONT | MODE_STEP, "SetBoolean/SetInteger"))
-        return ST_ERROR;
-    if (n > 0 && (!vr || !value)) return error(inst, "SetBoolean/SetInteger: null pointer for %zu values", n);
+    const char *fn = call_name(inst, F_SET_INT);
+    if (fmu_check(inst, F_SET_INT)) return ST_ERROR;
+    if (n > 0 && (!vr || !value)) return error(inst, "%s: null pointer for %zu values", fn, n);
     for (size_t i = 0; i < n; i++) {
-        if (bad_vr(inst, vr[i], type, "SetBoolean/SetInteger")) return ST_ERROR;
-        if (settable(inst, &fmu_vars[vr[i]], "SetBoolean/SetInteger")) return ST_ERROR;
+        if (bad_vr(inst, vr[i], type, fn)) return ST_ERROR;
+        if (settable(inst, &fmu_vars[vr[i]], fn)) return ST_ERROR;
     }
     for (size_t i = 0; i < n; i++) inst->ival[vr[i]] = type == T_BOOLEAN ? (value[i] != 0) : value[i];
     return ST_OK;
 }
 
-static const char *string_value(const FmuVar *v, int code) {
-    if (v->index == S_SOLVER) return (code >= 0 && code < FMU_N_SOLVERS) ? fmu_solver_names[code] : "";
-#if FMU_HAS_LAMINAR
-    if (v->index == S_LAMINAR) return (code >= 0 && code < FMU_N_LAMINAR) ? fmu_laminar_names[code] : "";
-#endif
-    return "";
-}
-
 int fmu_get_string(Instance *inst, const unsigned *vr, size_t n, const char **value) {
-    if (fmu_check_mode(inst, MODES_GET, "GetString")) return ST_ERROR;
-    if (n > 0 && (!vr || !value)) return error(inst, "GetString: null pointer for %zu values", n);
+    const char *fn = call_name(inst, F_GET_STRING);
+    if (fmu_check(inst, F_GET_STRING)) return ST_ERROR;
+    if (n > 0 && (!vr || !value)) return error(inst, "%s: null pointer for %zu values", fn, n);
     for (size_t i = 0; i < n; i++) {
-        if (bad_vr(inst, vr[i], T_STRING, "GetString")) return ST_ERROR;
-        value[i] = string_value(&fmu_vars[vr[i]], inst->ival[vr[i]]);
+        if (bad_vr(inst, vr[i], T_STRING, fn)) return ST_ERROR;
+        const FmuVar *v = &fmu_vars[vr[i]];
+        int code = inst->ival[vr[i]];
+        value[i] = (code >= 0 && code < v->n_options) ? v->options[code] : "";
     }
     return ST_OK;
 }
 
 int fmu_set_string(Instance *inst, const unsigned *vr, size_t n, const char *const *value) {
-    if (fmu_check_mode(inst, MODE_INSTANTIATED | MODE_INIT | MODE_EVENT | MODE_CONT | MODE_STEP, "SetString"))
-        return ST_ERROR;
-    if (n > 0 && (!vr || !value)) return error(inst, "SetString: null pointer for %zu values", n);
+    const char *fn = call_name(inst, F_SET_STRING);
+    if (fmu_check(inst, F_SET_STRING)) return ST_ERROR;
+    if (n > 0 && (!vr || !value)) return error(inst, "%s: null pointer for %zu values", fn, n);
     int codes[FMU_NVARS];
-    if (n > FMU_NVARS) return error(inst, "SetString: %zu values for %d variables", n, FMU_NVARS);
+    if (n > FMU_NVARS) return error(inst, "%s: %zu values for %d variables", fn, n, FMU_NVARS);
     for (size_t i = 0; i < n; i++) {
-        if (bad_vr(inst, vr[i], T_STRING, "SetString")) return ST_ERROR;
+        if (bad_vr(inst, vr[i], T_STRING, fn)) return ST_ERROR;
         const FmuVar *v = &fmu_vars[vr[i]];
-        if (settable(inst, v, "SetString")) return ST_ERROR;
-        if (!value[i]) return error(inst, "SetString: null string for %s", v->name);
+        if (settable(inst, v, fn)) return ST_ERROR;
+        if (!value[i]) return error(inst, "%s: null string for %s", fn, v->name);
         codes[i] = -1;
-        if (v->index == S_SOLVER) {
-            for (int c = 0; c < FMU_N_SOLVERS; c++)
-                if (strcmp(value[i], fmu_solver_names[c]) == 0) codes[i] = c;
-            if (codes[i] < 0)
-                return error(inst, "SetString: unknown solver '%s'; valid: auto, ROW23, DOPRI54", value[i]);
+        for (int c = 0; c < v->n_options; c++)
+            if (strcmp(value[i], v->options[c]) == 0) codes[i] = c;
+        if (codes[i] < 0) {
+            char valid[256] = "";
+            for (int c = 0; c < v->n_options; c++) {
+                strncat(valid, c ? ", " : "", sizeof valid - strlen(valid) - 1);
+                strncat(valid, v->options[c], sizeof valid - strlen(valid) - 1);
+            }
+            return error(inst, "%s: unknown %s '%s'; valid: %s", fn, v->name, value[i], valid);
         }
-#if FMU_HAS_LAMINAR
-        if (v->index == S_LAMINAR) {
-            for (int c = 0; c < FMU_N_LAMINAR; c++)
-                if (strcmp(value[i], fmu_laminar_names[c]) == 0) codes[i] = c;
-            if (codes[i] < 0)
-                return error(inst, "SetString: unknown laminar form '%s'; valid: invariant, paper", value[i]);
-        }
-#endif
     }
     for (size_t i = 0; i < n; i++) inst->ival[vr[i]] = codes[i];
     return ST_OK;
@@ -406,117 +505,180 @@ int fmu_set_string(Instance *inst, const unsigned *vr, size_t n, const char *con
 
 /* ---- Model Exchange ---- */
 int fmu_set_time(Instance *inst, double t) {
-    if (inst && inst->cosim) return wrong_interface(inst, "SetTime");
-    if (fmu_check_mode(inst, MODE_EVENT | MODE_CONT, "SetTime")) return ST_ERROR;
-    if (!isfinite(t)) return error(inst, "SetTime: time must be finite, got %g", t);
+    if (fmu_check(inst, F_SET_TIME)) return ST_ERROR;
+    if (!isfinite(t)) return error(inst, "%s: time must be finite, got %g", call_name(inst, F_SET_TIME), t);
     inst->time = t;
     inst->derived_valid = 0;
     return ST_OK;
 }
 
 int fmu_set_states(Instance *inst, const double *x, size_t n) {
-    if (inst && inst->cosim) return wrong_interface(inst, "SetContinuousStates");
-    if (fmu_check_mode(inst, MODE_CONT | MODE_EVENT, "SetContinuousStates")) return ST_ERROR;
-    if (n != MODEL_NX) return error(inst, "SetContinuousStates: expected %d states, got %zu", MODEL_NX, n);
-    if (!x) return error(inst, "SetContinuousStates: null pointer");
+    const char *fn = call_name(inst, F_SET_STATES);
+    if (fmu_check(inst, F_SET_STATES)) return ST_ERROR;
+    if (n != MODEL_NX) return error(inst, "%s: expected %d states, got %zu", fn, MODEL_NX, n);
+    if (!x) return error(inst, "%s: null pointer", fn);
     for (size_t i = 0; i < n; i++)
-        if (!isfinite(x[i])) return error(inst, "SetContinuousStates: state %zu is not finite (%g)", i, x[i]);
-    if (!inst->landed) memcpy(inst->x, x, sizeof inst->x);
+        if (!isfinite(x[i])) return error(inst, "%s: state %zu is not finite (%g)", fn, i, x[i]);
+    if (!inst->stopped) memcpy(inst->x, x, sizeof inst->x);
     inst->derived_valid = 0;
     return ST_OK;
 }
 
 int fmu_get_states(Instance *inst, double *x, size_t n) {
-    if (inst && inst->cosim) return wrong_interface(inst, "GetContinuousStates");
-    if (fmu_check_mode(inst, MODES_GET & ~MODE_INIT, "GetContinuousStates")) return ST_ERROR;
-    if (n != MODEL_NX) return error(inst, "GetContinuousStates: expected %d states, got %zu", MODEL_NX, n);
-    if (!x) return error(inst, "GetContinuousStates: null pointer");
+    const char *fn = call_name(inst, F_GET_STATES);
+    if (fmu_check(inst, F_GET_STATES)) return ST_ERROR;
+    if (n != MODEL_NX) return error(inst, "%s: expected %d states, got %zu", fn, MODEL_NX, n);
+    if (!x) return error(inst, "%s: null pointer", fn);
     memcpy(x, inst->x, sizeof inst->x);
     return ST_OK;
 }
 
 int fmu_get_derivatives(Instance *inst, double *dx, size_t n) {
-    if (inst && inst->cosim) return wrong_interface(inst, "GetDerivatives");
-    if (fmu_check_mode(inst, MODES_GET & ~MODE_INIT, "GetDerivatives")) return ST_ERROR;
-    if (n != MODEL_NX) return error(inst, "GetDerivatives: expected %d states, got %zu", MODEL_NX, n);
-    if (!dx) return error(inst, "GetDerivatives: null pointer");
+    const char *fn = call_name(inst, F_GET_DERIVATIVES);
+    if (fmu_check(inst, F_GET_DERIVATIVES)) return ST_ERROR;
+    if (n != MODEL_NX) return error(inst, "%s: expected %d states, got %zu", fn, MODEL_NX, n);
+    if (!dx) return error(inst, "%s: null pointer", fn);
     if (update_derived(inst)) return ST_ERROR;
     memcpy(dx, inst->xdot, sizeof inst->xdot);
     return ST_OK;
 }
 
+/* event indicator `index` as the importer sees it: 1 while it is switched off or the motion has
+ * stopped; NaN (with an error logged) if it cannot be evaluated */
+static double event_value(Instance *inst, int index) {
+#if MODEL_NEVENT > 0
+    double g[MODEL_NEVENT];
+    if (inst->stopped || index < 0 || index >= MODEL_NEVENT) return 1.0;
+    if (index == MODEL_STOP_EVENT && !stop_event_on(inst)) return 1.0;
+    if (event_indicators(inst, g, NULL)) { error(inst, "evaluating the event indicators failed"); return NAN; }
+    return g[index];
+#else
+    (void)inst; (void)index;
+    return 1.0;
+#endif
+}
+
 int fmu_get_event_indicators(Instance *inst, double *g, size_t n) {
-    if (inst && inst->cosim) return wrong_interface(inst, "GetEventIndicators");
-    if (fmu_check_mode(inst, MODES_GET, "GetEventIndicators")) return ST_ERROR;
-    if (n != FMU_NEVENT) return error(inst, "GetEventIndicators: expected %d indicators, got %zu", FMU_NEVENT, n);
+    const char *fn = call_name(inst, F_GET_EVENT_INDICATORS);
+    if (fmu_check(inst, F_GET_EVENT_INDICATORS)) return ST_ERROR;
+    if (n != MODEL_NEVENT) return error(inst, "%s: expected %d indicators, got %zu", fn, MODEL_NEVENT, n);
     if (n == 0) return ST_OK;
-    if (!g) return error(inst, "GetEventIndicators: null pointer");
-    if (inst->mode == MODE_INIT && initial_state(inst)) return ST_ERROR;
-    g[0] = floor_indicator(inst);
+    if (!g) return error(inst, "%s: null pointer", fn);
+    if (inst->mode == MODE_INIT && (validate(inst) || initial_state(inst))) return ST_ERROR;
+    for (size_t i = 0; i < n; i++) {
+        g[i] = event_value(inst, (int)i);
+        if (isnan(g[i])) return ST_ERROR;
+    }
     return ST_OK;
 }
 
 int fmu_get_nominals(Instance *inst, double *nominals, size_t n) {
-    if (inst && inst->cosim) return wrong_interface(inst, "GetNominalsOfContinuousStates");
-    if (fmu_check_mode(inst, MODE_INSTANTIATED | MODES_GET, "GetNominalsOfContinuousStates")) return ST_ERROR;
-    if (n != MODEL_NX) return error(inst, "GetNominalsOfContinuousStates: expected %d, got %zu", MODEL_NX, n);
-    if (!nominals) return error(inst, "GetNominalsOfContinuousStates: null pointer");
+    const char *fn = call_name(inst, F_GET_NOMINALS);
+    if (fmu_check(inst, F_GET_NOMINALS)) return ST_ERROR;
+    if (n != MODEL_NX) return error(inst, "%s: expected %d, got %zu", fn, MODEL_NX, n);
+    if (!nominals) return error(inst, "%s: null pointer", fn);
     memcpy(nominals, fmu_nominals, sizeof(double) * MODEL_NX);
     return ST_OK;
 }
 
-int fmu_completed_integrator_step(Instance *inst, int *enter_event_mode, int *terminate) {
-    if (inst && inst->cosim) return wrong_interface(inst, "CompletedIntegratorStep");
-    if (fmu_check_mode(inst, MODE_CONT, "CompletedIntegratorStep")) return ST_ERROR;
-    *terminate = 0;
-    *enter_event_mode = 0;
-#if MODEL_NCHART > 1
-    if (!inst->landed && fabs(cos(inst->x[MODEL_THETA_INDEX])) > MODEL_SWITCH_THRESHOLD) *enter_event_mode = 1;
+int fmu_enter_event_mode(Instance *inst) {
+    if (fmu_check(inst, F_ENTER_EVENT)) return ST_ERROR;
+    inst->mode = MODE_EVENT;
+    return ST_OK;
+}
+
+int fmu_enter_continuous_mode(Instance *inst) {
+    if (fmu_check(inst, F_ENTER_CONT)) return ST_ERROR;
+    inst->mode = MODE_CONT;
+    return ST_OK;
+}
+
+/* a step event is due: the chart-boundary indicator has been crossed */
+static int chart_event_due(Instance *inst) {
+#if MODEL_CHART_EVENT >= 0
+    return !inst->stopped && event_value(inst, MODEL_CHART_EVENT) <= 0;
+#else
+    (void)inst;
+    return 0;
 #endif
+}
+
+int fmu_completed_integrator_step(Instance *inst, int *enter_event_mode, int *terminate) {
+    if (fmu_check(inst, F_COMPLETED_STEP)) return ST_ERROR;
+    *terminate = 0;
+    *enter_event_mode = chart_event_due(inst);
     return ST_OK;
 }
 
 int fmu_update_discrete_states(Instance *inst, int *states_changed, int *terminate) {
-    if (inst && inst->cosim) return wrong_interface(inst, "NewDiscreteStates/UpdateDiscreteStates");
-    if (fmu_check_mode(inst, MODE_EVENT, "NewDiscreteStates/UpdateDiscreteStates")) return ST_ERROR;
+    if (fmu_check(inst, F_UPDATE_DISCRETE)) return ST_ERROR;
     *states_changed = 0;
     *terminate = 0;
-    if (!inst->landed && setting_int(inst, S_FLOOR) && MODEL_EVENT_INDEX >= 0 &&
-        inst->x[MODEL_EVENT_INDEX] <= 0 && inst->time > inst->t_start) {
-        inst->landed = 1;
-        inst->t_landing = inst->time;
-        inst->derived_valid = 0;
+    if (!inst->stopped && stop_event_on(inst) && inst->time > inst->t_start &&
+        event_value(inst, MODEL_STOP_EVENT) <= 0) {
+        stop_motion(inst, "reached");
         *states_changed = 1;
-        fmu_logf(inst, ST_OK, "logEvents", "landed at t = %.17g s", inst->time);
-        if (setting_int(inst, S_TERMINATE)) { *terminate = 1; inst->terminated = 1; }
+        if (setting_int(inst, S_TERMINATE_ON_STOP, 0)) { *terminate = 1; inst->terminated = 1; }
     }
-    if (!inst->landed) {
-        int r = model_chart_update(&inst->chart, inst->x);
+    if (!inst->stopped) {
+        int from = inst->chart, r = model_chart_update(&inst->chart, inst->x);
         if (r < 0) return error(inst, "chart change failed at t = %.17g s", inst->time);
         if (r > 0) {
             *states_changed = 1;
             inst->derived_valid = 0;
-            fmu_logf(inst, ST_OK, "logEvents", "chart changed to %d at t = %.17g s", inst->chart, inst->time);
+            log_chart_change(inst, inst->time, from, inst->chart);
         }
     }
     return ST_OK;
 }
 
 /* ---- Co-Simulation ---- */
+/* why the solver failed, with the fastest-changing state when the step size underflowed */
+static int solver_failure(Instance *inst) {
+    const char *fn = call_name(inst, F_DO_STEP), *msg = solver_message(&inst->solver);
+    double dx[MODEL_NX];
+    inst->mode = MODE_ERROR;
+    if (strstr(msg, "underflow") && model_rhs(inst->chart, inst->time, inst->x, inst->u, inst->p, dx) == 0) {
+        int fastest = 0;
+        double worst = -1;
+        for (int i = 0; i < MODEL_NX; i++) {
+            double scale = inst->solver.atol + inst->solver.rtol * fabs(inst->x[i]);
+            double rate = fabs(dx[i]) / scale;
+            if (!(rate <= worst)) { worst = rate; fastest = i; }
+        }
+        const char *name = "a state";
+        for (int vr = 0; vr < FMU_NVARS; vr++)
+            if (fmu_vars[vr].kind == K_STATE && fmu_vars[vr].index == fastest) name = fmu_vars[vr].name;
+        return error(inst, "%s: solver %s failed: %s; the state %s changes at |d%s/dt| = %.3g per s: "
+                     "check that the parameters are physical", fn, solver_method_name(inst->solver.current), msg,
+                     name, name, fabs(dx[fastest]));
+    }
+    return error(inst, "%s: solver %s failed: %s", fn, solver_method_name(inst->solver.current), msg);
+}
+
 int fmu_do_step(Instance *inst, double t, double h, int *terminate, int *returned_early) {
+    const char *fn = call_name(inst, F_DO_STEP);
     *terminate = 0;
     *returned_early = 0;
-    if (!inst->cosim) return wrong_interface(inst, "DoStep");
-    if (fmu_check_mode(inst, MODE_STEP, "DoStep")) return ST_ERROR;
+    if (fmu_check(inst, F_DO_STEP)) return ST_ERROR;
+    if (inst->terminated) {
+        *terminate = 1;
+        return error(inst, "%s: the simulation has terminated (stop event %s at t = %.17g s)", fn,
+                     event_name(MODEL_STOP_EVENT), inst->t_stop);
+    }
     if (!isfinite(t) || !isfinite(h) || !(h > 0))
-        return error(inst, "DoStep: step size must be positive and finite (t = %g, h = %g)", t, h);
+        return error(inst, "%s: step size must be positive and finite (t = %g, h = %g)", fn, t, h);
     if (fabs(t - inst->time) > 1e-9 * fmax(1.0, fabs(t)))
-        return error(inst, "DoStep: communication point %.17g s differs from the FMU's time %.17g s", t, inst->time);
-    if (inst->terminated) return error(inst, "DoStep: the simulation has terminated (landed at %.17g s)",
-                                       inst->last_successful_time);
+        return error(inst, "%s: communication point %.17g s differs from the FMU's time %.17g s", fn, t, inst->time);
     double target = t + h;
+    if (!(target > inst->time))
+        return error(inst, "%s: step size %g s is below the time resolution at t = %.17g s", fn, h, t);
     inst->derived_valid = 0;
-    if (inst->landed) {
+    if (inst->stopped) {
+        if (setting_int(inst, S_TERMINATE_ON_STOP, 0)) {   /* stopped at the start */
+            inst->terminated = *terminate = 1;
+            return inst->fmi_version == 2 ? ST_DISCARD : ST_OK;
+        }
         inst->time = inst->last_successful_time = target;
         return ST_OK;
     }
@@ -526,16 +688,12 @@ int fmu_do_step(Instance *inst, double t, double h, int *terminate, int *returne
     inst->time = inst->solver.t;
     if (st == SOLVER_ERROR) {
         inst->last_successful_time = inst->solver.t;
-        inst->mode = MODE_ERROR;
-        return error(inst, "DoStep: solver %s failed: %s", solver_method_name(inst->solver.current),
-                     solver_message(&inst->solver));
+        return solver_failure(inst);
     }
     if (st == SOLVER_EVENT) {
-        inst->landed = 1;
-        inst->t_landing = inst->time;
+        stop_motion(inst, "reached");
         inst->last_successful_time = inst->time;
-        fmu_logf(inst, ST_OK, "logEvents", "landed at t = %.17g s", inst->time);
-        if (setting_int(inst, S_TERMINATE)) {
+        if (setting_int(inst, S_TERMINATE_ON_STOP, 0)) {
             inst->terminated = *terminate = 1;
             return inst->fmi_version == 2 ? ST_DISCARD : ST_OK;
         }
@@ -543,7 +701,7 @@ int fmu_do_step(Instance *inst, double t, double h, int *terminate, int *returne
             *returned_early = 1;
             return ST_OK;
         }
-        inst->time = target;   /* at rest on the floor until the end of the step */
+        inst->time = target;   /* at rest until the end of the step */
     }
     inst->last_successful_time = inst->time;
     return ST_OK;
@@ -573,20 +731,19 @@ static int unknown_slot(Instance *inst, unsigned vr, int *index) {
 int fmu_directional(Instance *inst, const unsigned *unknowns, size_t n_unknown,
                     const unsigned *knowns, size_t n_known, const double *seed, double *sens) {
     double sx[MODEL_NX] = {0}, su[MODEL_NU > 0 ? MODEL_NU : 1] = {0}, out[MODEL_NX + MODEL_NY];
-    if (fmu_check_mode(inst, MODE_INIT | MODE_EVENT | MODE_CONT | MODE_STEP | MODE_TERMINATED,
-                       "GetDirectionalDerivative"))
-        return ST_ERROR;
+    const char *fn = call_name(inst, F_DIRECTIONAL);
+    if (fmu_check(inst, F_DIRECTIONAL)) return ST_ERROR;
     if (inst->mode == MODE_INIT && initial_state(inst)) return ST_ERROR;   /* at the initial state */
     if ((n_unknown && (!unknowns || !sens)) || (n_known && (!knowns || !seed)))
-        return error(inst, "GetDirectionalDerivative: null pointer");
+        return error(inst, "%s: null pointer", fn);
     for (size_t j = 0; j < n_known; j++) {
         int is_state, idx;
         if (seed_slot(inst, knowns[j], &is_state, &idx)) return ST_ERROR;
         if (is_state) sx[idx] += seed[j]; else su[idx] += seed[j];
     }
-    if (inst->landed) memset(out, 0, sizeof out);
+    if (inst->stopped) memset(out, 0, sizeof out);
     else if (fmu_model_directional(inst->chart, inst->time, inst->x, inst->u, inst->p, sx, su, out, out + MODEL_NX))
-        return error(inst, "GetDirectionalDerivative: evaluation failed");
+        return error(inst, "%s: evaluation failed", fn);
     for (size_t i = 0; i < n_unknown; i++) {
         int idx;
         if (unknown_slot(inst, unknowns[i], &idx)) return ST_ERROR;
@@ -598,20 +755,19 @@ int fmu_directional(Instance *inst, const unsigned *unknowns, size_t n_unknown,
 int fmu_adjoint(Instance *inst, const unsigned *unknowns, size_t n_unknown,
                 const unsigned *knowns, size_t n_known, const double *seed, double *sens) {
     double bar[MODEL_NX + MODEL_NY] = {0}, bx[MODEL_NX], bu[MODEL_NU > 0 ? MODEL_NU : 1];
-    if (fmu_check_mode(inst, MODE_INIT | MODE_EVENT | MODE_CONT | MODE_STEP | MODE_TERMINATED,
-                       "GetAdjointDerivative"))
-        return ST_ERROR;
+    const char *fn = call_name(inst, F_ADJOINT);
+    if (fmu_check(inst, F_ADJOINT)) return ST_ERROR;
     if (inst->mode == MODE_INIT && initial_state(inst)) return ST_ERROR;
     if ((n_unknown && (!unknowns || !seed)) || (n_known && (!knowns || !sens)))
-        return error(inst, "GetAdjointDerivative: null pointer");
+        return error(inst, "%s: null pointer", fn);
     for (size_t i = 0; i < n_unknown; i++) {
         int idx;
         if (unknown_slot(inst, unknowns[i], &idx)) return ST_ERROR;
         bar[idx] += seed[i];
     }
-    if (inst->landed) { memset(bx, 0, sizeof bx); memset(bu, 0, sizeof bu); }
+    if (inst->stopped) { memset(bx, 0, sizeof bx); memset(bu, 0, sizeof bu); }
     else if (fmu_model_adjoint(inst->chart, inst->time, inst->x, inst->u, inst->p, bar, bar + MODEL_NX, bx, bu))
-        return error(inst, "GetAdjointDerivative: evaluation failed");
+        return error(inst, "%s: evaluation failed", fn);
     for (size_t j = 0; j < n_known; j++) {
         int is_state, idx;
         if (seed_slot(inst, knowns[j], &is_state, &idx)) return ST_ERROR;
@@ -620,63 +776,188 @@ int fmu_adjoint(Instance *inst, const unsigned *unknowns, size_t n_unknown,
     return ST_OK;
 }
 
-/* ---- FMU state: a copy of the instance's state part ---- */
-typedef struct {
-    unsigned magic;
-    unsigned size;
-    Instance data;
-} StateBlob;
+/* ---- FMU state ----
+ * Layout (each item one little-endian 8-byte word, see state_io.h):
+ *   magic "BMFMUST1", format version, token (48 bytes), FMI version, interface (1 CS, 0 ME),
+ *   FMU_NVARS, MODEL_NX, MODEL_NU, MODEL_NCHART, total size in bytes,
+ *   mode, real[FMU_NVARS], ival[FMU_NVARS], time, t_start, last_successful_time, t_stop, x, u,
+ *   chart, stopped, terminated, rtol_user_set, solver_ready, the solver's state (zeros if not ready),
+ *   FNV-1a checksum of everything before it. */
+#define STATE_MAGIC 0x315453554d464d42ull     /* "BMFMUST1" */
+#define STATE_FORMAT 1
+#define STATE_TOKEN_WORDS 6
 
-void *fmu_get_state(Instance *inst) {
-    StateBlob *blob = (StateBlob *)malloc(sizeof(StateBlob));
-    if (!blob) { error(inst, "GetFMUState: out of memory"); return NULL; }
-    blob->magic = STATE_MAGIC;
-    blob->size = (unsigned)sizeof(Instance);
-    blob->data = *inst;
-    return blob;
+static void write_state(const Instance *inst, StateWriter *w, size_t total_size) {
+    char token[8 * STATE_TOKEN_WORDS] = {0};
+    uint64_t word;
+    strncpy(token, FMU_TOKEN, sizeof token - 1);
+    sw_u64(w, STATE_MAGIC);
+    sw_int(w, STATE_FORMAT);
+    for (int i = 0; i < STATE_TOKEN_WORDS; i++) { memcpy(&word, token + 8 * i, 8); sw_u64(w, word); }
+    sw_int(w, inst->fmi_version); sw_int(w, inst->cosim);
+    sw_int(w, FMU_NVARS); sw_int(w, MODEL_NX); sw_int(w, MODEL_NU); sw_int(w, MODEL_NCHART);
+    sw_int(w, (long long)total_size);
+    sw_int(w, inst->mode);
+    sw_f64s(w, inst->real, FMU_NVARS);
+    for (int i = 0; i < FMU_NVARS; i++) sw_int(w, inst->ival[i]);
+    sw_f64(w, inst->time); sw_f64(w, inst->t_start); sw_f64(w, inst->last_successful_time); sw_f64(w, inst->t_stop);
+    sw_f64s(w, inst->x, MODEL_NX);
+    sw_f64s(w, inst->u, MODEL_NU);
+    sw_int(w, inst->chart); sw_int(w, inst->stopped); sw_int(w, inst->terminated);
+    sw_int(w, inst->rtol_user_set); sw_int(w, inst->solver_ready);
+    if (inst->solver_ready) solver_save(&inst->solver, w);
+    else {
+        StateWriter count = {NULL, 0};
+        Solver blank;
+        memset(&blank, 0, sizeof blank);
+        blank.prob.n = MODEL_NX;
+        solver_save(&blank, &count);
+        for (size_t i = 0; i < count.pos / 8; i++) sw_u64(w, 0);
+    }
 }
 
-int fmu_set_state(Instance *inst, const void *state) {
-    const StateBlob *blob = (const StateBlob *)state;
-    if (!blob || blob->magic != STATE_MAGIC || blob->size != sizeof(Instance))
-        return error(inst, "SetFMUState: not an FMU state of this FMU");
-    Instance keep = *inst;
-    *inst = blob->data;
-    /* identity and callbacks stay the instance's own */
-    inst->fmi_version = keep.fmi_version;
-    inst->cosim = keep.cosim;
-    inst->logging_on = keep.logging_on;
-    inst->early_return_allowed = keep.early_return_allowed;
-    memcpy(inst->name, keep.name, sizeof inst->name);
-    inst->log = keep.log;
-    inst->env = keep.env;
-    inst->logger = keep.logger;
-    bind_solver(inst);
+size_t fmu_serialized_size(void) {
+    static const Instance probe;    /* zeros: only the sizes matter */
+    StateWriter w = {NULL, 0};
+    write_state(&probe, &w, 0);
+    return w.pos + 8;               /* + checksum */
+}
+
+static int fill_state(const Instance *inst, unsigned char *buf) {
+    size_t size = fmu_serialized_size();
+    StateWriter w = {buf, 0};
+    write_state(inst, &w, size);
+    if (w.pos + 8 != size) return -1;
+    sw_u64(&w, state_checksum(buf, size - 8));
+    return 0;
+}
+
+void *fmu_get_state(Instance *inst, void *reuse) {
+    if (fmu_check(inst, F_GET_STATE)) return NULL;
+    unsigned char *buf = reuse ? (unsigned char *)reuse : (unsigned char *)malloc(fmu_serialized_size());
+    if (!buf) { error(inst, "%s: out of memory", call_name(inst, F_GET_STATE)); return NULL; }
+    if (fill_state(inst, buf)) {
+        if (!reuse) free(buf);
+        error(inst, "%s: internal error: state size", call_name(inst, F_GET_STATE));
+        return NULL;
+    }
+    return buf;
+}
+
+void fmu_free_state(void *state) { free(state); }
+
+static int is_flag(long long v) { return v == 0 || v == 1; }
+
+/* Check a state block and, if load is set, load it into inst (only after every check passed). */
+static int read_state(Instance *inst, const unsigned char *buf, size_t size, const char *fn, int load) {
+    StateReader r = {buf, size, 0, 0, ""};
+    char token[8 * STATE_TOKEN_WORDS + 1] = {0};
+    size_t expected = fmu_serialized_size();
+    if (!buf) return error(inst, "%s: null pointer", fn);
+    if (size < 8 || sr_u64(&r) != STATE_MAGIC)
+        return error(inst, "%s: not an FMU state of beermat-fmi (no magic number)", fn);
+    long long format = sr_int(&r);
+    if (format != STATE_FORMAT)
+        return error(inst, "%s: state format version %lld; this FMU reads version %d", fn, format, STATE_FORMAT);
+    for (int i = 0; i < STATE_TOKEN_WORDS; i++) { uint64_t word = sr_u64(&r); memcpy(token + 8 * i, &word, 8); }
+    long long fmi = sr_int(&r), cosim = sr_int(&r);
+    long long nvars = sr_int(&r), nx = sr_int(&r), nu = sr_int(&r), nchart = sr_int(&r), total = sr_int(&r);
+    if (r.failed) return error(inst, "%s: state truncated (%zu bytes)", fn, size);
+    if (total != (long long)size || size != expected)
+        return error(inst, "%s: state of %zu bytes (its header says %lld); this FMU's states have %zu", fn, size,
+                     total, expected);
+    StateReader tail = {buf, size, size - 8, 0, ""};
+    uint64_t stored = sr_u64(&tail);
+    if (stored != state_checksum(buf, size - 8)) return error(inst, "%s: checksum mismatch: the state is corrupted", fn);
+    if (strcmp(token, FMU_TOKEN) != 0)
+        return error(inst, "%s: the state is of another FMU (token %.40s; this FMU is %s)", fn, token, FMU_TOKEN);
+    if (fmi != inst->fmi_version)
+        return error(inst, "%s: the state was saved by an FMI %lld instance; this instance is FMI %d", fn, fmi,
+                     inst->fmi_version);
+    if (cosim != inst->cosim)
+        return error(inst, "%s: the state was saved by a %s instance; this instance is %s", fn,
+                     cosim ? "Co-Simulation" : "Model Exchange", inst->cosim ? "Co-Simulation" : "Model Exchange");
+    if (nvars != FMU_NVARS || nx != MODEL_NX || nu != MODEL_NU || nchart != MODEL_NCHART)
+        return error(inst, "%s: state sizes (%lld variables, %lld states) differ from this FMU's", fn, nvars, nx);
+    /* the fields, into a scratch instance: inst is untouched unless everything is valid */
+    Instance *tmp = (Instance *)malloc(sizeof(Instance));
+    if (!tmp) return error(inst, "%s: out of memory", fn);
+    *tmp = *inst;
+    const char *bad = NULL;
+    long long mode = sr_int(&r);
+    int modes = inst->cosim ? (MODE_INSTANTIATED | MODE_INIT | MODE_STEP | MODE_TERMINATED | MODE_ERROR)
+                            : (MODE_INSTANTIATED | MODE_INIT | MODE_EVENT | MODE_CONT | MODE_TERMINATED | MODE_ERROR);
+    if (mode <= 0 || mode > MODE_ERROR || (mode & (mode - 1)) || !(mode & modes)) bad = "mode";
+    tmp->mode = (int)mode;
+    sr_f64s(&r, tmp->real, FMU_NVARS);
+    for (int i = 0; i < FMU_NVARS; i++) {
+        long long v = sr_int(&r);
+        const FmuVar *var = &fmu_vars[i];
+        tmp->ival[i] = (int)v;
+        if (var->type == T_FLOAT64 && var->causality == C_PARAMETER && !bad) {
+            double value = tmp->real[i];
+            if (!isfinite(value) || (var->has_low && (var->low_open ? !(value > var->low) : !(value >= var->low))) ||
+                (var->has_high && !(value <= var->high)))
+                bad = var->name;
+        }
+        if (var->type == T_BOOLEAN && !is_flag(v) && !bad) bad = var->name;
+        if (var->type == T_STRING && (v < 0 || v >= var->n_options) && !bad) bad = var->name;
+        if (var->type == T_INT32 && (v < -2147483647LL || v > 2147483647LL) && !bad) bad = var->name;
+    }
+    tmp->time = sr_f64(&r); tmp->t_start = sr_f64(&r); tmp->last_successful_time = sr_f64(&r); tmp->t_stop = sr_f64(&r);
+    if (!bad && (!isfinite(tmp->time) || !isfinite(tmp->t_start) || !isfinite(tmp->last_successful_time) ||
+                 !isfinite(tmp->t_stop)))
+        bad = "time";
+    sr_f64s(&r, tmp->x, MODEL_NX);
+    sr_f64s(&r, tmp->u, MODEL_NU);
+    for (int i = 0; i < MODEL_NX && !bad; i++) if (!isfinite(tmp->x[i])) bad = "x (states)";
+    for (int i = 0; i < MODEL_NU && !bad; i++) if (!isfinite(tmp->u[i])) bad = "u (inputs)";
+    long long chart = sr_int(&r), stopped = sr_int(&r), terminated = sr_int(&r), rtol_set = sr_int(&r),
+              ready = sr_int(&r);
+    if (!bad && (chart < 0 || chart >= MODEL_NCHART)) bad = "chart";
+    if (!bad && (!is_flag(stopped) || !is_flag(terminated) || !is_flag(rtol_set) || !is_flag(ready))) bad = "flags";
+    if (!bad && ready && !inst->cosim) bad = "solver (a Model Exchange state has none)";
+    tmp->chart = (int)chart; tmp->stopped = (int)stopped; tmp->terminated = (int)terminated;
+    tmp->rtol_user_set = (int)rtol_set; tmp->solver_ready = (int)ready;
+    if (!bad) {
+        fill_parameters(tmp);
+        tmp->derived_valid = 0;
+        if (tmp->solver_ready) {
+            OdeProblem prob = bind_problem(tmp);
+            if (solver_load(&tmp->solver, &prob, &r) != 0) bad = solver_message(&tmp->solver);
+            else if (!tmp->stopped && tmp->solver.t != tmp->time) bad = "solver time (differs from the FMU's)";
+        }
+    }
+    if (bad) {
+        error(inst, "%s: invalid field in the state: %s", fn, bad);
+        free(tmp);
+        return ST_ERROR;
+    }
+    if (load) {
+        *inst = *tmp;
+        inst->solver.prob = bind_problem(inst);   /* the context lives in inst, not in tmp */
+    }
+    free(tmp);
     return ST_OK;
 }
 
-size_t fmu_serialized_size(void) { return sizeof(StateBlob); }
+int fmu_set_state(Instance *inst, const void *state) {
+    if (fmu_check(inst, F_SET_STATE)) return ST_ERROR;
+    return read_state(inst, (const unsigned char *)state, fmu_serialized_size(), call_name(inst, F_SET_STATE), 1);
+}
 
 int fmu_serialize(Instance *inst, const void *state, char *buffer, size_t size) {
+    size_t need = fmu_serialized_size();
     if (!state || !buffer) return error(inst, "SerializeFMUState: null pointer");
-    if (size < sizeof(StateBlob)) return error(inst, "SerializeFMUState: buffer of %zu bytes < %zu", size, sizeof(StateBlob));
-    memcpy(buffer, state, sizeof(StateBlob));
+    if (size < need) return error(inst, "SerializeFMUState: buffer of %zu bytes < %zu", size, need);
+    memcpy(buffer, state, need);
     return ST_OK;
 }
 
 void *fmu_deserialize(Instance *inst, const char *buffer, size_t size, void *reuse) {
-    StateBlob header;
-    if (!buffer || size != sizeof(StateBlob)) {
-        error(inst, "DeSerializeFMUState: expected %zu bytes, got %zu", sizeof(StateBlob), size);
-        return NULL;
-    }
-    memcpy(&header, buffer, offsetof(StateBlob, data));
-    if (header.magic != STATE_MAGIC || header.size != sizeof(Instance)) {
-        error(inst, "DeSerializeFMUState: not a serialized state of this FMU");
-        return NULL;
-    }
-    StateBlob *blob = reuse ? (StateBlob *)reuse : (StateBlob *)malloc(sizeof(StateBlob));
-    if (!blob) { error(inst, "DeSerializeFMUState: out of memory"); return NULL; }
-    memcpy(blob, buffer, sizeof(StateBlob));
-    return blob;
+    if (read_state(inst, (const unsigned char *)buffer, size, "DeSerializeFMUState", 0)) return NULL;
+    void *state = reuse ? reuse : malloc(size);
+    if (!state) { error(inst, "DeSerializeFMUState: out of memory"); return NULL; }
+    memcpy(state, buffer, size);
+    return state;
 }

@@ -1,6 +1,9 @@
 /* The model-independent FMU core shared by the FMI 2.0 and FMI 3.0 wrappers:
- * one instance type, the state machine, variable access, Model Exchange
- * equations, Co-Simulation with the embedded solvers, events, FMU state. */
+ * one instance type, the state machine (one table of where each call is
+ * allowed), variable access, Model Exchange equations, Co-Simulation with the
+ * embedded solvers, events and the FMU state. It knows no disk: the model
+ * brings its equations, event indicators and chart update through model.h
+ * and its variable table through the generated fmu_model.h. */
 #ifndef BEERMAT_FMU_COMMON_H
 #define BEERMAT_FMU_COMMON_H
 
@@ -19,44 +22,55 @@ typedef enum {
     MODE_STEP = 1 << 4, MODE_TERMINATED = 1 << 5, MODE_ERROR = 1 << 6
 } Mode;
 
-#define MODES_AFTER_INIT (MODE_EVENT | MODE_CONT | MODE_STEP | MODE_TERMINATED | MODE_ERROR)
-#define MODES_GET (MODE_INIT | MODES_AFTER_INIT)
+/* the FMI calls whose allowed modes and interfaces the core checks (one table in fmu_common.c) */
+typedef enum {
+    F_GET_FLOAT64, F_SET_FLOAT64, F_GET_INT, F_SET_INT, F_GET_STRING, F_SET_STRING,
+    F_SETUP_EXPERIMENT, F_ENTER_INIT, F_EXIT_INIT, F_TERMINATE,
+    F_SET_TIME, F_SET_STATES, F_GET_STATES, F_GET_DERIVATIVES, F_GET_EVENT_INDICATORS, F_GET_NOMINALS,
+    F_COMPLETED_STEP, F_ENTER_EVENT, F_ENTER_CONT, F_UPDATE_DISCRETE, F_DO_STEP,
+    F_DIRECTIONAL, F_ADJOINT, F_GET_STATE, F_SET_STATE, F_COUNT
+} FmiCall;
 
 typedef struct Instance Instance;
 typedef void (*LogFn)(Instance *inst, int status, const char *category, const char *message);
 
 struct Instance {
-    /* --- identity and callbacks (kept across FMU-state restores) --- */
+    /* --- identity and callbacks: not part of the FMU state --- */
     int fmi_version, cosim, logging_on, early_return_allowed;
     char name[128];
     LogFn log;
     void *env, *logger;
-    /* --- everything below is the FMU state --- */
+    /* --- the FMU state (saved as plain numbers by fmu_get_state) --- */
     int mode;
     double real[FMU_NVARS];     /* values of Float64 settable variables, by value reference */
-    int ival[FMU_NVARS];        /* Boolean, Int32 and String (as a code) values */
-    double time, t_start;
-    double x[MODEL_NX], xdot[MODEL_NX], y[MODEL_NY];
-    double p[MODEL_NP > 0 ? MODEL_NP : 1], u[MODEL_NU > 0 ? MODEL_NU : 1];
-    int chart, derived_valid, landed, terminated;
+    int ival[FMU_NVARS];        /* Boolean, Int32 and String (as an option code) values */
+    double time, t_start, last_successful_time, t_stop;
+    double x[MODEL_NX], u[MODEL_NU > 0 ? MODEL_NU : 1];
+    int chart, stopped, terminated;
     int rtol_user_set;          /* rtol set by SetReal: an importer's tolerance does not override it */
-    double last_successful_time, t_landing;
-    SolverContext ctx;
-    Solver solver;
     int solver_ready;
+    Solver solver;
+    /* --- derived from the above: recomputed, never saved --- */
+    double p[MODEL_NP > 0 ? MODEL_NP : 1];
+    double xdot[MODEL_NX], y[MODEL_NY];
+    int derived_valid;
+    SolverContext ctx;
 };
 
 Instance *fmu_instantiate(int fmi_version, int cosim, const char *name, const char *token,
                           LogFn log, void *env, void *logger, int logging_on);
 void fmu_free(Instance *inst);
 void fmu_logf(Instance *inst, int status, const char *category, const char *fmt, ...);
-int fmu_check_mode(Instance *inst, int allowed, const char *function);
+/* ST_OK if `call` may be made on this instance now, else logs why and returns ST_ERROR */
+int fmu_check(Instance *inst, FmiCall call);
 int fmu_reset(Instance *inst);
 
-int fmu_enter_initialization(Instance *inst, double start_time);
+/* the start time (fmi2SetupExperiment / fmi3EnterInitializationMode) */
+int fmu_setup_experiment(Instance *inst, double start_time);
+int fmu_enter_initialization(Instance *inst);
 int fmu_exit_initialization(Instance *inst);
 int fmu_terminate(Instance *inst);
-/* an importer's tolerance (fmi2SetupExperiment, fmi3EnterInitializationMode) for rtol, unless set explicitly */
+/* an importer's tolerance for rtol, unless rtol was set explicitly */
 int fmu_importer_tolerance(Instance *inst, double tolerance);
 
 int fmu_get_float64(Instance *inst, const unsigned *vr, size_t n, double *value);
@@ -73,10 +87,12 @@ int fmu_get_states(Instance *inst, double *x, size_t n);
 int fmu_get_derivatives(Instance *inst, double *dx, size_t n);
 int fmu_get_event_indicators(Instance *inst, double *g, size_t n);
 int fmu_get_nominals(Instance *inst, double *nominals, size_t n);
+int fmu_enter_event_mode(Instance *inst);
+int fmu_enter_continuous_mode(Instance *inst);
 int fmu_completed_integrator_step(Instance *inst, int *enter_event_mode, int *terminate);
 int fmu_update_discrete_states(Instance *inst, int *states_changed, int *terminate);
 
-/* Co-Simulation: integrate [t, t + h]; *returned_early and *event_time report a landing */
+/* Co-Simulation: integrate [t, t + h]; *terminate and *returned_early report a stop event */
 int fmu_do_step(Instance *inst, double t, double h, int *terminate, int *returned_early);
 
 /* derivatives: unknowns (derivatives, outputs) w.r.t. knowns (states, inputs) */
@@ -85,12 +101,15 @@ int fmu_directional(Instance *inst, const unsigned *unknowns, size_t n_unknown,
 int fmu_adjoint(Instance *inst, const unsigned *unknowns, size_t n_unknown,
                 const unsigned *knowns, size_t n_known, const double *seed, double *sens);
 
-/* FMU state */
-void *fmu_get_state(Instance *inst);
+/* FMU state: a self-describing, checksummed block of plain numbers (no pointers), the same in
+ * memory and serialised, so it can be stored and restored in another process or platform.
+ * A state restores only into an instance of the same FMU, FMI version and interface. */
+void *fmu_get_state(Instance *inst, void *reuse);
 int fmu_set_state(Instance *inst, const void *state);
+void fmu_free_state(void *state);
 size_t fmu_serialized_size(void);
 int fmu_serialize(Instance *inst, const void *state, char *buffer, size_t size);
-/* into reuse (an FMU state of this instance's FMU) if not NULL, else a new one; NULL on failure */
+/* into reuse (an FMU state of this FMU) if not NULL, else a new one; NULL on failure */
 void *fmu_deserialize(Instance *inst, const char *buffer, size_t size, void *reuse);
 
 #endif

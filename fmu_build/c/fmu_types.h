@@ -1,18 +1,21 @@
-/* Types of the generated FMU variable table (fmu_model.h / <model>_fmu.c). */
+/* Types of the generated FMU variable table (fmu_model.h / <model>_fmu.c); the
+ * codes of types (T_*), kinds (K_*), causalities (C_*) and settings (S_*) are
+ * generated from Python into shared_lists.h. */
 #ifndef BEERMAT_FMU_TYPES_H
 #define BEERMAT_FMU_TYPES_H
 
-enum { T_FLOAT64 = 0, T_BOOLEAN = 1, T_STRING = 2, T_INT32 = 3 };
-enum { K_TIME = 0, K_PARAM, K_IC, K_INPUT, K_STATE, K_DER, K_OUTPUT, K_SETTING, K_EVENT };
-enum { C_INDEPENDENT = 0, C_PARAMETER, C_INPUT, C_OUTPUT, C_LOCAL };
-enum { S_RTOL = 0, S_ATOL, S_FLOOR, S_TERMINATE, S_SOLVER, S_LAMINAR, S_CHART, S_T_LANDING, S_LANDED };
+#include "namespace.h"   /* the FMU's own names for its internal symbols (generated) */
+
+#include "shared_lists.h"
 
 typedef struct {
     const char *name;
     int type, kind, index, causality;
-    double start;          /* Float64 start (or Boolean/Int32/String code) */
+    double start;                  /* Float64 start (or the Boolean/Int32 value, or a String's option code) */
     double low, high;
     int has_low, low_open, has_high;
+    const char *const *options;    /* String variables: the allowed values; the code is the index */
+    int n_options;
 } FmuVar;
 
 #endif

@@ -5,7 +5,12 @@
 #ifndef BEERMAT_MODEL_H
 #define BEERMAT_MODEL_H
 
-#include "model_config.h"   /* MODEL_NX, MODEL_NU, MODEL_NP, MODEL_NY, MODEL_NCHART, ... */
+#include "namespace.h"   /* the FMU's own names for its internal symbols (generated) */
+
+/* MODEL_NX, MODEL_NU, MODEL_NP, MODEL_NY, MODEL_NCHART, MODEL_NEVENT,
+ * MODEL_STOP_EVENT (index of the terminal event indicator, or -1),
+ * MODEL_CHART_EVENT (index of the chart-boundary indicator, or -1) */
+#include "model_config.h"
 
 /* dx/dt; returns 0 on success */
 int model_rhs(int chart, double t, const double *x, const double *u, const double *p, double *xdot);
@@ -14,7 +19,10 @@ int model_jac(int chart, double t, const double *x, const double *u, const doubl
               double *J, double *T);
 /* outputs y */
 int model_outputs(int chart, double t, const double *x, const double *u, const double *p, double *y);
-/* re-express x in a better chart if the current one nears its pole: 1 if changed */
+/* the event indicators g (MODEL_NEVENT of them) and their time derivatives gdot (gdot may be NULL) */
+int model_events(int chart, double t, const double *x, const double *u, const double *p,
+                 double *g, double *gdot);
+/* re-express x in a better chart if the current one nears its pole: 1 if changed, 0 if not, -1 on error */
 int model_chart_update(int *chart, double *x);
 
 /* columns of J that may be non-zero */

@@ -1,4 +1,6 @@
 /* The ODE problem of a model for the embedded solvers (see model_problem.h). */
+#include <math.h>
+
 #include "model_problem.h"
 
 static int ctx_rhs(void *c, double t, const double *x, double *dx) {
@@ -12,16 +14,20 @@ static int ctx_jac(void *c, double t, const double *x, double *J, double *T) {
 }
 
 static int ctx_hook(void *c, double t, double *x) {
-    (void)t;
-    return model_chart_update(&((SolverContext *)c)->chart, x);
+    SolverContext *ctx = (SolverContext *)c;
+    int from = ctx->chart, r = model_chart_update(&ctx->chart, x);
+    if (r > 0 && ctx->on_chart_change) ctx->on_chart_change(ctx->owner, t, from, ctx->chart);
+    return r;
 }
 
 static double ctx_event(void *c, double t, const double *x) {
-    (void)c; (void)t;
-#if MODEL_EVENT_INDEX >= 0
-    return x[MODEL_EVENT_INDEX];
+    SolverContext *ctx = (SolverContext *)c;
+#if MODEL_STOP_EVENT >= 0
+    double g[MODEL_NEVENT];
+    if (model_events(ctx->chart, t, x, ctx->u, ctx->p, g, 0) != 0) return NAN;   /* the solver fails */
+    return g[MODEL_STOP_EVENT];
 #else
-    (void)x;
+    (void)ctx; (void)t; (void)x;
     return 1.0;
 #endif
 }
@@ -29,6 +35,6 @@ static double ctx_event(void *c, double t, const double *x) {
 OdeProblem model_problem(SolverContext *ctx) {
     OdeProblem prob = {MODEL_NX, ctx, ctx_rhs, ctx_jac, model_jac_active, model_n_jac_active,
                        MODEL_NCHART > 1 ? ctx_hook : 0,
-                       (ctx->floor && MODEL_EVENT_INDEX >= 0) ? ctx_event : 0};
+                       (ctx->stop_event && MODEL_STOP_EVENT >= 0) ? ctx_event : 0};
     return prob;
 }

@@ -1,5 +1,5 @@
 /* The ODE problem of a model for the embedded solvers: the model's rhs and
- * Jacobian, its chart update after each step, and the floor as the event.
+ * Jacobian, its chart update after each step, and its terminal (stop) event.
  * Shared by the Co-Simulation FMUs and the Python toolkit's native library. */
 #ifndef BEERMAT_MODEL_PROBLEM_H
 #define BEERMAT_MODEL_PROBLEM_H
@@ -10,7 +10,10 @@
 typedef struct {
     int chart;              /* current chart, updated by the step hook */
     const double *u, *p;    /* inputs and parameters */
-    int floor;              /* the floor z = 0 is an event */
+    int stop_event;         /* the terminal event indicator MODEL_STOP_EVENT is an event */
+    /* called after each chart change (may be NULL) */
+    void (*on_chart_change)(void *owner, double t, int from, int to);
+    void *owner;
 } SolverContext;
 
 /* The problem over ctx (which must outlive it). */

@@ -18,7 +18,7 @@
 
 BM_EXPORT int bm_sizes(int *sizes) {
     sizes[0] = MODEL_NX; sizes[1] = MODEL_NU; sizes[2] = MODEL_NP;
-    sizes[3] = MODEL_NY; sizes[4] = MODEL_NCHART; sizes[5] = MODEL_EVENT_INDEX;
+    sizes[3] = MODEL_NY; sizes[4] = MODEL_NCHART; sizes[5] = MODEL_STOP_EVENT;
     return 0;
 }
 
@@ -34,8 +34,8 @@ BM_EXPORT int bm_outputs(int chart, double t, const double *x, const double *u, 
  * each reached exactly, as a Co-Simulation master would), stopping at the
  * floor event if stop_at_event. Writes x_out (n_out x NX), chart_out; returns
  * the number of rows written, or -1 with msg. result[0] = event time (NaN if
- * none), result[1..NX] = state at the event, then its chart. stats: steps,
- * rejected, nfev, njev, nlu, nswitch, steps_dopri, steps_row. */
+ * none), result[1..NX] = state at the event, then its chart. stats: the
+ * SOLVER_N_STATS statistics in shared_lists.h's order. */
 BM_EXPORT int bm_simulate(int method, double rtol, double atol, double h_fixed,
                           double t0, int chart, const double *x0, const double *u, const double *p,
                           int n_out, const double *t_out, double *x_out, int *chart_out,
@@ -43,11 +43,11 @@ BM_EXPORT int bm_simulate(int method, double rtol, double atol, double h_fixed,
                           double *log_t, double *log_h, int *log_method, long log_cap, long *log_n,
                           char *msg, int msg_len) {
     Solver solver, *s = &solver;   /* on the stack: calls are independent and thread-safe */
-    SolverContext ctx = {chart, u, p, stop_at_event};
+    SolverContext ctx = {chart, u, p, stop_at_event, 0, 0};
     OdeProblem prob = model_problem(&ctx);
     int rows = 0;
     result[0] = NAN;
-    if (solver_init(s, &prob, (SolverMethod)method, rtol, atol, h_fixed, t0, x0) != 0) {
+    if (solver_init(s, &prob, method, rtol, atol, h_fixed, t0, x0) != 0) {
         snprintf(msg, msg_len, "%s", solver_message(s));
         return -1;
     }
@@ -69,9 +69,7 @@ BM_EXPORT int bm_simulate(int method, double rtol, double atol, double h_fixed,
         chart_out[rows] = ctx.chart;
         rows++;
     }
-    stats[0] = s->stats.steps; stats[1] = s->stats.rejected; stats[2] = s->stats.nfev;
-    stats[3] = s->stats.njev; stats[4] = s->stats.nlu; stats[5] = s->stats.nswitch;
-    stats[6] = s->stats.steps_dopri; stats[7] = s->stats.steps_row;
+    for (int i = 0; i < SOLVER_N_STATS; i++) stats[i] = s->stats[i];
     *log_n = s->log_n;
     return rows;
 }
@@ -90,17 +88,33 @@ BM_EXPORT double bm_time_flight(int repeats, int method, double rtol, double ato
     Solver solver, *s = &solver;
     double start = now();
     for (int r = 0; r < repeats; r++) {
-        SolverContext ctx = {chart, u, p, stop_at_event};
+        SolverContext ctx = {chart, u, p, stop_at_event, 0, 0};
         OdeProblem prob = model_problem(&ctx);
-        if (solver_init(s, &prob, (SolverMethod)method, rtol, atol, 0.0, 0.0, x0) != 0) return -1;
+        if (solver_init(s, &prob, method, rtol, atol, 0.0, 0.0, x0) != 0) return -1;
         if (solver_advance(s, t_end) == SOLVER_ERROR) return -1;
     }
     double elapsed = (now() - start) / repeats;
     memcpy(x_end, s->x, sizeof(double) * MODEL_NX);
-    stats[0] = s->stats.steps; stats[1] = s->stats.rejected; stats[2] = s->stats.nfev;
-    stats[3] = s->stats.njev; stats[4] = s->stats.nlu; stats[5] = s->stats.nswitch;
-    stats[6] = s->stats.steps_dopri; stats[7] = s->stats.steps_row;
+    for (int i = 0; i < SOLVER_N_STATS; i++) stats[i] = s->stats[i];
     return elapsed;
+}
+
+/* One attempted step of size h from (t0, x0) with fixed step h (no error control): the new
+ * state y1 and the method's error estimate err (both NX); 0, or -1 with msg. For tests of the
+ * methods' stability functions and error estimates. */
+BM_EXPORT int bm_one_step(int method, double h, double t0, int chart, const double *x0, const double *u,
+                          const double *p, double *y1, double *err, char *msg, int msg_len) {
+    Solver solver, *s = &solver;
+    SolverContext ctx = {chart, u, p, 0, 0, 0};
+    OdeProblem prob = model_problem(&ctx);
+    prob.step_hook = 0;
+    if (solver_init(s, &prob, method, 1e-6, 1e-9, h, t0, x0) != 0 || solver_advance(s, t0 + h) == SOLVER_ERROR) {
+        snprintf(msg, msg_len, "%s", solver_message(s));
+        return -1;
+    }
+    memcpy(y1, s->x, sizeof(double) * MODEL_NX);
+    memcpy(err, s->err, sizeof(double) * MODEL_NX);
+    return 0;
 }
 
 /* seconds per call of the right-hand side (times[0]) and of the Jacobian (times[1]) */

@@ -6,22 +6,24 @@
 #include <stdio.h>
 #include <string.h>
 
-/* ---- Dormand-Prince 5(4) tableau (Hairer, Norsett, Wanner; dopri5) ---- */
-static const double C2 = 1.0 / 5, C3 = 3.0 / 10, C4 = 4.0 / 5, C5 = 8.0 / 9;
-static const double A21 = 1.0 / 5;
-static const double A31 = 3.0 / 40, A32 = 9.0 / 40;
-static const double A41 = 44.0 / 45, A42 = -56.0 / 15, A43 = 32.0 / 9;
-static const double A51 = 19372.0 / 6561, A52 = -25360.0 / 2187, A53 = 64448.0 / 6561,
-                    A54 = -212.0 / 729;
-static const double A61 = 9017.0 / 3168, A62 = -355.0 / 33, A63 = 46732.0 / 5247,
-                    A64 = 49.0 / 176, A65 = -5103.0 / 18656;
-static const double A71 = 35.0 / 384, A73 = 500.0 / 1113, A74 = 125.0 / 192,
-                    A75 = -2187.0 / 6784, A76 = 11.0 / 84;
-static const double E1 = 71.0 / 57600, E3 = -71.0 / 16695, E4 = 71.0 / 1920,
-                    E5 = -17253.0 / 339200, E6 = 22.0 / 525, E7 = -1.0 / 40;
-static const double D1 = -12715105075.0 / 11282082432.0, D3 = 87487479700.0 / 32700410799.0,
-                    D4 = -10690763975.0 / 1880347072.0, D5 = 701980252875.0 / 199316789632.0,
-                    D6 = -1453857185.0 / 822651844.0, D7 = 69997945.0 / 29380423.0;
+/* ---- Dormand-Prince 5(4) tableau (Hairer, Norsett, Wanner; dopri5): stages 0..6, stage 6 = solution ---- */
+#define DP_STAGES 7
+static const double DP_C[DP_STAGES] = {0.0, 1.0 / 5, 3.0 / 10, 4.0 / 5, 8.0 / 9, 1.0, 1.0};
+static const double DP_A[DP_STAGES][DP_STAGES - 1] = {
+    {0},
+    {1.0 / 5},
+    {3.0 / 40, 9.0 / 40},
+    {44.0 / 45, -56.0 / 15, 32.0 / 9},
+    {19372.0 / 6561, -25360.0 / 2187, 64448.0 / 6561, -212.0 / 729},
+    {9017.0 / 3168, -355.0 / 33, 46732.0 / 5247, 49.0 / 176, -5103.0 / 18656},
+    {35.0 / 384, 0.0, 500.0 / 1113, 125.0 / 192, -2187.0 / 6784, 11.0 / 84}};
+/* error estimate: 5th- minus 4th-order weights */
+static const double DP_E[DP_STAGES] = {71.0 / 57600, 0.0, -71.0 / 16695, 71.0 / 1920, -17253.0 / 339200,
+                                       22.0 / 525, -1.0 / 40};
+/* 4th-order dense output (Hairer's contd5) */
+static const double DP_D[DP_STAGES] = {-12715105075.0 / 11282082432.0, 0.0, 87487479700.0 / 32700410799.0,
+                                       -10690763975.0 / 1880347072.0, 701980252875.0 / 199316789632.0,
+                                       -1453857185.0 / 822651844.0, 69997945.0 / 29380423.0};
 
 /* ---- ROW23 (ode23s) constants ---- */
 #define ROW_D (1.0 / (2.0 + 1.4142135623730951))
@@ -35,7 +37,10 @@ static const double D1 = -12715105075.0 / 11282082432.0, D3 = 87487479700.0 / 32
 #define ROW_RELAX_HRHO 1.0
 #define ROW_RELAX_CHECKS 3
 
+/* event location: to 1e-10 s, or a few ulp of t where doubles are coarser; never more iterations */
 #define EVENT_TOL 1e-10
+#define EVENT_ULPS 4.0
+#define EVENT_MAX_ITER 200
 
 static int fail(Solver *s, const char *what) {
     snprintf(s->msg, sizeof s->msg, "%s at t = %.17g s", what, s->t);
@@ -45,12 +50,8 @@ static int fail(Solver *s, const char *what) {
 const char *solver_message(const Solver *s) { return s->msg; }
 
 const char *solver_method_name(int method) {
-    switch (method) {
-    case SOLVER_AUTO: return "auto";
-    case SOLVER_ROW23: return "ROW23";
-    case SOLVER_DOPRI54: return "DOPRI54";
-    default: return "unknown";
-    }
+    static const char *const names[SOLVER_N_METHODS] = SOLVER_METHOD_NAMES;
+    return (method >= 0 && method < SOLVER_N_METHODS) ? names[method] : "unknown";
 }
 
 static int all_finite(const double *v, int n) {
@@ -61,7 +62,7 @@ static int all_finite(const double *v, int n) {
 
 /* 0 ok, 1 non-finite result, -1 callback error */
 static int eval_f(Solver *s, double t, const double *x, double *dx) {
-    s->stats.nfev++;
+    s->stats[STAT_NFEV]++;
     if (s->prob.rhs(s->prob.ctx, t, x, dx) != 0) return -1;
     return all_finite(dx, s->prob.n) ? 0 : 1;
 }
@@ -105,8 +106,7 @@ int solver_init(Solver *s, const OdeProblem *prob, SolverMethod method,
     s->t = t0;
     if (prob->n < 1 || prob->n > SOLVER_MAX_N) return fail(s, "number of states out of range");
     if (!prob->rhs) return fail(s, "no right-hand side");
-    if (method != SOLVER_AUTO && method != SOLVER_ROW23 && method != SOLVER_DOPRI54)
-        return fail(s, "unknown solver method");
+    if (method < 0 || method >= SOLVER_N_METHODS) return fail(s, "unknown solver method");
     if (method != SOLVER_DOPRI54 && !prob->jac) return fail(s, "ROW23 needs a Jacobian");
     if (!(rtol > 0) || !isfinite(rtol)) return fail(s, "rtol must be > 0");
     if (!(atol > 0) || !isfinite(atol)) return fail(s, "atol must be > 0");
@@ -118,7 +118,6 @@ int solver_init(Solver *s, const OdeProblem *prob, SolverMethod method,
     s->rtol = rtol;
     s->atol = atol;
     s->h_fixed = h_fixed;
-    s->h_max = INFINITY;
     s->max_steps = 10000000L;
     s->h = 0;
     partition_active(s);
@@ -153,7 +152,9 @@ static int initial_step(Solver *s, int order, double *h_out) {
     }
     double dm = fmax(d1, d2);
     double h1 = dm <= 1e-15 ? fmax(1e-6, h0 * 1e-3) : pow(0.01 / dm, 1.0 / (order + 1));
-    *h_out = fmin(100 * h0, h1);
+    /* a state that starts at 0 with a tiny atol makes Hairer's estimate tiny; the controller grows
+       the step from a floor well above the underflow limit */
+    *h_out = fmax(fmin(100 * h0, h1), 256.0 * DBL_EPSILON * fmax(1.0, fabs(s->t)));
     return 0;
 }
 
@@ -183,7 +184,7 @@ static int factor_W(Solver *s, double h) {
                 for (int k = c + 1; k < na; k++) W[r + k * na] -= l * W[c + k * na];
         }
     }
-    s->stats.nlu++;
+    s->stats[STAT_NLU]++;
     s->W_h = h;
     s->W_valid = 1;
     return 0;
@@ -219,7 +220,7 @@ static int eval_jac(Solver *s) {
     int n = s->prob.n;
     memset(s->J, 0, sizeof(double) * n * n);
     memset(s->T, 0, sizeof(double) * n);
-    s->stats.njev++;
+    s->stats[STAT_NJEV]++;
     if (s->prob.jac(s->prob.ctx, s->t, s->x, s->J, s->T) != 0) return -1;
     if (!all_finite(s->J, n * n) || !all_finite(s->T, n)) return 1;
     s->J_valid = 1;
@@ -253,29 +254,31 @@ static double spectral_radius(const Solver *s) {
     return exp(logsum / iters);
 }
 
-/* ---- one attempted step of each method: 0 accepted, 1 rejected, -1 error ---- */
+/* ---- one attempted step of each method: 0 accepted, 1 rejected, -1 rhs error, -2 non-finite Jacobian ---- */
 static int step_dopri(Solver *s, double h, double *h_new) {
-    int n = s->prob.n, r;
-    double t = s->t, *x = s->x, *k1 = s->f0;
-    double *k2 = s->k[1], *k3 = s->k[2], *k4 = s->k[3], *k5 = s->k[4], *k6 = s->k[5], *k7 = s->k[6];
-    double *y = s->ytmp, ysti[SOLVER_MAX_N] = {0}, e[SOLVER_MAX_N] = {0};
-    for (int i = 0; i < n; i++) y[i] = x[i] + h * A21 * k1[i];
-    if ((r = eval_f(s, t + C2 * h, y, k2))) goto bad;
-    for (int i = 0; i < n; i++) y[i] = x[i] + h * (A31 * k1[i] + A32 * k2[i]);
-    if ((r = eval_f(s, t + C3 * h, y, k3))) goto bad;
-    for (int i = 0; i < n; i++) y[i] = x[i] + h * (A41 * k1[i] + A42 * k2[i] + A43 * k3[i]);
-    if ((r = eval_f(s, t + C4 * h, y, k4))) goto bad;
-    for (int i = 0; i < n; i++)
-        y[i] = x[i] + h * (A51 * k1[i] + A52 * k2[i] + A53 * k3[i] + A54 * k4[i]);
-    if ((r = eval_f(s, t + C5 * h, y, k5))) goto bad;
-    for (int i = 0; i < n; i++)
-        ysti[i] = x[i] + h * (A61 * k1[i] + A62 * k2[i] + A63 * k3[i] + A64 * k4[i] + A65 * k5[i]);
-    if ((r = eval_f(s, t + h, ysti, k6))) goto bad;
-    for (int i = 0; i < n; i++)
-        s->y1[i] = x[i] + h * (A71 * k1[i] + A73 * k3[i] + A74 * k4[i] + A75 * k5[i] + A76 * k6[i]);
-    if ((r = eval_f(s, t + h, s->y1, k7))) goto bad;
-    for (int i = 0; i < n; i++)
-        e[i] = h * (E1 * k1[i] + E3 * k3[i] + E4 * k4[i] + E5 * k5[i] + E6 * k6[i] + E7 * k7[i]);
+    int n = s->prob.n, r = 0;
+    double t = s->t, *x = s->x;
+    double *K[DP_STAGES] = {s->f0, s->k[1], s->k[2], s->k[3], s->k[4], s->k[5], s->k[6]};
+    double ysti[SOLVER_MAX_N] = {0}, *e = s->err;
+    for (int st = 1; st < DP_STAGES; st++) {       /* stage 5 is kept for the stiffness test, 6 is y1 */
+        double *y = st == DP_STAGES - 1 ? s->y1 : st == DP_STAGES - 2 ? ysti : s->ytmp;
+        for (int i = 0; i < n; i++) {
+            double acc = DP_A[st][0] * K[0][i];
+            for (int j = 1; j < st; j++) acc += DP_A[st][j] * K[j][i];
+            y[i] = x[i] + h * acc;
+        }
+        if ((r = eval_f(s, t + DP_C[st] * h, y, K[st]))) break;
+    }
+    if (r) {
+        if (r < 0) return -1;
+        *h_new = 0.25 * h;                       /* non-finite stage: shrink */
+        return 1;
+    }
+    for (int i = 0; i < n; i++) {
+        double acc = DP_E[0] * K[0][i];
+        for (int j = 1; j < DP_STAGES; j++) acc += DP_E[j] * K[j][i];
+        e[i] = h * acc;
+    }
     double err = err_norm(s, e, x, s->y1);
     if (s->h_fixed > 0) { *h_new = s->h_fixed; err = 0; }
     else {
@@ -291,13 +294,15 @@ static int step_dopri(Solver *s, double h, double *h_new) {
         s->facold = fmax(err, 1e-4);
     }
     /* accepted: dense output, stiffness test */
+    const double *k7 = K[DP_STAGES - 1], *k6 = K[DP_STAGES - 2];
     for (int i = 0; i < n; i++) {
-        double dy = s->y1[i] - x[i], bspl = h * k1[i] - dy;
+        double dy = s->y1[i] - x[i], bspl = h * K[0][i] - dy, acc = DP_D[0] * K[0][i];
+        for (int j = 1; j < DP_STAGES; j++) acc += DP_D[j] * K[j][i];
         s->cont[0][i] = x[i];
         s->cont[1][i] = dy;
         s->cont[2][i] = bspl;
         s->cont[3][i] = dy - h * k7[i] - bspl;
-        s->cont[4][i] = h * (D1 * k1[i] + D3 * k3[i] + D4 * k4[i] + D5 * k5[i] + D6 * k6[i] + D7 * k7[i]);
+        s->cont[4][i] = h * acc;
     }
     s->dense_method = SOLVER_DOPRI54;
     if (s->method == SOLVER_AUTO) {
@@ -315,17 +320,13 @@ static int step_dopri(Solver *s, double h, double *h_new) {
     }
     memcpy(s->f0, k7, sizeof(double) * n);   /* FSAL */
     return 0;
-bad:
-    if (r < 0) return -1;
-    *h_new = 0.25 * h;                       /* non-finite stage: shrink */
-    return 1;
 }
 
 static int step_row(Solver *s, double h, double *h_new) {
     int n = s->prob.n, r;
     double t = s->t, *x = s->x, *F0 = s->f0;
     double *k1 = s->k[0], *k2 = s->k[1], *k3 = s->k[2], *F1 = s->k[3], *F2 = s->k[4];
-    double b[SOLVER_MAX_N] = {0}, e[SOLVER_MAX_N] = {0};
+    double b[SOLVER_MAX_N] = {0}, *e = s->err;
     if (!s->J_valid) {
         r = eval_jac(s);
         if (r < 0) return -1;
@@ -361,7 +362,7 @@ static int step_row(Solver *s, double h, double *h_new) {
         s->cont[2][i] = k2[i];
     }
     s->dense_method = SOLVER_ROW23;
-    if (s->method == SOLVER_AUTO && (s->stats.steps_row + 1) % ROW_CHECK_EVERY == 0) {
+    if (s->method == SOLVER_AUTO && (s->stats[STAT_STEPS_ROW] + 1) % ROW_CHECK_EVERY == 0) {
         double rho = spectral_radius(s);
         s->row_checks_ok = (*h_new * rho < ROW_RELAX_HRHO) ? s->row_checks_ok + 1 : 0;
     }
@@ -396,8 +397,9 @@ int solver_dense(const Solver *s, double t, double *x) {
 /* root of the event function inside the last step (Illinois); sets t, x */
 static void locate_event(Solver *s, double g_a, double g_b) {
     double a = s->t_prev, b = s->t, xm[SOLVER_MAX_N];
+    double tol = fmax(EVENT_TOL, EVENT_ULPS * DBL_EPSILON * fabs(b));
     int side = 0;
-    while (b - a > EVENT_TOL) {
+    for (int it = 0; it < EVENT_MAX_ITER && b - a > tol; it++) {
         double m = b - g_b * (b - a) / (g_b - g_a);
         if (!(m > a && m < b)) m = 0.5 * (a + b);
         solver_dense(s, m, xm);
@@ -434,7 +436,10 @@ SolverStatus solver_advance(Solver *s, double t_target) {
     if (!isfinite(t_target)) { fail(s, "target time is not finite"); return SOLVER_ERROR; }
     if (t_target < s->t) { fail(s, "target time lies before the current time"); return SOLVER_ERROR; }
     while (s->t < t_target) {
-        if (++steps > s->max_steps) { fail(s, "too many steps"); return SOLVER_ERROR; }
+        if (++steps > s->max_steps) {
+            snprintf(s->msg, sizeof s->msg, "too many steps (%ld in one call) at t = %.17g s", s->max_steps, s->t);
+            return SOLVER_ERROR;
+        }
         if (!s->f0_valid) {
             int r = eval_f(s, s->t, s->x, s->f0);
             if (r < 0) { fail(s, "right-hand side failed"); return SOLVER_ERROR; }
@@ -447,27 +452,39 @@ SolverStatus solver_advance(Solver *s, double t_target) {
                 fail(s, "right-hand side failed"); return SOLVER_ERROR;
             }
         }
-        double h = fmin(s->h, s->h_max), remaining = t_target - s->t;
+        double h = s->h;
         int last = 0;
-        if (s->t + 1.01 * h >= t_target) { h = remaining; last = 1; }
+        if (s->t + 1.01 * h >= t_target) { h = t_target - s->t; last = 1; }
+        else h = (s->t + h) - s->t;          /* the step the time grid can represent */
         double h_min = 16.0 * DBL_EPSILON * fmax(1.0, fabs(s->t));
-        if (h < h_min && !last) { fail(s, "step size underflow"); return SOLVER_ERROR; }
+        if (h < h_min && !last) {
+            snprintf(s->msg, sizeof s->msg, "step size underflow (h = %.3g s < %.3g s) at t = %.17g s", h, h_min, s->t);
+            return SOLVER_ERROR;
+        }
         double h_new = h;
         int r = s->current == SOLVER_ROW23 ? step_row(s, h, &h_new) : step_dopri(s, h, &h_new);
         if (r == -1) { fail(s, "right-hand side failed"); return SOLVER_ERROR; }
         if (r == -2) { fail(s, "non-finite Jacobian"); return SOLVER_ERROR; }
         if (r == 1) {
-            s->stats.rejected++;
+            s->stats[STAT_REJECTED]++;
+            if (s->h_fixed > 0) {                /* a fixed step cannot shrink: fail at once */
+                fail(s, "fixed step failed (non-finite stage or singular matrix)");
+                return SOLVER_ERROR;
+            }
             s->last_rejected = 1;
             s->h = h_new;
-            if (s->h < h_min) { fail(s, "step size underflow"); return SOLVER_ERROR; }
+            if (s->h < h_min) {
+                snprintf(s->msg, sizeof s->msg, "step size underflow (h = %.3g s < %.3g s) at t = %.17g s",
+                         s->h, h_min, s->t);
+                return SOLVER_ERROR;
+            }
             continue;
         }
         /* accepted */
         if (s->last_rejected && h_new > h) h_new = h;
         s->last_rejected = 0;
-        s->stats.steps++;
-        if (s->current == SOLVER_ROW23) s->stats.steps_row++; else s->stats.steps_dopri++;
+        s->stats[STAT_STEPS]++;
+        s->stats[s->current == SOLVER_ROW23 ? STAT_STEPS_ROW : STAT_STEPS_DOPRI]++;
         s->t_prev = s->t;
         s->h_prev = h;
         s->t = last ? t_target : s->t + h;
@@ -478,6 +495,7 @@ SolverStatus solver_advance(Solver *s, double t_target) {
         if (!all_finite(s->x, n)) { fail(s, "non-finite state"); return SOLVER_ERROR; }
         if (s->prob.event) {
             double g = s->prob.event(s->prob.ctx, s->t, s->x);
+            if (!isfinite(g)) { fail(s, "event indicator not finite"); return SOLVER_ERROR; }
             if (s->g_prev > 0 && g <= 0) {
                 locate_event(s, s->g_prev, g);
                 return SOLVER_EVENT;
@@ -495,14 +513,110 @@ SolverStatus solver_advance(Solver *s, double t_target) {
                 s->current = SOLVER_ROW23;
                 s->stiff_count = s->nonstiff_count = s->row_checks_ok = 0;
                 s->J_valid = s->W_valid = 0;
-                s->stats.nswitch++;
+                s->stats[STAT_NSWITCH]++;
             } else if (s->current == SOLVER_ROW23 && s->row_checks_ok >= ROW_RELAX_CHECKS) {
                 s->current = SOLVER_DOPRI54;
                 s->row_checks_ok = s->stiff_count = s->nonstiff_count = 0;
                 s->facold = 1e-4;
-                s->stats.nswitch++;
+                s->stats[STAT_NSWITCH]++;
             }
         }
     }
     return SOLVER_OK;
+}
+
+/* ---- the solver's state as plain numbers ---- */
+void solver_save(const Solver *s, StateWriter *w) {
+    int n = s->prob.n;
+    sw_int(w, n);
+    sw_int(w, s->method); sw_int(w, s->current);
+    sw_f64(w, s->rtol); sw_f64(w, s->atol); sw_f64(w, s->h_fixed); sw_int(w, s->max_steps);
+    sw_f64(w, s->t); sw_f64(w, s->h);
+    sw_f64s(w, s->x, n); sw_f64s(w, s->f0, n);
+    sw_int(w, s->f0_valid); sw_int(w, s->J_valid); sw_int(w, s->W_valid); sw_int(w, s->last_rejected);
+    sw_f64(w, s->facold);
+    sw_int(w, s->stiff_count); sw_int(w, s->nonstiff_count); sw_int(w, s->row_checks_ok);
+    sw_f64(w, s->t_prev); sw_f64(w, s->h_prev); sw_int(w, s->dense_method);
+    for (int j = 0; j < 5; j++) sw_f64s(w, s->cont[j], n);
+    sw_f64s(w, s->J, n * n); sw_f64s(w, s->T, n);
+    sw_f64s(w, s->W, n * n); sw_f64(w, s->W_h);
+    for (int i = 0; i < n; i++) sw_int(w, s->piv[i]);
+    sw_f64(w, s->g_prev);
+    for (int i = 0; i < SOLVER_N_STATS; i++) sw_int(w, s->stats[i]);
+}
+
+static int bad_field(Solver *s, const char *field) {
+    snprintf(s->msg, sizeof s->msg, "invalid solver field %s", field);
+    return -1;
+}
+
+int solver_load(Solver *s, const OdeProblem *prob, StateReader *r) {
+    memset(s, 0, sizeof *s);
+    s->prob = *prob;
+    partition_active(s);
+    int n = prob->n;
+    if (sr_int(r) != n) return bad_field(s, "n (number of states)");
+    long long method = sr_int(r), current = sr_int(r);
+    if (method < 0 || method >= SOLVER_N_METHODS) return bad_field(s, "method");
+    if (current != SOLVER_DOPRI54 && current != SOLVER_ROW23) return bad_field(s, "current method");
+    if (method != SOLVER_AUTO && current != (method == SOLVER_ROW23 ? SOLVER_ROW23 : SOLVER_DOPRI54))
+        return bad_field(s, "current method (differs from the method chosen)");
+    if ((method != SOLVER_DOPRI54 || current == SOLVER_ROW23) && !prob->jac) return bad_field(s, "method (no Jacobian)");
+    s->method = (int)method; s->current = (int)current;
+    s->rtol = sr_f64(r); s->atol = sr_f64(r); s->h_fixed = sr_f64(r);
+    long long max_steps = sr_int(r);
+    if (!(s->rtol > 0) || !isfinite(s->rtol)) return bad_field(s, "rtol");
+    if (!(s->atol > 0) || !isfinite(s->atol)) return bad_field(s, "atol");
+    if (!(s->h_fixed >= 0) || !isfinite(s->h_fixed)) return bad_field(s, "h_fixed");
+    if (max_steps < 1) return bad_field(s, "max_steps");
+    s->max_steps = (long)max_steps;
+    s->t = sr_f64(r); s->h = sr_f64(r);
+    if (!isfinite(s->t)) return bad_field(s, "t");
+    if (!(s->h >= 0) || !isfinite(s->h)) return bad_field(s, "h");
+    sr_f64s(r, s->x, n); sr_f64s(r, s->f0, n);
+    if (!all_finite(s->x, n)) return bad_field(s, "x (not finite)");
+    long long flags[4];
+    for (int i = 0; i < 4; i++) {
+        flags[i] = sr_int(r);
+        if (flags[i] != 0 && flags[i] != 1) return bad_field(s, "validity flag");
+    }
+    s->f0_valid = (int)flags[0]; s->J_valid = (int)flags[1]; s->W_valid = (int)flags[2];
+    s->last_rejected = (int)flags[3];
+    if (s->f0_valid && !all_finite(s->f0, n)) return bad_field(s, "f0 (not finite)");
+    s->facold = sr_f64(r);
+    if (!(s->facold > 0) || !isfinite(s->facold)) return bad_field(s, "facold");
+    long long counts[3];
+    for (int i = 0; i < 3; i++) {
+        counts[i] = sr_int(r);
+        if (counts[i] < 0 || counts[i] > 1000000000LL) return bad_field(s, "stiffness counter");
+    }
+    s->stiff_count = (int)counts[0]; s->nonstiff_count = (int)counts[1]; s->row_checks_ok = (int)counts[2];
+    s->t_prev = sr_f64(r); s->h_prev = sr_f64(r);
+    long long dense = sr_int(r);
+    if (dense != -1 && dense != SOLVER_DOPRI54 && dense != SOLVER_ROW23) return bad_field(s, "dense_method");
+    s->dense_method = (int)dense;
+    for (int j = 0; j < 5; j++) sr_f64s(r, s->cont[j], n);
+    if (dense >= 0) {
+        if (!isfinite(s->t_prev) || !(s->h_prev > 0) || !isfinite(s->h_prev)) return bad_field(s, "t_prev/h_prev");
+        for (int j = 0; j < 5; j++)
+            if (!all_finite(s->cont[j], n)) return bad_field(s, "dense output (not finite)");
+    }
+    sr_f64s(r, s->J, n * n); sr_f64s(r, s->T, n);
+    if (s->J_valid && (!all_finite(s->J, n * n) || !all_finite(s->T, n))) return bad_field(s, "J (not finite)");
+    sr_f64s(r, s->W, n * n); s->W_h = sr_f64(r);
+    for (int i = 0; i < n; i++) {
+        long long p = sr_int(r);
+        if (p < 0 || p >= (s->n_act > 0 ? s->n_act : 1)) return bad_field(s, "pivot");
+        s->piv[i] = (int)p;
+    }
+    if (s->W_valid && (!all_finite(s->W, n * n) || !isfinite(s->W_h))) return bad_field(s, "W (not finite)");
+    s->g_prev = sr_f64(r);
+    if (!isfinite(s->g_prev)) return bad_field(s, "g_prev");
+    for (int i = 0; i < SOLVER_N_STATS; i++) {
+        long long v = sr_int(r);
+        if (v < 0) return bad_field(s, "statistics");
+        s->stats[i] = (long)v;
+    }
+    if (r->failed) return bad_field(s, "(state truncated)");
+    return 0;
 }

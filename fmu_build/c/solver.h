@@ -3,18 +3,24 @@
  * analytic Jacobian) and AUTO (DOPRI54 with Hairer's stiffness test,
  * switching to ROW23 and back). One implementation serves the Python
  * toolkit and the Co-Simulation FMUs. No allocation: all work arrays live in
- * the Solver struct. SI units (time in s). */
+ * the Solver struct. The method names, their enum order (SOLVER_*) and the
+ * statistics (STAT_*) come from the generated shared_lists.h. SI units (time in s). */
 #ifndef BEERMAT_SOLVER_H
 #define BEERMAT_SOLVER_H
 
+#include "namespace.h"   /* the FMU's own names for its internal symbols (generated) */
+
+#include "shared_lists.h"
+#include "state_io.h"
+
 #define SOLVER_MAX_N 16
 
-typedef enum { SOLVER_AUTO = 0, SOLVER_ROW23 = 1, SOLVER_DOPRI54 = 2 } SolverMethod;
+typedef int SolverMethod;          /* SOLVER_AUTO, SOLVER_ROW23, SOLVER_DOPRI54 */
 
 typedef enum {
     SOLVER_OK = 0,          /* reached the target time */
     SOLVER_EVENT = 1,       /* stopped at a state event (root of the event function) */
-    SOLVER_ERROR = -1       /* failure; message() says what and when */
+    SOLVER_ERROR = -1       /* failure; solver_message() says what and when */
 } SolverStatus;
 
 typedef struct {
@@ -34,33 +40,30 @@ typedef struct {
 } OdeProblem;
 
 typedef struct {
-    long steps, rejected, nfev, njev, nlu, nswitch;
-    long steps_dopri, steps_row;
-} SolverStats;
-
-typedef struct {
     OdeProblem prob;
+    /* ---- the solver's state: plain numbers, saved and restored by solver_save/solver_load ---- */
     SolverMethod method;           /* as chosen by the user */
     int current;                   /* SOLVER_DOPRI54 or SOLVER_ROW23 now */
-    double rtol, atol, h_fixed, h_max;
+    double rtol, atol, h_fixed;
     long max_steps;                /* per solver_advance call */
     double t, h;                   /* current time, proposed step */
     double x[SOLVER_MAX_N], f0[SOLVER_MAX_N];
     int f0_valid, J_valid, W_valid, last_rejected;
     double facold;
     int stiff_count, nonstiff_count, row_checks_ok;
-    /* dense output of the last accepted step on [t_prev, t] */
-    double t_prev, h_prev;
-    int dense_method;
+    double t_prev, h_prev;         /* dense output of the last accepted step on [t_prev, t_prev + h_prev] */
+    int dense_method;              /* -1: none */
     double cont[5][SOLVER_MAX_N];
-    /* work */
-    double k[7][SOLVER_MAX_N], y1[SOLVER_MAX_N], ytmp[SOLVER_MAX_N];
     double J[SOLVER_MAX_N * SOLVER_MAX_N], T[SOLVER_MAX_N];
-    double W[SOLVER_MAX_N * SOLVER_MAX_N];
-    int piv[SOLVER_MAX_N], act[SOLVER_MAX_N], passive[SOLVER_MAX_N], n_act, n_pas;
-    double W_h;
+    double W[SOLVER_MAX_N * SOLVER_MAX_N], W_h;
+    int piv[SOLVER_MAX_N];
     double g_prev;
-    SolverStats stats;
+    long stats[SOLVER_N_STATS];    /* indexed by STAT_* */
+    /* ---- derived from prob ---- */
+    int act[SOLVER_MAX_N], passive[SOLVER_MAX_N], n_act, n_pas;
+    /* ---- scratch ---- */
+    double k[7][SOLVER_MAX_N], y1[SOLVER_MAX_N], ytmp[SOLVER_MAX_N];
+    double err[SOLVER_MAX_N];      /* error estimate of the last attempted step */
     /* optional log of accepted steps (t after the step, h, method) */
     double *log_t, *log_h;
     int *log_method;
@@ -69,12 +72,13 @@ typedef struct {
 } Solver;
 
 /* Set up for x0 at t0. rtol, atol > 0; h_fixed > 0 disables error control
- * (fixed steps, for order tests). Returns 0, or -1 with message(). */
+ * (fixed steps, for order tests). Returns 0, or -1 with solver_message(). */
 int solver_init(Solver *s, const OdeProblem *prob, SolverMethod method,
                 double rtol, double atol, double h_fixed, double t0, const double *x0);
 
 /* Integrate to t_target exactly, or to the first state event before it
- * (then t is the event time to 1e-10 s and x the state there). */
+ * (then t is the event time, located to 1e-10 s or a few ulp of t, and x the state there).
+ * Fails after max_steps steps in one call. */
 SolverStatus solver_advance(Solver *s, double t_target);
 
 /* Replace the state (e.g. after an input change or an event): restarts the method. */
@@ -82,6 +86,11 @@ void solver_reset_state(Solver *s, double t, const double *x);
 
 /* State at time t inside the last accepted step (dense output). */
 int solver_dense(const Solver *s, double t, double *x);
+
+/* The solver's state as plain numbers (see state_io.h). */
+void solver_save(const Solver *s, StateWriter *w);
+/* Set s up for prob from a saved state; every field is validated. 0, or -1 with solver_message(). */
+int solver_load(Solver *s, const OdeProblem *prob, StateReader *r);
 
 const char *solver_message(const Solver *s);
 const char *solver_method_name(int method);

@@ -74,7 +74,7 @@ static void run(fmi2Type type) {
     EXPECT(fmi2ExitInitializationMode(c) == fmi2OK);
     double t = 0;
     if (type == fmi2ModelExchange) {
-        double x[MODEL_NX], dx[MODEL_NX], g[FMU_NEVENT > 0 ? FMU_NEVENT : 1], nominal[MODEL_NX];
+        double x[MODEL_NX], dx[MODEL_NX], g[MODEL_NEVENT > 0 ? MODEL_NEVENT : 1], nominal[MODEL_NX];
         fmi2EventInfo info;
         EXPECT(fmi2NewDiscreteStates(c, &info) == fmi2OK);
         EXPECT(fmi2EnterContinuousTimeMode(c) == fmi2OK);
@@ -88,9 +88,9 @@ static void run(fmi2Type type) {
             t += 0.002;
             EXPECT(fmi2SetTime(c, t) == fmi2OK);
             EXPECT(fmi2SetContinuousStates(c, x, MODEL_NX) == fmi2OK);
-            EXPECT(fmi2GetEventIndicators(c, g, FMU_NEVENT) == fmi2OK);
+            EXPECT(fmi2GetEventIndicators(c, g, MODEL_NEVENT) == fmi2OK);
             EXPECT(fmi2CompletedIntegratorStep(c, fmi2True, &enter, &terminate) == fmi2OK);
-            if (enter || (FMU_NEVENT > 0 && g[0] <= 0)) {
+            if (enter || (MODEL_NEVENT > 0 && g[0] <= 0)) {
                 EXPECT(fmi2EnterEventMode(c) == fmi2OK);
                 EXPECT(fmi2NewDiscreteStates(c, &info) == fmi2OK);
                 EXPECT(fmi2EnterContinuousTimeMode(c) == fmi2OK);

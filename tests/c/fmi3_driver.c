@@ -65,7 +65,7 @@ static void run(int cosim) {
     EXPECT(fmi3ExitInitializationMode(c) == fmi3OK);
     double t = 0;
     if (!cosim) {
-        double x[MODEL_NX], dx[MODEL_NX], g[FMU_NEVENT > 0 ? FMU_NEVENT : 1];
+        double x[MODEL_NX], dx[MODEL_NX], g[MODEL_NEVENT > 0 ? MODEL_NEVENT : 1];
         fmi3Boolean a, b, d, e, f;
         fmi3Float64 next;
         EXPECT(fmi3UpdateDiscreteStates(c, &a, &b, &d, &e, &f, &next) == fmi3OK);
@@ -78,9 +78,9 @@ static void run(int cosim) {
             t += 0.002;
             EXPECT(fmi3SetTime(c, t) == fmi3OK);
             EXPECT(fmi3SetContinuousStates(c, x, MODEL_NX) == fmi3OK);
-            EXPECT(fmi3GetEventIndicators(c, g, FMU_NEVENT) == fmi3OK);
+            EXPECT(fmi3GetEventIndicators(c, g, MODEL_NEVENT) == fmi3OK);
             EXPECT(fmi3CompletedIntegratorStep(c, fmi3True, &enter, &terminate) == fmi3OK);
-            if (enter || (FMU_NEVENT > 0 && g[0] <= 0)) {
+            if (enter || (MODEL_NEVENT > 0 && g[0] <= 0)) {
                 EXPECT(fmi3EnterEventMode(c) == fmi3OK);
                 EXPECT(fmi3UpdateDiscreteStates(c, &a, &b, &d, &e, &f, &next) == fmi3OK);
                 EXPECT(fmi3EnterContinuousTimeMode(c) == fmi3OK);

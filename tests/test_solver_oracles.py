@@ -1,0 +1,148 @@
+"""The embedded solvers and the FMUs against references that share none of their C: the exact
+ode23s stability function and local error, and SciPy's DOP853 on the CasADi right-hand side
+(random throws with chart changes, wind changed at communication points)."""
+
+import math
+
+import numpy as np
+import pytest
+from fmpy import simulate_fmu
+
+from fmi_helpers import Opened
+from oracle import TUMBLING, effective_reference, full_reference, full_reference_schedule
+from solver_problems import dahlquist
+
+#: ode23s (Shampine & Reichelt 1997): d = 1/(2 + sqrt 2) = 1 - 1/sqrt 2
+D_ODE23S = 1 - 1 / math.sqrt(2)
+
+
+def r_ode23s(z):
+    """The stability function of ode23s's second-order solution, from its coefficients by hand:
+    R(z) = (1 + (1 - 2d) z + (d^2 - 2d + 1/2) z^2) / (1 - d z)^2, and d^2 - 2d + 1/2 = 0."""
+    d = D_ODE23S
+    return (1 + (1 - 2 * d) * z + (d * d - 2 * d + 0.5) * z * z) / (1 - d * z) ** 2
+
+
+@pytest.mark.parametrize("z", [0.5, -1e-3, -0.1, -1.0, -10.0, -1e3, -1e6])
+def test_row23_step_is_the_ode23s_stability_function(z):
+    h = 0.01
+    y1, _ = dahlquist().one_step([1.0], [z / h], h, method="ROW23")
+    assert y1[0] == pytest.approx(r_ode23s(z), rel=1e-10)
+
+
+def test_row23_is_l_stable():
+    h = 0.01
+    for z in (-1e8, -1e10, -1e12):
+        y1, _ = dahlquist().one_step([1.0], [z / h], h, method="ROW23")
+        # R(z) -> (1 - 2d) / (d^2 z) = -4.83 / |z| -> 0; another d (e.g. 1/(2 + sqrt 3)) tends to 0.5
+        assert abs(y1[0]) <= 4.9 / abs(z)
+
+
+@pytest.mark.parametrize("z", [-1e-3, -1e-2, 0.01])
+def test_row23_error_estimate_is_its_exact_local_error(z):
+    h = 0.01
+    y1, err = dahlquist().one_step([1.0], [z / h], h, method="ROW23")
+    local = y1[0] - math.exp(z)                       # exact local error of the second-order solution
+    assert err[0] / local == pytest.approx(-1.0, abs=5 * abs(z))
+    # and it is third order: the local error shrinks 8x when h halves
+    y_half, _ = dahlquist().one_step([1.0], [z / h], h / 2, method="ROW23")
+    assert (y_half[0] - math.exp(z / 2)) / local == pytest.approx(1 / 8, rel=0.05)
+
+
+@pytest.mark.parametrize("z", [-0.1, -0.2])
+def test_dopri54_step_has_order_five_and_its_estimate_order_five(z):
+    h = 0.01
+    y1, err = dahlquist().one_step([1.0], [z / h], h, method="DOPRI54")
+    y_half, err_half = dahlquist().one_step([1.0], [z / h], h / 2, method="DOPRI54")
+    local, local_half = y1[0] - math.exp(z), y_half[0] - math.exp(z / 2)
+    assert local_half / local == pytest.approx(1 / 64, rel=0.1)     # local error O(h^6)
+    assert err_half[0] / err[0] == pytest.approx(1 / 32, rel=0.1)    # estimate O(h^5) (4th-order embedded)
+
+
+# ---- the FMUs against SciPy ------------------------------------------------------------------
+
+WIND_SCHEDULE = [(0.2, (0.0, 0.0, 0.0)), (0.2, (1.5, 0.0, 0.0)), (0.2, (0.0, -1.0, 0.3))]
+
+
+@pytest.mark.parametrize("solver", ["auto", "DOPRI54"])
+@pytest.mark.parametrize("rtol", [1e-6, 1e-11])              # the default, and tight
+def test_wind_changed_at_communication_points_matches_scipy(fmus, solver, rtol):
+    expected = full_reference_schedule({}, WIND_SCHEDULE)
+    step = 0.002
+    with Opened(fmus[("full", 2)], 2, "cs") as o:
+        o.init(floor=False, rtol=rtol, atol=rtol * 1e-3, solver=solver)
+        t = 0.0
+        for (duration, wind), ref in zip(WIND_SCHEDULE, expected):
+            o.set(wind_x=wind[0], wind_y=wind[1], wind_z=wind[2])
+            for _ in range(round(duration / step)):
+                o.do_step(t, step)
+                t += step
+            got = o.get("x", "y", "z", "vx", "vy", "vz")
+            assert got == pytest.approx([ref[n] for n in ("x", "y", "z", "vx", "vy", "vz")], abs=1e-8)
+
+
+def _random_throws(n, seed):
+    """The tumbling throw (chart changes), then random ones."""
+    yield dict(TUMBLING)
+    rng = np.random.default_rng(seed)
+    for _ in range(n - 1):
+        yield dict(z0=rng.uniform(0.8, 1.6), vx0=rng.uniform(1.5, 4.0), vz0=rng.uniform(-0.3, 0.5),
+                   theta0=rng.uniform(0.2, math.pi - 0.2), phi0=rng.uniform(0, 2 * math.pi),
+                   dtheta0=rng.uniform(-4, 4), dphi0=rng.uniform(-6, 6), dpsi0=rng.uniform(30, 80))
+
+
+FULL_CHECKED = ("x", "y", "z", "Dx", "Dy", "Dz")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("version", [2, 3])
+@pytest.mark.parametrize("solver, rtol, accuracy", [("auto", 1e-10, 1e-7), ("DOPRI54", 1e-10, 1e-7),
+                                                    ("ROW23", 1e-10, 1e-6)])
+def test_full_model_co_simulation_matches_scipy_at_random_throws(fmus, version, solver, rtol, accuracy):
+    t_end, switches = 0.6, 0
+    for throw in _random_throws(4, seed=version):
+        flight, landing = full_reference(throw, t_end)
+        switches += len(flight.switches)
+        with Opened(fmus[("full", version)], version, "cs") as o:
+            o.init(rtol=rtol, atol=rtol * 1e-2, solver=solver, **throw)
+            t = 0.0
+            for _ in range(30):                       # 20 ms communication steps
+                o.do_step(t, 0.02)
+                t += 0.02
+            got = o.get(*FULL_CHECKED)
+            if landing is not None:
+                assert o.get("t_landing")[0] == pytest.approx(landing, abs=accuracy)
+        assert got == pytest.approx([float(flight[n][-1]) for n in FULL_CHECKED], abs=accuracy), throw
+    assert switches >= 2                              # the throws do change chart
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("version", [2, 3])
+def test_full_model_exchange_through_cvode_matches_scipy_at_random_throws(fmus, version):
+    t_end, switches = 0.6, 0
+    for throw in _random_throws(3, seed=10 + version):
+        flight, landing = full_reference(throw, t_end)
+        switches += len(flight.switches)
+        r = simulate_fmu(fmus[("full", version)], fmi_type="ModelExchange", stop_time=t_end, start_values=throw,
+                         relative_tolerance=1e-10, output_interval=0.01, output=list(FULL_CHECKED) + ["t_landing"])
+        got = [float(r[n][-1]) for n in FULL_CHECKED]
+        assert got == pytest.approx([float(flight[n][-1]) for n in FULL_CHECKED], abs=1e-6), throw
+        if landing is not None:
+            assert float(r["t_landing"][-1]) == pytest.approx(landing, abs=1e-6)
+    assert switches >= 2
+
+
+@pytest.mark.parametrize("version", [2, 3])
+@pytest.mark.parametrize("solver", ["auto", "DOPRI54", "ROW23"])
+def test_effective_model_co_simulation_matches_scipy_at_random_throws(fmus, version, solver):
+    rng = np.random.default_rng(5)
+    for _ in range(3):
+        throw = dict(z0=rng.uniform(0.5, 1.5), vx0=rng.uniform(1.5, 4.0), vz0=rng.uniform(-0.3, 0.5),
+                     vartheta0=rng.uniform(-math.pi, math.pi), dvartheta0=rng.uniform(-5, 5),
+                     omega0=rng.uniform(20, 80))
+        landing, x_end = effective_reference(throw, 2.0)
+        with Opened(fmus[("effective", version)], version, "cs") as o:
+            o.init(rtol=1e-10, atol=1e-12, solver=solver, **throw)
+            o.do_step(0.0, 2.0)
+            assert o.get("t_landing")[0] == pytest.approx(landing, abs=1e-7)
+            assert o.get("x", "y", "z", "vartheta") == pytest.approx([x_end[0], x_end[1], 0.0, x_end[6]], abs=1e-6)
