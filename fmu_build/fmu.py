@@ -328,7 +328,7 @@ def model_description(itf: FmuInterface, fmi_version: int, sources: list[str]) -
     outputs, derivatives, initial = _structure(itf)
     common = dict(canGetAndSetFMUstate="true", canSerializeFMUstate="true")
     src = "".join(f'      <File name="{s}"/>\n' for s in sources if s.endswith(".c"))
-    cats = ('  <LogCategories>\n    <Category name="logEvents" description="events: initialization, chart changes, landing"/>\n'
+    cats = ('  <LogCategories>\n    <Category name="logEvents" description="events: initialization, chart changes, stop events"/>\n'
             '    <Category name="logStatusError" description="errors"/>\n  </LogCategories>\n')
     default = '  <DefaultExperiment startTime="0" stopTime="2" tolerance="1e-06" stepSize="0.002"/>\n'
     n_event = itf.spec.n_event
@@ -406,8 +406,12 @@ def documentation(itf: FmuInterface, fmi_version: int) -> str:
             f"<p>{html.escape(itf.description)}. Built by beermat-fmi. SI units. The Co-Simulation interface "
             "integrates with embedded solvers: <code>solver</code> = auto (DOPRI54 switching to ROW23 when the "
             "problem turns stiff), ROW23 (analytic Jacobian) or DOPRI54, tolerances <code>rtol</code>, "
-            "<code>atol</code>. The floor z = 0 is a state event: afterwards the disk rests (outputs frozen) "
-            "or, with <code>terminate_on_landing</code>, the simulation ends.</p>\n"
+            f"<code>atol</code>. {html.escape(itf.notes)}</p>\n"
+            "<p>FMU state: plain numbers (little-endian 8-byte words, checksummed, versioned) that restore in "
+            "another process; a state restores only into an instance of the same FMU, FMI version and "
+            "interface. Compiling <code>sources/</code> together with other FMUs: define "
+            f"<code>FMI{fmi_version}_FUNCTION_PREFIX={itf.identifier}_</code>; internal symbols carry the model "
+            "identifier always.</p>\n"
             "<table border='1'><tr><th>name</th><th>value reference</th><th>causality</th><th>type</th>"
             f"<th>start</th><th>unit</th><th>description</th></tr>\n{rows}</table>\n</body></html>\n")
 

@@ -60,6 +60,7 @@ class FmuInterface:
     ic_names: tuple
     init: list                  # per chart: ic -> x (the initial state in that chart)
     initial_chart: ca.Function | None = None    # ic -> the chart to start in (charted models)
+    notes: str = ""             # for the FMU's documentation: what the events do
 
     def __post_init__(self):
         for vr, v in enumerate(self.variables):
@@ -122,6 +123,9 @@ def _common_settings(event_names: dict) -> list[Variable]:
     return settings + stats + events
 
 
+_FLOOR_NOTES = ("The floor z = 0 is a state event: afterwards the disk rests (outputs frozen) or, with "
+                "terminate_on_landing, the simulation ends. A start below the floor is an error; a start on it "
+                "moving down lands at the start time.")
 _FLOOR_EVENT = (0, ("floor_indicator", "m", "event indicator of the floor: the height z while flying, "
                     "1 once landed or without floor"))
 
@@ -181,7 +185,9 @@ def full_interface() -> FmuInterface:
                         "Ostmeyer, Schuermann, Urbach, Eur. Phys. J. Plus 136, 769 (2021)",
                         spec, time + params + ics + [v for v in settings if v.type == "Float64"] + inputs
                         + states + outputs + [v for v in settings if v.type != "Float64"],
-                        charts.IC_NAMES, init, charts.initial_chart_function())
+                        charts.IC_NAMES, init, charts.initial_chart_function(),
+                        _FLOOR_NOTES + " The angles use one of three charts, changed where chart_indicator falls "
+                        "through 0 (a state event) and after integrator steps (a step event).")
 
 
 def effective_interface() -> FmuInterface:
@@ -213,7 +219,7 @@ def effective_interface() -> FmuInterface:
                         "(Ostmeyer, Schuermann, Urbach, Eur. Phys. J. Plus 136, 769 (2021))",
                         spec, time + phys + consts + ics + [v for v in settings if v.type == "Float64"]
                         + states + outputs + [v for v in settings if v.type != "Float64"],
-                        tuple(f"{n}0" for n in ic_names), init)
+                        tuple(f"{n}0" for n in ic_names), init, notes=_FLOOR_NOTES)
 
 
 def _second_output(fn: ca.Function) -> ca.Function:
