@@ -149,13 +149,20 @@ def _z_model(q, t, e):          # q: eps, tau_z, c_rel, h; e: tau, t_i, g, t0
 _MODELS = {"y": (_y_model, 3, 1), "x": (_x_model, 2, 2), "z": (_z_model, 4, 4)}
 
 
+def _bucket(n: int) -> int:
+    """The padded sample count a fit of n samples uses: one solver serves every n up to it."""
+    return max(64, 1 << (int(n) - 1).bit_length())
+
+
 @functools.lru_cache(maxsize=32)
 def _fit_functions(kind: str, n: int):
-    """IPOPT solver and (Jacobian, residual) Function of a closed form over n samples (cached)."""
+    """IPOPT solver and (Jacobian, residual) Function of a closed form over up to n samples (cached):
+    the data are parameters (t, d and a weight w that is 0 on padding), so one solver serves all
+    flights of up to n samples."""
     model, nq, ne = _MODELS[kind]
-    q, t, d, e = ca.SX.sym("q", nq), ca.SX.sym("t", n), ca.SX.sym("d", n), ca.SX.sym("e", ne)
-    p = ca.vertcat(t, d, e)
-    r = model(q, t, e) - d
+    q, t, d, w, e = ca.SX.sym("q", nq), ca.SX.sym("t", n), ca.SX.sym("d", n), ca.SX.sym("w", n), ca.SX.sym("e", ne)
+    p = ca.vertcat(t, d, w, e)
+    r = w * (model(q, t, e) - d)
     solver = ca.nlpsol(f"fit_{kind}", "ipopt", {"x": q, "p": p, "f": 0.5 * ca.sumsqr(r)},
                        {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": 1e-12,
                         "ipopt.max_iter": 300})
@@ -164,8 +171,11 @@ def _fit_functions(kind: str, n: int):
 
 def _least_squares(kind: str, t, data, extra, starts, lbq, ubq) -> tuple[np.ndarray, np.ndarray, float]:
     """Minimise |model(q) - data|^2 with IPOPT from each start; (q, covariance scaled by RSS/dof, RSS)."""
-    solver, jac = _fit_functions(kind, len(t))
-    p = np.concatenate([t, data, extra])
+    n = len(t)
+    size = _bucket(n)
+    solver, jac = _fit_functions(kind, size)
+    pad = size - n
+    p = np.concatenate([t, np.full(pad, t[-1]), data, np.zeros(pad), np.ones(n), np.zeros(pad), extra])
     best = None
     for q0 in starts:
         qhat = np.array(solver(x0=q0, p=p, lbx=lbq, ubx=ubq)["x"]).ravel()

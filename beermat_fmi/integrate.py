@@ -21,8 +21,8 @@ def fly(params: FullParameters, t_end: float, initial: InitialConditions | tuple
         log_steps: int = 0) -> Flight:
     """Fly the full model to t_end (s) or, with ``floor``, to the landing (z = 0).
 
-    Samples at ``t_eval`` (default 2 ms apart, the paper's 500 fps) are
-    reached exactly, as a Co-Simulation master would. Stats and (with
+    Samples at ``t_eval`` (default 2 ms apart, the paper's 500 fps) come from
+    the solver's dense output, as in the Co-Simulation FMU. Stats and (with
     ``log_steps``) the accepted steps are in ``flight.native``.
     """
     if not (math.isfinite(t_end) and t_end > 0):

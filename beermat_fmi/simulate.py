@@ -11,6 +11,7 @@ import numpy as np
 from fmpy import read_model_description, simulate_fmu
 
 from beermat_fmi.fmus import fmu_path
+from beermat_fmi.instances import open_instance
 from beermat_fmi.model import preset as disk_preset
 from beermat_fmi.throws import LAUNCH_HEIGHT, rpm_to_throw
 
@@ -189,7 +190,10 @@ def simulate(fmu: str | Path = "full", *, interface: str = "cs", fmi_version: in
     unknown = [n for n in names if n not in variables]
     if unknown:
         raise ValueError(f"unknown output(s) {', '.join(unknown)}; valid: {', '.join(variables)}")
-    result = simulate_fmu(str(path), fmi_type=INTERFACES[interface.lower()], start_values=sv, stop_time=stop_time,
-                          output_interval=output_interval, input=wind_input(wind, stop_time), output=names)
+    fmi_type = INTERFACES[interface.lower()]
+    with open_instance(path, md, fmi_type) as (unzipdir, instance):
+        result = simulate_fmu(unzipdir, model_description=md, fmu_instance=instance, fmi_type=fmi_type,
+                              start_values=sv, stop_time=stop_time, output_interval=output_interval,
+                              input=wind_input(wind, stop_time), output=names)
     columns = {n: np.asarray(result[n]) for n in result.dtype.names}
     return SimulationResult(columns, path, INTERFACES[interface.lower()], sv)

@@ -17,6 +17,7 @@ from pathlib import Path
 
 
 from beermat_fmi.fmus import fmu_path
+from beermat_fmi.instances import LOAD_LOCK
 
 RESULT_FIELDS = ("landing_time", "landing_x", "landing_y", "final_tilt", "final_spin", "final_vh", "tau", "error")
 _RUNNERS: dict = {}
@@ -36,8 +37,9 @@ class ThrowRunner:
         ident = self.md.coSimulation.modelIdentifier
         if self.version == 2:
             from fmpy.fmi2 import FMU2Slave
-            self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self._dir, modelIdentifier=ident,
-                                 instanceName="sweep")
+            with LOAD_LOCK:
+                self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self._dir, modelIdentifier=ident,
+                                     instanceName="sweep")
             from ctypes import byref
             from fmpy import calloc, free
             from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
@@ -52,8 +54,9 @@ class ThrowRunner:
             self.fmu.instantiate(callbacks=cb)
         else:
             from fmpy.fmi3 import FMU3Slave
-            self.fmu = FMU3Slave(guid=self.md.guid, unzipDirectory=self._dir, modelIdentifier=ident,
-                                 instanceName="sweep")
+            with LOAD_LOCK:
+                self.fmu = FMU3Slave(guid=self.md.guid, unzipDirectory=self._dir, modelIdentifier=ident,
+                                     instanceName="sweep")
             self.fmu.instantiate(logMessage=lambda env, status, cat, msg: self.messages.append(msg.decode()))
         self._tilt = "backspin_angle" if "backspin_angle" in self.vars else "vartheta"
         self._spin = "spin" if "spin" in self.vars else None

@@ -10,6 +10,9 @@
    after a first call that compiles its segment Function (kept in the cache folder).
    Target: the five-flight CasADi fit >= 10x faster at the same optimum (lambda0 within 0.1 sigma);
    the one-flight ratio is printed as well.
+3. identify effective on seven flights of seven different lengths, warm (the closed-form start
+   solvers and the segment Function built by a first call): target under 2 s on this machine;
+   the number of closed-form solvers built is printed (one per sample-count bucket, not per flight).
 
 Run: python3 benchmarks/bench_identify.py   (a few minutes). Compare the ratios, not the seconds.
 """
@@ -34,14 +37,16 @@ M, R, RHO, G = 0.0059, 0.053, 1.25, 9.81
 FREE = {1: ("c_rot", "eps", "c_damp_x"), 5: ("c_pot", "c_rot", "eps", "c_damp_x")}   # one throw: one decay rate
 
 
-def flights(n: int, seed: int = 0, t_end: float = 0.5) -> list:
+def flights(n: int, seed: int = 0, t_end: float = 0.5, throws=THROWS) -> list:
+    """n synthetic flights of the effective ODE (2.5 mm noise, 500 fps); t_end one value or one per flight."""
     rhs, _, _ = eff.effective_model()
     rng = np.random.default_rng(seed)
     out = []
-    for ul, ur in THROWS[:n]:
+    ends = t_end if np.ndim(t_end) else [t_end] * n
+    for (ul, ur), end in zip(throws[:n], ends):
         v0, w0 = rpm_to_throw(ul, ur)
         p = EffectiveParameters(omega0=w0).vector()
-        t = np.arange(0, t_end, 0.002)
+        t = np.arange(0, end, 0.002)
         sol = solve_ivp(lambda _t, y: np.array(rhs(y, p)).ravel(), (0, t[-1]), [0, 0, 0.98, v0, 0, 0, 0, 0],
                         t_eval=t, rtol=1e-11, atol=1e-12, method="DOP853")
         X = sol.y[:3] + rng.normal(0, 0.0025, (3, t.size))
@@ -96,12 +101,13 @@ def scipy_single_shooting(data, start: EffectiveConstants, free: tuple):
 
 
 def timed(f, repeats=1):
-    best = math.inf
+    """(median seconds over the repeats, the last result)."""
+    times = []
     for _ in range(repeats):
         t0 = time.perf_counter()
         out = f()
-        best = min(best, time.perf_counter() - t0)
-    return best, out
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times)), out
 
 
 def main():
@@ -136,6 +142,18 @@ def main():
               f"scipy single shooting {t_ss:6.2f} s ({nfev} residual evaluations): ratio {ratio:5.1f}x "
               f"(target >= 10); lambda0 {ms.lambda0:.3f} vs {l0:.3f} ({same:.2g} sigma), "
               f"lambda1 {ms.lambda1:.3f} vs {l1:.3f}; error of lambda0 {ms.lambda0_err:.3f} vs {l0_err:.3f}")
+    from beermat_fmi import identify
+    seven = flights(7, seed=7, t_end=[0.30, 0.34, 0.38, 0.42, 0.46, 0.50, 0.54],
+                    throws=THROWS + ((6000, 1000), (9000, 3000)))
+    identify._fit_functions.cache_clear()
+    t_cold = time.perf_counter()
+    tf.fit_effective(seven)
+    t_cold = time.perf_counter() - t_cold
+    t_warm, fit7 = timed(lambda: tf.fit_effective(seven), 5)
+    built = identify._fit_functions.cache_info().currsize
+    print(f"identify effective, seven flights of seven lengths: warm {t_warm:.2f} s (target < 2 s: "
+          f"{'met' if t_warm < 2 else 'NOT met'}), first call {t_cold:.2f} s; closed-form solvers built: {built}; "
+          f"lambda0 {fit7.lambda0:.2f}, lambda1 {fit7.lambda1:.2f} /s")
     five = dict(verdicts)[5]
     print(f"target (five-flight trajectory fit, CasADi >= 10x faster at the same optimum): "
           f"{'met' if five else 'NOT met'}; one flight: {'met' if dict(verdicts)[1] else 'not met'} "

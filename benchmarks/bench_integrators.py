@@ -1,9 +1,10 @@
 """Integrator benchmark: the embedded solvers against SciPy and CasADi's CVODES, at equal accuracy.
 
-Run: python3 benchmarks/bench_integrators.py   (about two minutes)
+Run: python3 benchmarks/bench_integrators.py   (a few minutes)
 
-For each problem every method runs at the loosest tolerance (rtol from 1e-3
-down to 1e-12, atol = rtol/1000) whose final state is within TARGET of a
+For each problem and accuracy level (1e-6 m, and 1e-9 m for the stiff
+variant) every method runs at the loosest tolerance (rtol from 1e-3 down to
+1e-13, atol = rtol/1000) whose final state is within that level of a
 DOP853 rtol 1e-12 reference; it prints wall time per flight, the ratio to the
 compiled default (auto), f/J evaluations, LU factorisations and, for the
 compiled solvers, the share of time spent outside the f and J evaluations.
@@ -24,8 +25,8 @@ from beermat_fmi.model.charts import axis_of, change_chart, select_chart
 from beermat_fmi.model.scipy_flight import fly as scipy_fly
 from beermat_fmi.native import full_native
 
-TARGET = 1e-6        # m: position error at the end, against the reference
-RTOLS = [10.0 ** -k for k in range(3, 13)]
+TARGET = 1e-6        # m: position error at the end, against the reference (set per problem in main)
+RTOLS = [10.0 ** (-k / 2) for k in range(6, 27)]      # 1e-3 ... 1e-13, half decades
 
 
 def timed(fn, min_time=0.3, max_repeats=200):
@@ -44,11 +45,15 @@ class Problem:
         self.name, self.params, self.t_end = name, params, t_end
         self.chart, self.x0 = initial_state(InitialConditions())
         self.p = params.vector()
-        ref = scipy_fly(params, t_end, t_eval=np.array([0.0, t_end]), rtol=1e-12, atol=1e-14)
+        ref = scipy_fly(params, t_end, t_eval=np.array([0.0, t_end]), rtol=1e-13, atol=1e-15)
         self.ref = ref.position[-1]
+        self.target = TARGET
 
     def error(self, position) -> float:
         return float(np.max(np.abs(np.asarray(position) - self.ref)))
+
+    def reached(self, position) -> bool:
+        return self.error(position) <= self.target
 
 
 def compiled(problem, method):
@@ -56,7 +61,7 @@ def compiled(problem, method):
     for rtol in RTOLS:
         sec, x_end, stats = lib.time_flight(problem.x0, problem.p, problem.t_end, chart=problem.chart,
                                             method=method, rtol=rtol, atol=rtol * 1e-3, repeats=1)
-        if problem.error(x_end[0:3]) <= TARGET:
+        if problem.reached(x_end[0:3]):
             reps = max(1, int(0.3 / max(sec, 1e-6)))
             sec, x_end, stats = lib.time_flight(problem.x0, problem.p, problem.t_end, chart=problem.chart,
                                                 method=method, rtol=rtol, atol=rtol * 1e-3, repeats=reps)
@@ -72,7 +77,7 @@ def toolkit(problem, method):
     for rtol in RTOLS:
         f = toolkit_fly(problem.params, problem.t_end, t_eval=np.array([0.0, problem.t_end]),
                         method=method, rtol=rtol, atol=rtol * 1e-3)
-        if problem.error(f.position[-1]) <= TARGET:
+        if problem.reached(f.position[-1]):
             sec, f = timed(lambda: toolkit_fly(problem.params, problem.t_end, t_eval=np.array([0.0, problem.t_end]),
                                                method=method, rtol=rtol, atol=rtol * 1e-3))
             s = f.native.stats
@@ -86,7 +91,7 @@ def scipy_method(problem, method):
         t0 = time.perf_counter()
         f = scipy_fly(problem.params, problem.t_end, t_eval=np.array([0.0, problem.t_end]), method=method,
                       rtol=rtol, atol=rtol * 1e-3)
-        if problem.error(f.position[-1]) <= TARGET:
+        if problem.reached(f.position[-1]):
             sec = time.perf_counter() - t0
             if sec < 2.0:
                 sec, f = timed(lambda: scipy_fly(problem.params, problem.t_end, t_eval=np.array([0.0, problem.t_end]),
@@ -98,14 +103,15 @@ def scipy_method(problem, method):
     return None
 
 
-def _cvodes_integrators(rtol, chunk):
+def _cvodes_integrators(rtol, chunk, multistep="bdf"):
     out = []
     for k in range(3):
         m = full_model(k)
         x, p = ca.SX.sym("x", 12), ca.SX.sym("p", len(FullParameters.names()))
         ode = m.rhs(x, ca.DM.zeros(3), p)
         out.append(ca.integrator(f"cv{k}", "cvodes", {"x": x, "p": p, "ode": ode}, 0.0, chunk,
-                                 {"abstol": rtol * 1e-3, "reltol": rtol, "max_num_steps": 10 ** 6}))
+                                 {"abstol": rtol * 1e-3, "reltol": rtol, "max_num_steps": 10 ** 6,
+                                  "linear_multistep_method": multistep}))
     return out
 
 
@@ -126,21 +132,21 @@ def cvodes_flight(problem, integrators, chunk):
     return x, stats
 
 
-def cvodes(problem):
+def cvodes(problem, multistep="bdf"):
     chunk = problem.t_end if problem.t_end <= 1.0 else 0.1
     for rtol in RTOLS:
-        integrators = _cvodes_integrators(rtol, chunk)
+        integrators = _cvodes_integrators(rtol, chunk, multistep)
         x, stats = cvodes_flight(problem, integrators, chunk)
-        if problem.error(x[0:3]) <= TARGET:
+        if problem.reached(x[0:3]):
             sec, (x, stats) = timed(lambda: cvodes_flight(problem, integrators, chunk))
             return dict(rtol=rtol, sec=sec, err=problem.error(x[0:3]), nfev=stats["nfev"], njev=stats["njev"],
-                        nlu=stats["nlu"], outside=None, note=f"chunks of {chunk:g} s")
+                        nlu=stats["nlu"], outside=None, note=f"{multistep}, chunks of {chunk:g} s")
     return None
 
 
 def report(problem, rows):
     base = rows["compiled auto"]["sec"]
-    print(f"\n== {problem.name}: end-state position error <= {TARGET:g} m against DOP853 rtol 1e-12")
+    print(f"\n== {problem.name}: end-state position error <= {problem.target:g} m against DOP853 rtol 1e-13")
     print(f"{'method':<22}{'rtol':>8}{'time/flight':>14}{'x auto':>10}{'error m':>10}{'f evals':>9}"
           f"{'J evals':>9}{'LU':>8}{'outside f,J':>13}  note")
     for name, r in rows.items():
@@ -158,28 +164,37 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="compiled solvers and CVODES only")
     args = parser.parse_args()
+    stiff_params = FullParameters().replace(c_dyn=2e4)
     problems = [Problem("paper's throw, 1.0 s", FullParameters(), 1.0),
                 Problem("paper's throw, 6 s, floor ignored", FullParameters(), 6.0),
-                Problem("stiff: c_dyn = 2e4 (laminar rate ~4e5 /s), 0.5 s", FullParameters().replace(c_dyn=2e4), 0.5)]
+                Problem("stiff: c_dyn = 2e4 (laminar rate ~4e5 /s), 0.5 s", stiff_params, 0.5),
+                Problem("stiff: c_dyn = 2e4, 0.5 s, at 1e-9 m", stiff_params, 0.5)]
+    problems[3].target = 1e-9
     summary = {}
     for prob in problems:
-        rows = {f"compiled {m}": compiled(prob, m) for m in ("auto", "ROW23", "DOPRI54")}
+        stiff_problem = prob.params is stiff_params
+        rows = {f"compiled {m}": compiled(prob, m) for m in ("auto", "ROW23", "RODAS4", "DOPRI54")}
         rows["toolkit (ctypes) auto"] = toolkit(prob, "auto")
-        rows["CasADi cvodes"] = cvodes(prob)
+        rows["CasADi cvodes"] = cvodes(prob, "bdf" if stiff_problem else "adams")
         if not args.quick:
-            for m in ("Radau", "BDF", "LSODA"):
+            for m in (("Radau", "BDF") if stiff_problem else ("DOP853", "RK45")):
                 rows[f"scipy {m}"] = scipy_method(prob, m)
         summary[prob.name] = report(prob, rows)
     print("\n== targets (ratios measured in this run)")
     throw = summary[problems[0].name]
     stiff = summary[problems[2].name]
+    stiff9 = summary[problems[3].name]
 
     def ratio(rows, a, b):
         return rows[a]["sec"] / rows[b]["sec"] if rows.get(a) and rows.get(b) else float("nan")
-    lines = [("paper's throw: cvodes / compiled auto", ratio(throw, "CasADi cvodes", "compiled auto"), 5),
-             ("paper's throw: scipy Radau / compiled auto", ratio(throw, "scipy Radau", "compiled auto"), 500),
+    lines = [("paper's throw: cvodes (Adams) / compiled auto", ratio(throw, "CasADi cvodes", "compiled auto"), 5),
              ("stiff: compiled DOPRI54 / compiled ROW23", ratio(stiff, "compiled DOPRI54", "compiled ROW23"), 10),
-             ("stiff: cvodes / compiled ROW23", ratio(stiff, "CasADi cvodes", "compiled ROW23"), 1)]
+             ("stiff 1e-6 m: cvodes (BDF) / compiled auto", ratio(stiff, "CasADi cvodes", "compiled auto"), 1),
+             ("stiff 1e-9 m: cvodes (BDF) / compiled auto", ratio(stiff9, "CasADi cvodes", "compiled auto"), 1),
+             ("stiff 1e-9 m: cvodes (BDF) / compiled RODAS4", ratio(stiff9, "CasADi cvodes", "compiled RODAS4"), 1),
+             # like with like: both called from Python, one flight per call
+             ("stiff 1e-6 m: cvodes / toolkit auto (both Python)", ratio(stiff, "CasADi cvodes", "toolkit (ctypes) auto"), 1),
+             ("stiff 1e-9 m: cvodes / toolkit auto (both Python)", ratio(stiff9, "CasADi cvodes", "toolkit (ctypes) auto"), 1)]
     for text, value, target in lines:
         print(f"{text:<48}{value:>9.1f}x   target >= {target}x   {'met' if value >= target else 'NOT met'}")
     share = throw["compiled auto"]["outside"]

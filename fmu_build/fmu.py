@@ -20,7 +20,7 @@ import casadi as ca
 import fmpy
 
 from . import codegen, compiler
-from .interface import FmuInterface, Variable, effective_interface, full_interface
+from .interface import DEFAULT_RTOL, FmuInterface, Variable, effective_interface, full_interface
 from .shared_lists import CAUSALITIES, SETTINGS, VARIABLE_KINDS, VARIABLE_TYPES
 
 MODELS = {"full": full_interface, "effective": effective_interface}
@@ -330,7 +330,7 @@ def model_description(itf: FmuInterface, fmi_version: int, sources: list[str]) -
     src = "".join(f'      <File name="{s}"/>\n' for s in sources if s.endswith(".c"))
     cats = ('  <LogCategories>\n    <Category name="logEvents" description="events: initialization, chart changes, stop events"/>\n'
             '    <Category name="logStatusError" description="errors"/>\n  </LogCategories>\n')
-    default = '  <DefaultExperiment startTime="0" stopTime="2" tolerance="1e-06" stepSize="0.002"/>\n'
+    default = f'  <DefaultExperiment startTime="0" stopTime="2" tolerance="{DEFAULT_RTOL!r}" stepSize="0.002"/>\n'
     n_event = itf.spec.n_event
     if fmi_version == 2:
         head = (f'<?xml version="1.0" encoding="UTF-8"?>\n<fmiModelDescription fmiVersion="2.0"'

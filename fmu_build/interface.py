@@ -28,6 +28,8 @@ LAMINAR = full.LAMINAR_FORMS
 #: the tolerances' declared ranges: where the embedded solvers mean something
 RTOL_RANGE = (1e-12, 0.1)
 ATOL_RANGE = (1e-15, 0.1)
+#: defaults from the work-precision curve of the paper's throw (benchmarks/bench_cosim.py prints it)
+DEFAULT_RTOL, DEFAULT_ATOL = 1e-4, 1e-7
 
 
 @dataclass
@@ -104,10 +106,12 @@ def _common_settings(event_names: dict) -> list[Variable]:
                  "time of the landing on the floor (0 while flying)", initial="calculated"),
         Variable("landed", "Boolean", "output", "discrete", "stopped", 0, None, "",
                  "the disk has landed on the floor", initial="calculated"),
-        _setting("rtol", "Float64", 1e-6, f"relative tolerance of the Co-Simulation solver ({r_lo:g} .. {r_hi:g}; "
-                 "an importer's tolerance sets it unless it is set explicitly)", low=r_lo, high=r_hi),
-        _setting("atol", "Float64", 1e-9, f"absolute tolerance of the Co-Simulation solver ({a_lo:g} .. {a_hi:g}, "
-                 "in the units of each state)", low=a_lo, high=a_hi),
+        _setting("rtol", "Float64", DEFAULT_RTOL, f"relative tolerance of the Co-Simulation solver ({r_lo:g} .. "
+                 f"{r_hi:g}; an importer's tolerance sets it unless it is set explicitly); the default "
+                 f"{DEFAULT_RTOL:g} (atol {DEFAULT_ATOL:g}) lands the paper's throw within 1e-6 m of the exact flight "
+                 "(measured: 3e-7 m)", low=r_lo, high=r_hi),
+        _setting("atol", "Float64", DEFAULT_ATOL, f"absolute tolerance of the Co-Simulation solver ({a_lo:g} .. "
+                 f"{a_hi:g}, in the units of each state)", low=a_lo, high=a_hi),
         _setting("floor", "Boolean", True, "the floor z = 0 ends the flight (false: fly through it); "
                  "a start below it is an error, one on it moving down lands at the start", code="stop_event"),
         _setting("terminate_on_landing", "Boolean", False, "on landing terminate the simulation (false: the disk "

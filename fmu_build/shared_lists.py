@@ -8,14 +8,14 @@ and the codes of the settings the FMU core knows. C never types these.
 from __future__ import annotations
 
 #: embedded solver methods, in the order of their C enum (SOLVER_<NAME>)
-SOLVER_METHODS = ("auto", "ROW23", "DOPRI54")
+SOLVER_METHODS = ("auto", "ROW23", "DOPRI54", "RODAS4")
 #: solver statistics, in the order of the C array Solver.stats (STAT_<NAME>)
 SOLVER_STATS = ("steps", "rejected", "nfev", "njev", "nlu", "nswitch", "steps_dopri", "steps_row")
 #: the statistics an FMU exposes as Int32 outputs: (variable name, statistic, description)
 FMU_STATISTICS = (("n_steps", "steps", "accepted solver steps since initialisation"),
                   ("n_rhs", "nfev", "right-hand-side evaluations since initialisation"),
                   ("n_jac", "njev", "Jacobian evaluations since initialisation"),
-                  ("n_switch", "nswitch", "switches between DOPRI54 and ROW23 since initialisation"))
+                  ("n_switch", "nswitch", "switches between DOPRI54 and a Rosenbrock method since initialisation"))
 VARIABLE_TYPES = ("Float64", "Boolean", "String", "Int32")
 #: what a variable is inside the C core: p[i], ic[i], u[i], x[i], dx[i], y[i], a setting, an event
 #: indicator, the stop flag/time (a terminal event happened), the model's chart, a solver statistic

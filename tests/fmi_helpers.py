@@ -9,6 +9,8 @@ from fmpy.fmi2 import (FMU2Model, FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 from fmpy.fmi3 import FMU3Model, FMU3Slave
 from fmpy.logging import addLoggerProxy
+
+from beermat_fmi.instances import LOAD_LOCK
 from fmpy import calloc, free
 
 
@@ -26,7 +28,8 @@ class Opened:
         ident = (self.md.coSimulation if kind == "cs" else self.md.modelExchange).modelIdentifier
         token = self.md.guid
         cls = {(2, "cs"): FMU2Slave, (2, "me"): FMU2Model, (3, "cs"): FMU3Slave, (3, "me"): FMU3Model}[(version, kind)]
-        self.fmu = cls(guid=token, unzipDirectory=self.dir, modelIdentifier=ident, instanceName=name)
+        with LOAD_LOCK:                  # FMPy changes the working directory while it loads
+            self.fmu = cls(guid=token, unzipDirectory=self.dir, modelIdentifier=ident, instanceName=name)
         self.version, self.kind = version, kind
         if instantiate:
             self.instantiate(**kwargs)

@@ -8,6 +8,8 @@ import zipfile
 
 import numpy as np
 import pytest
+
+from beermat_fmi.fmu_build.interface import DEFAULT_ATOL, DEFAULT_RTOL
 from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 
@@ -94,7 +96,7 @@ def test_cs_me_and_toolkit_agree_on_the_papers_flight_with_landing(fmus):
 def test_cs_takes_the_same_steps_as_the_toolkit(fmus, version):
     names = ["x", "y", "z", "vx", "vy", "vz", "Dx", "Dy", "Dz", "spin"]
     res = _sim(fmus[("full", version)], "CoSimulation", stop_time=1.5, output=names, start_values={"floor": False})
-    tool = fly(FullParameters(), 1.5, rtol=1e-6, atol=1e-9)       # the FMU's default rtol, atol
+    tool = fly(FullParameters(), 1.5, rtol=DEFAULT_RTOL, atol=DEFAULT_ATOL)       # the FMU's defaults
     X = np.stack([res[n] for n in names], 1)
     assert res["time"] == pytest.approx(tool.t, abs=1e-15)
     assert np.abs(X - tool.outputs[:, :10]).max() <= 1e-12 * np.abs(tool.outputs[:, :10]).max()

@@ -77,7 +77,7 @@ def _word_of(o, field: str) -> int:
     n_u = len([v for v in o.md.modelVariables if v.causality == "input"])
     after_u = layout["time"] + 4 + n_x + n_u
     layout.update(x=layout["time"] + 4, chart=after_u, stopped=after_u + 1, ready=after_u + 4,
-                  solver_n=after_u + 5, solver_method=after_u + 6)
+                  solver_chart=after_u + 5, solver_n=after_u + 7, solver_method=after_u + 8)
     return layout[field]
 
 
@@ -106,7 +106,8 @@ def test_the_checksum_defined_here_is_the_fmus(stepped):
 @pytest.mark.parametrize("field, value, message", [
     ("mode", 99, "mode"), ("mode", 1 << 2, "mode"),          # 99: no mode; Event Mode: not a CS mode
     ("chart", 7, "chart"), ("chart", -1, "chart"),
-    ("stopped", 2, "flags"), ("solver_n", 3, "number of states"), ("solver_method", 9, "method"),
+    ("stopped", 2, "flags"), ("solver_chart", 3, "solver chart"), ("solver_n", 3, "number of states"),
+    ("solver_method", 9, "method"),
 ])
 def test_an_invalid_field_is_rejected_even_with_a_valid_checksum(stepped, field, value, message):
     o, data, before = stepped

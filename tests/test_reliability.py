@@ -13,6 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from beermat_fmi.fmu_build.interface import DEFAULT_ATOL, DEFAULT_RTOL
+
 from beermat_fmi.integrate import fly
 from beermat_fmi.model import FullParameters, InitialConditions
 from beermat_fmi.simulate import simulate
@@ -71,7 +73,7 @@ def test_reset_restores_every_start_value(fmus, version):
         o.fmu.enterInitializationMode()
     else:
         o.fmu.enterInitializationMode()
-    assert o.get("m", "rtol", "time") == [0.0059, 1e-6, 0.0]
+    assert o.get("m", "rtol", "time") == [FullParameters().disk.m, DEFAULT_RTOL, 0.0]
     solver = o.fmu.getString([o.vr["solver"]])[0]
     assert (solver.decode() if isinstance(solver, bytes) else solver) == "auto"
     assert list(o.fmu.getBoolean([o.vr["floor"]])) == [True]
@@ -177,7 +179,8 @@ def test_wind_changing_every_communication_step(fmus, version):
         a.set(wind_x=2.0, wind_y=0.0, wind_z=0.0)
         a.do_step(t, h)
         t += h
-    ref = fly(FullParameters(), 1.0, wind=(2.0, 0.0, 0.0), t_eval=np.arange(101) * 0.01)
+    ref = fly(FullParameters(), 1.0, wind=(2.0, 0.0, 0.0), t_eval=np.arange(101) * 0.01, rtol=DEFAULT_RTOL,
+              atol=DEFAULT_ATOL)
     assert a.get("x", "y", "z") == pytest.approx(list(ref.position[-1]), abs=1e-12)
 
 

@@ -9,6 +9,8 @@ import sys
 import numpy as np
 import pytest
 
+from beermat_fmi.fmu_build.interface import DEFAULT_ATOL, DEFAULT_RTOL
+
 from beermat_fmi.identify import fit_lambda, fit_paper_lambda, paper_flights
 from beermat_fmi.integrate import fly
 from beermat_fmi.model import FullParameters, ParameterError
@@ -39,7 +41,7 @@ def test_rpm_reproduces_every_row_of_the_papers_set_table():
 
 def test_simulate_matches_the_toolkit_and_reports_the_landing(build_dir):
     r = simulate("full", values={"floor": True}, stop_time=1.2)
-    ref = fly(FullParameters(), 1.2, floor=True, rtol=1e-6, atol=1e-9)
+    ref = fly(FullParameters(), 1.2, floor=True, rtol=DEFAULT_RTOL, atol=DEFAULT_ATOL)
     assert r.landing_time == pytest.approx(ref.landing_time, abs=1e-8)
     assert r.landing_point == pytest.approx(tuple(ref.position[-1, :2]), abs=1e-8)
     s = r.summary()

@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 from fmpy import simulate_fmu
+from scipy.integrate import solve_ivp
 
 from fmi_helpers import Opened
 from oracle import TUMBLING, effective_reference, full_reference, full_reference_schedule
@@ -146,3 +147,123 @@ def test_effective_model_co_simulation_matches_scipy_at_random_throws(fmus, vers
             o.do_step(0.0, 2.0)
             assert o.get("t_landing")[0] == pytest.approx(landing, abs=1e-7)
             assert o.get("x", "y", "z", "vartheta") == pytest.approx([x_end[0], x_end[1], 0.0, x_end[6]], abs=1e-6)
+
+
+# ---- RODAS4: order, stability, estimate, dense output, against Radau ---------------------------
+
+def _slope(xs, ys):
+    return np.polyfit(np.log(xs), np.log(ys), 1)[0]
+
+
+def test_rodas4_has_order_four_also_for_non_autonomous_problems():
+    from solver_problems import limit_cycle, time_dependent
+    exact = math.exp(math.sin(4.0))                      # y' = cos(t) y: the df/dt terms matter
+    hs = [0.2, 0.1, 0.05, 0.025, 0.0125]
+    errs = [abs(time_dependent().simulate([1.0], [], [4.0], method="RODAS4", h_fixed=h).x[-1][0] - exact)
+            for h in hs]
+    assert _slope(hs, errs) >= 3.8                        # (5 here: this linear problem superconverges)
+    r = lambda t: 1 / math.sqrt(1 + 3 * math.exp(-2 * t))    # the limit cycle from r0 = 0.5
+    errs = [np.linalg.norm(limit_cycle().simulate([0.5, 0], [], [2.0], method="RODAS4", h_fixed=h).x[-1]
+                           - r(2.0) * np.array([math.cos(2.0), math.sin(2.0)])) for h in hs]
+    assert _slope(hs, errs) == pytest.approx(4, abs=0.3)
+
+
+def test_rodas4_is_l_stable_and_its_estimate_third_order():
+    for z in (-1e4, -1e8, -1e12):                          # R(z) -> 0: stiffly accurate
+        y1, _ = dahlquist().one_step([1.0], [z / 0.01], 0.01, method="RODAS4")
+        assert abs(y1[0]) <= 10 / abs(z)
+    for z in (-0.5, -2.0, -50.0):                          # |R| < 1 on the negative axis
+        y1, _ = dahlquist().one_step([1.0], [z / 0.01], 0.01, method="RODAS4")
+        assert abs(y1[0]) < 1
+    y1, e1 = dahlquist().one_step([1.0], [-0.2 / 0.01], 0.01, method="RODAS4")
+    y2, e2 = dahlquist().one_step([1.0], [-0.2 / 0.01], 0.005, method="RODAS4")
+    assert e2[0] / e1[0] == pytest.approx(1 / 16, rel=0.15)                # estimate O(h^4)
+    assert (y2[0] - math.exp(-0.1)) / (y1[0] - math.exp(-0.2)) == pytest.approx(1 / 32, rel=0.2)   # O(h^5)
+
+
+@pytest.mark.parametrize("method", ["RODAS4", "DOPRI54", "ROW23"])
+def test_dense_output_between_steps_is_as_accurate_as_the_steps(method):
+    """With interpolation, outputs inside steps: their error falls with the tolerance like the solution's."""
+    from solver_problems import limit_cycle
+    r = lambda t: 1 / np.sqrt(1 + 3 * np.exp(-2 * t))
+    t_out = np.linspace(0.013, 5.0, 397)
+    exact = np.stack([r(t_out) * np.cos(t_out), r(t_out) * np.sin(t_out)], axis=1)
+    rtols = [1e-5, 1e-6, 1e-7, 1e-8]
+    errs = [np.abs(limit_cycle().simulate([0.5, 0], [], t_out, method=method, rtol=q, atol=q * 1e-2).x - exact).max()
+            for q in rtols]
+    assert all(b < a for a, b in zip(errs, errs[1:]))
+    assert 0.6 < _slope(rtols, errs) < 1.4
+
+
+def test_rodas4_matches_radau_on_stiff_problems_with_fewer_steps_than_row23():
+    from solver_problems import robertson, van_der_pol
+    ref = solve_ivp(lambda t, y: [y[1], 1000 * (1 - y[0] ** 2) * y[1] - y[0]], (0, 3000), [2, 0],
+                    method="Radau", rtol=1e-11, atol=1e-11).y[:, -1]
+    rodas = van_der_pol().simulate([2, 0], [1000.0], [3000.0], method="RODAS4", rtol=1e-8, atol=1e-8)
+    row = van_der_pol().simulate([2, 0], [1000.0], [3000.0], method="ROW23", rtol=1e-8, atol=1e-8)
+    assert rodas.x[-1][0] == pytest.approx(ref[0], rel=1e-5)
+    assert rodas.stats["steps"] * 3 < row.stats["steps"]
+    f = lambda t, y: [-0.04 * y[0] + 1e4 * y[1] * y[2], 0.04 * y[0] - 1e4 * y[1] * y[2] - 3e7 * y[1] ** 2,
+                      3e7 * y[1] ** 2]
+    ref = solve_ivp(f, (0, 40), [1, 0, 0], method="Radau", rtol=1e-11, atol=1e-15).y[:, -1]
+    rodas = robertson().simulate([1, 0, 0], [], [40.0], method="RODAS4", rtol=1e-8, atol=1e-13)
+    assert rodas.x[-1] == pytest.approx(ref, rel=1e-6, abs=1e-12)
+
+
+STIFF = dict(c_dyn=2e4)      # the full model's stiff variant: laminar rate ~4e5 /s
+
+
+def test_auto_takes_rodas4_when_stiff_and_tight_and_row23_when_loose():
+    from beermat_fmi.fmu_build.shared_lists import SOLVER_METHODS
+    from beermat_fmi.integrate import fly
+    from beermat_fmi.model import FullParameters
+    rodas, row = SOLVER_METHODS.index("RODAS4"), SOLVER_METHODS.index("ROW23")
+    methods = {rtol: set(fly(FullParameters().replace(**STIFF), 0.3, rtol=rtol, atol=rtol * 1e-3,
+                             log_steps=10 ** 5).native.step_method) for rtol in (1e-8, 1e-4)}
+    assert rodas in methods[1e-8] and row not in methods[1e-8]
+    assert row in methods[1e-4] and rodas not in methods[1e-4]
+
+
+@pytest.mark.parametrize("solver", ["auto", "RODAS4"])
+def test_stiff_variant_co_simulation_matches_scipy_radau(fmus, solver):
+    from beermat_fmi.model import FullParameters, InitialConditions
+    from beermat_fmi.model.scipy_flight import fly
+    ref = fly(FullParameters().replace(**STIFF), 0.5, InitialConditions(), method="Radau", rtol=1e-11, atol=1e-13,
+              t_eval=np.array([0.5]))
+    with Opened(fmus[("full", 2)], 2, "cs") as o:
+        o.init(rtol=1e-9, atol=1e-12, solver=solver, floor=False, **STIFF)
+        for k in range(250):
+            o.do_step(k * 0.002, 0.002)
+        got = o.get("x", "y", "z")
+        assert o.fmu.getInteger([o.vr["n_switch"]])[0] >= (1 if solver == "auto" else 0)
+    assert got == pytest.approx([float(ref[n][-1]) for n in ("x", "y", "z")], abs=1e-8)
+
+
+# ---- communication steps that cost (almost) nothing -------------------------------------------
+
+@pytest.mark.parametrize("solver", ["auto", "DOPRI54", "RODAS4", "ROW23"])
+@pytest.mark.parametrize("throw", ["paper", "tumbling"])
+def test_many_communication_steps_cost_no_more_and_stay_accurate(fmus, solver, throw):
+    from beermat_fmi.model import FullParameters, InitialConditions
+    from beermat_fmi.model.scipy_flight import fly
+    values = {} if throw == "paper" else dict(TUMBLING)
+    n_points, t_end = 250, 0.5
+    t_out = np.arange(1, n_points + 1) * (t_end / n_points)
+    ref = fly(FullParameters(), t_end, InitialConditions(**values), t_eval=t_out, **{"method": "DOP853",
+                                                                                    "rtol": 1e-12, "atol": 1e-13})
+    counts, errors = {}, {}
+    for n in (1, n_points):
+        h = t_end / n
+        with Opened(fmus[("full", 2)], 2, "cs") as o:
+            o.init(floor=False, solver=solver, rtol=1e-8, atol=1e-11, **values)
+            worst = 0.0
+            for k in range(n):
+                o.do_step(k * h, h)
+                if n == n_points:                          # every communication point against SciPy
+                    got = np.array(o.get("x", "y", "z", "Dx", "Dy", "Dz"))
+                    want = np.array([ref[c][k] for c in ("x", "y", "z", "Dx", "Dy", "Dz")])
+                    worst = max(worst, np.abs(got - want).max())
+            counts[n] = o.fmu.getInteger([o.vr["n_rhs"]])[0]
+            errors[n] = worst
+    assert counts[n_points] <= 1.3 * counts[1]
+    assert errors[n_points] < (5e-5 if solver == "ROW23" else 1e-7)     # ROW23: second order

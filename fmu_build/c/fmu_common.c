@@ -270,7 +270,7 @@ static void log_chart_change(void *owner, double t, int from, int to) {
 
 /* the solver's problem over this instance (after instantiation, a restore or a reset) */
 static OdeProblem bind_problem(Instance *inst) {
-    inst->ctx.chart = inst->chart;
+    inst->ctx.chart = inst->ctx.prev_chart = inst->chart;
     inst->ctx.u = inst->u;
     inst->ctx.p = inst->p;
     inst->ctx.stop_event = stop_event_on(inst) && !inst->stopped;
@@ -285,6 +285,7 @@ static int start_solver(Instance *inst) {
                     setting_real(inst, S_RTOL), setting_real(inst, S_ATOL), 0.0, inst->time, inst->x) != 0)
         return error(inst, "solver: %s", solver_message(&inst->solver));
     inst->solver.max_steps = 1000000L;   /* per communication step: fail, never hang */
+    inst->solver.interpolate = 1;        /* communication points cost no step while the inputs stay */
     inst->solver_ready = 1;
     return ST_OK;
 }
@@ -389,7 +390,9 @@ int fmu_get_float64(Instance *inst, const unsigned *vr, size_t n, double *value)
 
 /* an input, a parameter or a setting changed: the solver restarts from the current state */
 static void restart_solver(Instance *inst) {
-    if (inst->cosim && inst->solver_ready) solver_reset_state(&inst->solver, inst->time, inst->x);
+    if (!inst->cosim || !inst->solver_ready) return;
+    inst->ctx.chart = inst->ctx.prev_chart = inst->chart;
+    solver_reset_state(&inst->solver, inst->time, inst->x);
 }
 
 int fmu_set_float64(Instance *inst, const unsigned *vr, size_t n, const double *value) {
@@ -683,13 +686,15 @@ int fmu_do_step(Instance *inst, double t, double h, int *terminate, int *returne
         return ST_OK;
     }
     SolverStatus st = solver_advance(&inst->solver, target);
-    inst->chart = inst->ctx.chart;
-    memcpy(inst->x, inst->solver.x, sizeof inst->x);
-    inst->time = inst->solver.t;
-    if (st == SOLVER_ERROR) {
-        inst->last_successful_time = inst->solver.t;
+    if (st == SOLVER_ERROR) {                  /* where it failed */
+        inst->chart = inst->ctx.chart;
+        memcpy(inst->x, inst->solver.x, sizeof inst->x);
+        inst->time = inst->last_successful_time = inst->solver.t;
         return solver_failure(inst);
     }
+    inst->chart = model_output_chart(&inst->ctx, &inst->solver);
+    memcpy(inst->x, inst->solver.x_out, sizeof inst->x);
+    inst->time = inst->solver.t_out;
     if (st == SOLVER_EVENT) {
         stop_motion(inst, "reached");
         inst->last_successful_time = inst->time;
@@ -805,6 +810,7 @@ static void write_state(const Instance *inst, StateWriter *w, size_t total_size)
     sw_f64s(w, inst->u, MODEL_NU);
     sw_int(w, inst->chart); sw_int(w, inst->stopped); sw_int(w, inst->terminated);
     sw_int(w, inst->rtol_user_set); sw_int(w, inst->solver_ready);
+    sw_int(w, inst->ctx.chart); sw_int(w, inst->ctx.prev_chart);   /* the solver's charts */
     if (inst->solver_ready) solver_save(&inst->solver, w);
     else {
         StateWriter count = {NULL, 0};
@@ -913,8 +919,10 @@ static int read_state(Instance *inst, const unsigned char *buf, size_t size, con
     for (int i = 0; i < MODEL_NX && !bad; i++) if (!isfinite(tmp->x[i])) bad = "x (states)";
     for (int i = 0; i < MODEL_NU && !bad; i++) if (!isfinite(tmp->u[i])) bad = "u (inputs)";
     long long chart = sr_int(&r), stopped = sr_int(&r), terminated = sr_int(&r), rtol_set = sr_int(&r),
-              ready = sr_int(&r);
+              ready = sr_int(&r), solver_chart = sr_int(&r), prev_chart = sr_int(&r);
     if (!bad && (chart < 0 || chart >= MODEL_NCHART)) bad = "chart";
+    if (!bad && (solver_chart < 0 || solver_chart >= MODEL_NCHART || prev_chart < 0 || prev_chart >= MODEL_NCHART))
+        bad = "solver chart";
     if (!bad && (!is_flag(stopped) || !is_flag(terminated) || !is_flag(rtol_set) || !is_flag(ready))) bad = "flags";
     if (!bad && ready && !inst->cosim) bad = "solver (a Model Exchange state has none)";
     tmp->chart = (int)chart; tmp->stopped = (int)stopped; tmp->terminated = (int)terminated;
@@ -925,7 +933,7 @@ static int read_state(Instance *inst, const unsigned char *buf, size_t size, con
         if (tmp->solver_ready) {
             OdeProblem prob = bind_problem(tmp);
             if (solver_load(&tmp->solver, &prob, &r) != 0) bad = solver_message(&tmp->solver);
-            else if (!tmp->stopped && tmp->solver.t != tmp->time) bad = "solver time (differs from the FMU's)";
+            else if (!tmp->stopped && tmp->solver.t_out != tmp->time) bad = "solver time (differs from the FMU's)";
         }
     }
     if (bad) {
@@ -936,6 +944,8 @@ static int read_state(Instance *inst, const unsigned char *buf, size_t size, con
     if (load) {
         *inst = *tmp;
         inst->solver.prob = bind_problem(inst);   /* the context lives in inst, not in tmp */
+        inst->ctx.chart = (int)solver_chart;
+        inst->ctx.prev_chart = (int)prev_chart;
     }
     free(tmp);
     return ST_OK;

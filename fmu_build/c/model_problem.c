@@ -16,6 +16,7 @@ static int ctx_jac(void *c, double t, const double *x, double *J, double *T) {
 static int ctx_hook(void *c, double t, double *x) {
     SolverContext *ctx = (SolverContext *)c;
     int from = ctx->chart, r = model_chart_update(&ctx->chart, x);
+    ctx->prev_chart = from;
     if (r > 0 && ctx->on_chart_change) ctx->on_chart_change(ctx->owner, t, from, ctx->chart);
     return r;
 }
@@ -37,4 +38,8 @@ OdeProblem model_problem(SolverContext *ctx) {
                        MODEL_NCHART > 1 ? ctx_hook : 0,
                        (ctx->stop_event && MODEL_STOP_EVENT >= 0) ? ctx_event : 0};
     return prob;
+}
+
+int model_output_chart(const SolverContext *ctx, const Solver *s) {
+    return s->out_rebased ? ctx->prev_chart : ctx->chart;
 }

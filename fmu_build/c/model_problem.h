@@ -8,7 +8,8 @@
 #include "solver.h"
 
 typedef struct {
-    int chart;              /* current chart, updated by the step hook */
+    int chart;              /* current chart (of the solver's state), updated by the step hook */
+    int prev_chart;         /* the chart before the step hook's last call (of a rebased dense output) */
     const double *u, *p;    /* inputs and parameters */
     int stop_event;         /* the terminal event indicator MODEL_STOP_EVENT is an event */
     /* called after each chart change (may be NULL) */
@@ -18,5 +19,7 @@ typedef struct {
 
 /* The problem over ctx (which must outlive it). */
 OdeProblem model_problem(SolverContext *ctx);
+/* the chart of the solver's output x_out */
+int model_output_chart(const SolverContext *ctx, const Solver *s);
 
 #endif

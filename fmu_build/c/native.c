@@ -30,8 +30,8 @@ BM_EXPORT int bm_outputs(int chart, double t, const double *x, const double *u, 
     return model_outputs(chart, t, x, u, p, y);
 }
 
-/* Integrate from (t0, chart, x0) through the output times t_out (ascending,
- * each reached exactly, as a Co-Simulation master would), stopping at the
+/* Integrate from (t0, chart, x0) through the output times t_out (ascending; the
+ * solver steps across them and interpolates, as the Co-Simulation FMU does), stopping at the
  * floor event if stop_at_event. Writes x_out (n_out x NX), chart_out; returns
  * the number of rows written, or -1 with msg. result[0] = event time (NaN if
  * none), result[1..NX] = state at the event, then its chart. stats: the
@@ -43,7 +43,7 @@ BM_EXPORT int bm_simulate(int method, double rtol, double atol, double h_fixed,
                           double *log_t, double *log_h, int *log_method, long log_cap, long *log_n,
                           char *msg, int msg_len) {
     Solver solver, *s = &solver;   /* on the stack: calls are independent and thread-safe */
-    SolverContext ctx = {chart, u, p, stop_at_event, 0, 0};
+    SolverContext ctx = {chart, chart, u, p, stop_at_event, 0, 0};
     OdeProblem prob = model_problem(&ctx);
     int rows = 0;
     result[0] = NAN;
@@ -52,6 +52,7 @@ BM_EXPORT int bm_simulate(int method, double rtol, double atol, double h_fixed,
         return -1;
     }
     s->log_t = log_t; s->log_h = log_h; s->log_method = log_method; s->log_cap = log_cap;
+    s->interpolate = 1;
     for (int i = 0; i < n_out; i++) {
         SolverStatus st = solver_advance(s, t_out[i]);
         if (st == SOLVER_ERROR) {
@@ -60,13 +61,13 @@ BM_EXPORT int bm_simulate(int method, double rtol, double atol, double h_fixed,
             break;
         }
         if (st == SOLVER_EVENT) {
-            result[0] = s->t;
-            memcpy(result + 1, s->x, sizeof(double) * MODEL_NX);
-            result[1 + MODEL_NX] = ctx.chart;
+            result[0] = s->t_out;
+            memcpy(result + 1, s->x_out, sizeof(double) * MODEL_NX);
+            result[1 + MODEL_NX] = model_output_chart(&ctx, s);
             break;
         }
-        memcpy(x_out + (long)rows * MODEL_NX, s->x, sizeof(double) * MODEL_NX);
-        chart_out[rows] = ctx.chart;
+        memcpy(x_out + (long)rows * MODEL_NX, s->x_out, sizeof(double) * MODEL_NX);
+        chart_out[rows] = model_output_chart(&ctx, s);
         rows++;
     }
     for (int i = 0; i < SOLVER_N_STATS; i++) stats[i] = s->stats[i];
@@ -88,13 +89,13 @@ BM_EXPORT double bm_time_flight(int repeats, int method, double rtol, double ato
     Solver solver, *s = &solver;
     double start = now();
     for (int r = 0; r < repeats; r++) {
-        SolverContext ctx = {chart, u, p, stop_at_event, 0, 0};
+        SolverContext ctx = {chart, chart, u, p, stop_at_event, 0, 0};
         OdeProblem prob = model_problem(&ctx);
         if (solver_init(s, &prob, method, rtol, atol, 0.0, 0.0, x0) != 0) return -1;
         if (solver_advance(s, t_end) == SOLVER_ERROR) return -1;
     }
     double elapsed = (now() - start) / repeats;
-    memcpy(x_end, s->x, sizeof(double) * MODEL_NX);
+    memcpy(x_end, s->x_out, sizeof(double) * MODEL_NX);
     for (int i = 0; i < SOLVER_N_STATS; i++) stats[i] = s->stats[i];
     return elapsed;
 }
@@ -105,7 +106,7 @@ BM_EXPORT double bm_time_flight(int repeats, int method, double rtol, double ato
 BM_EXPORT int bm_one_step(int method, double h, double t0, int chart, const double *x0, const double *u,
                           const double *p, double *y1, double *err, char *msg, int msg_len) {
     Solver solver, *s = &solver;
-    SolverContext ctx = {chart, u, p, 0, 0, 0};
+    SolverContext ctx = {chart, chart, u, p, 0, 0, 0};
     OdeProblem prob = model_problem(&ctx);
     prob.step_hook = 0;
     if (solver_init(s, &prob, method, 1e-6, 1e-9, h, t0, x0) != 0 || solver_advance(s, t0 + h) == SOLVER_ERROR) {

@@ -25,6 +25,35 @@ static const double DP_D[DP_STAGES] = {-12715105075.0 / 11282082432.0, 0.0, 8748
                                        -10690763975.0 / 1880347072.0, 701980252875.0 / 199316789632.0,
                                        -1453857185.0 / 822651844.0, 69997945.0 / 29380423.0};
 
+/* ---- RODAS4 (Hairer & Wanner, rodas.f METH = 1): stages 0..5, y1 = y_5 + k_5, error k_5 ---- */
+#define RD_STAGES 6
+#define RD_GAMMA 0.25
+static const double RD_ALPHA[RD_STAGES] = {0.0, 0.386, 0.21, 0.63, 1.0, 1.0};
+static const double RD_D[RD_STAGES] = {0.25, -0.1043, 0.1035, -0.3620000000000023e-01, 0.0, 0.0};   /* of df/dt */
+static const double RD_A[RD_STAGES][RD_STAGES - 1] = {
+    {0},
+    {0.1544000000000000e+01},
+    {0.9466785280815826, 0.2557011698983284},
+    {0.3314825187068521e+01, 0.2896124015972201e+01, 0.9986419139977817},
+    {0.1221224509226641e+01, 0.6019134481288629e+01, 0.1253708332932087e+02, -0.6878860361058950},
+    {0.1221224509226641e+01, 0.6019134481288629e+01, 0.1253708332932087e+02, -0.6878860361058950, 1.0}};
+static const double RD_C[RD_STAGES][RD_STAGES - 1] = {
+    {0},
+    {-0.5668800000000000e+01},
+    {-0.2430093356833875e+01, -0.2063599157091915},
+    {-0.1073529058151375, -0.9594562251023355e+01, -0.2047028614809616e+02},
+    {0.7496443313967647e+01, -0.1024680431464352e+02, -0.3399990352819905e+02, 0.1170890893206160e+02},
+    {0.8083246795921522e+01, -0.7981132988064893e+01, -0.3152159432874371e+02, 0.1631930543123136e+02,
+     -0.6058818238834054e+01}};
+/* dense output x(th) = (1-th) y0 + th (y1 + (1-th) (sum D2_j k_j + th sum D3_j k_j)) */
+static const double RD_DENSE[2][RD_STAGES - 1] = {
+    {0.1012623508344586e+02, -0.7487995877610167e+01, -0.3480091861555747e+02, -0.7992771707568823e+01,
+     0.1025137723295662e+01},
+    {-0.6762803392801253, 0.6087714651680015e+01, 0.1643084320892478e+02, 0.2476722511418386e+02,
+     -0.6594389125716872e+01}};
+/* auto switches to RODAS4 (not ROW23) below this rtol */
+#define RODAS_RTOL 1e-5
+
 /* ---- ROW23 (ode23s) constants ---- */
 #define ROW_D (1.0 / (2.0 + 1.4142135623730951))
 #define ROW_E32 (6.0 + 1.4142135623730951)
@@ -90,14 +119,18 @@ static void partition_active(Solver *s) {
 }
 
 void solver_reset_state(Solver *s, double t, const double *x) {
-    s->t = t;
+    s->t = s->t_out = t;
     memcpy(s->x, x, sizeof(double) * s->prob.n);
+    memcpy(s->x_out, x, sizeof(double) * s->prob.n);
     s->f0_valid = s->J_valid = s->W_valid = 0;
     s->last_rejected = 0;
     s->facold = 1e-4;
     s->dense_method = -1;
+    s->dense_rebased = s->out_rebased = s->event_pending = 0;
     s->g_prev = s->prob.event ? s->prob.event(s->prob.ctx, t, x) : 0.0;
 }
+
+static int is_rosenbrock(int method) { return method == SOLVER_ROW23 || method == SOLVER_RODAS4; }
 
 int solver_init(Solver *s, const OdeProblem *prob, SolverMethod method,
                 double rtol, double atol, double h_fixed, double t0, const double *x0) {
@@ -107,14 +140,15 @@ int solver_init(Solver *s, const OdeProblem *prob, SolverMethod method,
     if (prob->n < 1 || prob->n > SOLVER_MAX_N) return fail(s, "number of states out of range");
     if (!prob->rhs) return fail(s, "no right-hand side");
     if (method < 0 || method >= SOLVER_N_METHODS) return fail(s, "unknown solver method");
-    if (method != SOLVER_DOPRI54 && !prob->jac) return fail(s, "ROW23 needs a Jacobian");
+    if (method != SOLVER_DOPRI54 && !prob->jac) return fail(s, "the Rosenbrock methods need a Jacobian");
     if (!(rtol > 0) || !isfinite(rtol)) return fail(s, "rtol must be > 0");
     if (!(atol > 0) || !isfinite(atol)) return fail(s, "atol must be > 0");
     if (!(h_fixed >= 0) || !isfinite(h_fixed)) return fail(s, "fixed step must be >= 0");
     if (!isfinite(t0)) return fail(s, "start time must be finite");
     if (!all_finite(x0, prob->n)) return fail(s, "initial state is not finite");
     s->method = method;
-    s->current = method == SOLVER_ROW23 ? SOLVER_ROW23 : SOLVER_DOPRI54;
+    s->current = method == SOLVER_AUTO ? SOLVER_DOPRI54 : method;
+    s->stiff_method = rtol < RODAS_RTOL ? SOLVER_RODAS4 : SOLVER_ROW23;
     s->rtol = rtol;
     s->atol = atol;
     s->h_fixed = h_fixed;
@@ -158,13 +192,13 @@ static int initial_step(Solver *s, int order, double *h_out) {
     return 0;
 }
 
-/* ---- linear algebra for ROW23: W = I - h d J on the active block, LU with pivoting ---- */
-static int factor_W(Solver *s, double h) {
+/* ---- linear algebra for the Rosenbrock methods: W = I - hd J on the active block, LU with pivoting ---- */
+static int factor_W(Solver *s, double hd) {
     int na = s->n_act, n = s->prob.n;
     double *W = s->W;
     for (int c = 0; c < na; c++)
         for (int r = 0; r < na; r++)
-            W[r + c * na] = (r == c ? 1.0 : 0.0) - h * ROW_D * s->J[s->act[r] + s->act[c] * n];
+            W[r + c * na] = (r == c ? 1.0 : 0.0) - hd * s->J[s->act[r] + s->act[c] * n];
     for (int c = 0; c < na; c++) {
         int p = c;
         double best = fabs(W[c + c * na]);
@@ -185,7 +219,7 @@ static int factor_W(Solver *s, double h) {
         }
     }
     s->stats[STAT_NLU]++;
-    s->W_h = h;
+    s->W_hd = hd;
     s->W_valid = 1;
     return 0;
 }
@@ -207,7 +241,7 @@ static void solve_W(const Solver *s, const double *b, double *out) {
         for (int r = 0; r < c; r++) z[r] -= W[r + c * na] * z[c];
     }
     for (int r = 0; r < na; r++) out[s->act[r]] = z[r];
-    double hd = s->W_h * ROW_D;
+    double hd = s->W_hd;
     for (int q = 0; q < s->n_pas; q++) {
         int i = s->passive[q];
         double acc = b[i];
@@ -332,8 +366,8 @@ static int step_row(Solver *s, double h, double *h_new) {
         if (r < 0) return -1;
         if (r > 0) return -2;
     }
-    if (!s->W_valid || s->W_h != h) {
-        if (factor_W(s, h) != 0) { *h_new = 0.25 * h; return 1; }
+    if (!s->W_valid || s->W_hd != h * ROW_D) {
+        if (factor_W(s, h * ROW_D) != 0) { *h_new = 0.25 * h; return 1; }
     }
     double hdT = h * ROW_D;
     for (int i = 0; i < n; i++) b[i] = F0[i] + hdT * s->T[i];
@@ -362,10 +396,6 @@ static int step_row(Solver *s, double h, double *h_new) {
         s->cont[2][i] = k2[i];
     }
     s->dense_method = SOLVER_ROW23;
-    if (s->method == SOLVER_AUTO && (s->stats[STAT_STEPS_ROW] + 1) % ROW_CHECK_EVERY == 0) {
-        double rho = spectral_radius(s);
-        s->row_checks_ok = (*h_new * rho < ROW_RELAX_HRHO) ? s->row_checks_ok + 1 : 0;
-    }
     memcpy(s->f0, F2, sizeof(double) * n);   /* F2 is the next F0 */
     s->J_valid = 0;
     return 0;
@@ -373,6 +403,65 @@ bad:
     if (r < 0) return -1;
     *h_new = 0.25 * h;
     return 1;
+}
+
+static int step_rodas(Solver *s, double h, double *h_new) {
+    int n = s->prob.n, r = 0;
+    double t = s->t, *x = s->x, *y = s->ytmp, *F = s->y1, b[SOLVER_MAX_N] = {0}, *K[RD_STAGES];
+    for (int st = 0; st < RD_STAGES; st++) K[st] = s->k[st];
+    if (!s->J_valid) {
+        r = eval_jac(s);
+        if (r < 0) return -1;
+        if (r > 0) return -2;
+    }
+    double ghd = h * RD_GAMMA;
+    if (!s->W_valid || s->W_hd != ghd) {
+        if (factor_W(s, ghd) != 0) { *h_new = 0.25 * h; return 1; }
+    }
+    for (int st = 0; st < RD_STAGES; st++) {
+        const double *Fst = s->f0;
+        if (st > 0) {
+            for (int i = 0; i < n; i++) {
+                double acc = 0;
+                for (int j = 0; j < st; j++) acc += RD_A[st][j] * K[j][i];
+                y[i] = x[i] + acc;
+            }
+            if ((r = eval_f(s, t + RD_ALPHA[st] * h, y, F))) break;
+            Fst = F;
+        }
+        for (int i = 0; i < n; i++) {
+            double acc = 0;
+            for (int j = 0; j < st; j++) acc += RD_C[st][j] * K[j][i];
+            b[i] = Fst[i] + h * RD_D[st] * s->T[i] + acc / h;
+        }
+        solve_W(s, b, K[st]);                          /* k = ((1/(gamma h)) I - J)^-1 b */
+        for (int i = 0; i < n; i++) K[st][i] *= ghd;
+    }
+    if (r) {
+        if (r < 0) return -1;
+        *h_new = 0.25 * h;
+        return 1;
+    }
+    for (int i = 0; i < n; i++) { s->y1[i] = y[i] + K[RD_STAGES - 1][i]; s->err[i] = K[RD_STAGES - 1][i]; }
+    double err = err_norm(s, s->err, x, s->y1);
+    if (s->h_fixed > 0) *h_new = s->h_fixed;
+    else {
+        double fac = err == 0.0 ? 6.0 : 0.9 * pow(err, -0.25);
+        if (err > 1.0) { *h_new = h * fmax(0.2, fac); return 1; }
+        *h_new = h * fmin(6.0, fmax(0.2, fac));
+    }
+    for (int i = 0; i < n; i++) {
+        double d2 = 0, d3 = 0;
+        for (int j = 0; j < RD_STAGES - 1; j++) { d2 += RD_DENSE[0][j] * K[j][i]; d3 += RD_DENSE[1][j] * K[j][i]; }
+        s->cont[0][i] = x[i];
+        s->cont[1][i] = s->y1[i];
+        s->cont[2][i] = d2;
+        s->cont[3][i] = d3;
+    }
+    s->dense_method = SOLVER_RODAS4;
+    s->f0_valid = 0;                          /* not FSAL: f(y1) at the start of the next step */
+    s->J_valid = 0;
+    return 0;
 }
 
 int solver_dense(const Solver *s, double t, double *x) {
@@ -387,6 +476,10 @@ int solver_dense(const Solver *s, double t, double *x) {
         for (int i = 0; i < n; i++)
             x[i] = s->cont[0][i] + th * (s->cont[1][i] + th1 * (s->cont[2][i]
                    + th * (s->cont[3][i] + th1 * s->cont[4][i])));
+    } else if (s->dense_method == SOLVER_RODAS4) {
+        double th1 = 1.0 - th;
+        for (int i = 0; i < n; i++)
+            x[i] = th1 * s->cont[0][i] + th * (s->cont[1][i] + th1 * (s->cont[2][i] + th * s->cont[3][i]));
     } else {
         double a = th * (1.0 - th) / (1.0 - 2.0 * ROW_D), b = th * (th - 2.0 * ROW_D) / (1.0 - 2.0 * ROW_D);
         for (int i = 0; i < n; i++) x[i] = s->cont[0][i] + s->h_prev * (a * s->cont[1][i] + b * s->cont[2][i]);
@@ -430,11 +523,33 @@ static void log_step(Solver *s, double h) {
     }
 }
 
+/* the output (t_out, x_out); rebased: x is in the coordinates before the last step hook's change */
+static void set_output(Solver *s, double t, const double *x, int rebased) {
+    s->t_out = t;
+    if (x != s->x_out) memcpy(s->x_out, x, sizeof(double) * s->prob.n);
+    s->out_rebased = rebased;
+}
+
 SolverStatus solver_advance(Solver *s, double t_target) {
-    int n = s->prob.n;
+    int n = s->prob.n, interpolating = s->interpolate && s->h_fixed == 0;
     long steps = 0;
     if (!isfinite(t_target)) { fail(s, "target time is not finite"); return SOLVER_ERROR; }
-    if (t_target < s->t) { fail(s, "target time lies before the current time"); return SOLVER_ERROR; }
+    if (t_target < s->t_out) { fail(s, "target time lies before the current time"); return SOLVER_ERROR; }
+    if (s->event_pending) {                 /* the stop event found past the previous output time */
+        if (t_target >= s->t) {
+            s->event_pending = 0;
+            set_output(s, s->t, s->x, 0);
+            return SOLVER_EVENT;
+        }
+        solver_dense(s, t_target, s->x_out);
+        set_output(s, t_target, s->x_out, 0);
+        return SOLVER_OK;
+    }
+    if (interpolating && s->dense_method >= 0 && t_target < s->t) {   /* inside the last step */
+        solver_dense(s, t_target, s->x_out);
+        set_output(s, t_target, s->x_out, s->dense_rebased);
+        return SOLVER_OK;
+    }
     while (s->t < t_target) {
         if (++steps > s->max_steps) {
             snprintf(s->msg, sizeof s->msg, "too many steps (%ld in one call) at t = %.17g s", s->max_steps, s->t);
@@ -448,13 +563,13 @@ SolverStatus solver_advance(Solver *s, double t_target) {
         }
         if (s->h_fixed > 0) s->h = s->h_fixed;
         else if (s->h <= 0) {
-            if (initial_step(s, s->current == SOLVER_ROW23 ? 2 : 5, &s->h) != 0) {
+            if (initial_step(s, s->current == SOLVER_ROW23 ? 2 : s->current == SOLVER_RODAS4 ? 4 : 5, &s->h) != 0) {
                 fail(s, "right-hand side failed"); return SOLVER_ERROR;
             }
         }
         double h = s->h;
         int last = 0;
-        if (s->t + 1.01 * h >= t_target) { h = t_target - s->t; last = 1; }
+        if (!interpolating && s->t + 1.01 * h >= t_target) { h = t_target - s->t; last = 1; }
         else h = (s->t + h) - s->t;          /* the step the time grid can represent */
         double h_min = 16.0 * DBL_EPSILON * fmax(1.0, fabs(s->t));
         if (h < h_min && !last) {
@@ -462,7 +577,8 @@ SolverStatus solver_advance(Solver *s, double t_target) {
             return SOLVER_ERROR;
         }
         double h_new = h;
-        int r = s->current == SOLVER_ROW23 ? step_row(s, h, &h_new) : step_dopri(s, h, &h_new);
+        int r = s->current == SOLVER_ROW23 ? step_row(s, h, &h_new)
+                : s->current == SOLVER_RODAS4 ? step_rodas(s, h, &h_new) : step_dopri(s, h, &h_new);
         if (r == -1) { fail(s, "right-hand side failed"); return SOLVER_ERROR; }
         if (r == -2) { fail(s, "non-finite Jacobian"); return SOLVER_ERROR; }
         if (r == 1) {
@@ -484,7 +600,7 @@ SolverStatus solver_advance(Solver *s, double t_target) {
         if (s->last_rejected && h_new > h) h_new = h;
         s->last_rejected = 0;
         s->stats[STAT_STEPS]++;
-        s->stats[s->current == SOLVER_ROW23 ? STAT_STEPS_ROW : STAT_STEPS_DOPRI]++;
+        s->stats[is_rosenbrock(s->current) ? STAT_STEPS_ROW : STAT_STEPS_DOPRI]++;
         s->t_prev = s->t;
         s->h_prev = h;
         s->t = last ? t_target : s->t + h;
@@ -493,11 +609,23 @@ SolverStatus solver_advance(Solver *s, double t_target) {
         if (!(last && h < s->h && h_new >= h)) s->h = h_new;
         log_step(s, h);
         if (!all_finite(s->x, n)) { fail(s, "non-finite state"); return SOLVER_ERROR; }
+        s->dense_rebased = 0;
         if (s->prob.event) {
             double g = s->prob.event(s->prob.ctx, s->t, s->x);
             if (!isfinite(g)) { fail(s, "event indicator not finite"); return SOLVER_ERROR; }
             if (s->g_prev > 0 && g <= 0) {
+                double xt[SOLVER_MAX_N];
+                if (interpolating && t_target < s->t) {   /* the root may lie past the output time */
+                    solver_dense(s, t_target, xt);
+                    if (s->prob.event(s->prob.ctx, t_target, xt) > 0) {
+                        locate_event(s, s->g_prev, g);
+                        s->event_pending = 1;
+                        set_output(s, t_target, xt, 0);
+                        return SOLVER_OK;
+                    }
+                }
                 locate_event(s, s->g_prev, g);
+                set_output(s, s->t, s->x, 0);
                 return SOLVER_EVENT;
             }
             s->g_prev = g;
@@ -505,22 +633,31 @@ SolverStatus solver_advance(Solver *s, double t_target) {
         if (s->prob.step_hook) {
             int hr = s->prob.step_hook(s->prob.ctx, s->t, s->x);
             if (hr < 0) { fail(s, "step hook failed"); return SOLVER_ERROR; }
-            if (hr > 0) s->f0_valid = s->J_valid = s->W_valid = 0;
+            if (hr > 0) { s->f0_valid = s->J_valid = s->W_valid = 0; s->dense_rebased = 1; }
         }
+        /* the Rosenbrock methods: back to DOPRI54 once h rho(J) says it would be stable */
+        if (s->method == SOLVER_AUTO && is_rosenbrock(s->current) && s->stats[STAT_STEPS_ROW] % ROW_CHECK_EVERY == 0)
+            s->row_checks_ok = (s->h * spectral_radius(s) < ROW_RELAX_HRHO) ? s->row_checks_ok + 1 : 0;
         /* stiffness switching */
         if (s->method == SOLVER_AUTO) {
             if (s->current == SOLVER_DOPRI54 && s->stiff_count >= STIFF_STEPS) {
-                s->current = SOLVER_ROW23;
+                s->current = s->stiff_method;
                 s->stiff_count = s->nonstiff_count = s->row_checks_ok = 0;
                 s->J_valid = s->W_valid = 0;
                 s->stats[STAT_NSWITCH]++;
-            } else if (s->current == SOLVER_ROW23 && s->row_checks_ok >= ROW_RELAX_CHECKS) {
+            } else if (is_rosenbrock(s->current) && s->row_checks_ok >= ROW_RELAX_CHECKS) {
                 s->current = SOLVER_DOPRI54;
                 s->row_checks_ok = s->stiff_count = s->nonstiff_count = 0;
                 s->facold = 1e-4;
                 s->stats[STAT_NSWITCH]++;
             }
         }
+    }
+    if (interpolating && t_target < s->t) {
+        solver_dense(s, t_target, s->x_out);
+        set_output(s, t_target, s->x_out, s->dense_rebased);
+    } else {
+        set_output(s, s->t, s->x, 0);
     }
     return SOLVER_OK;
 }
@@ -529,7 +666,7 @@ SolverStatus solver_advance(Solver *s, double t_target) {
 void solver_save(const Solver *s, StateWriter *w) {
     int n = s->prob.n;
     sw_int(w, n);
-    sw_int(w, s->method); sw_int(w, s->current);
+    sw_int(w, s->method); sw_int(w, s->current); sw_int(w, s->stiff_method); sw_int(w, s->interpolate);
     sw_f64(w, s->rtol); sw_f64(w, s->atol); sw_f64(w, s->h_fixed); sw_int(w, s->max_steps);
     sw_f64(w, s->t); sw_f64(w, s->h);
     sw_f64s(w, s->x, n); sw_f64s(w, s->f0, n);
@@ -539,9 +676,11 @@ void solver_save(const Solver *s, StateWriter *w) {
     sw_f64(w, s->t_prev); sw_f64(w, s->h_prev); sw_int(w, s->dense_method);
     for (int j = 0; j < 5; j++) sw_f64s(w, s->cont[j], n);
     sw_f64s(w, s->J, n * n); sw_f64s(w, s->T, n);
-    sw_f64s(w, s->W, n * n); sw_f64(w, s->W_h);
+    sw_f64s(w, s->W, n * n); sw_f64(w, s->W_hd);
     for (int i = 0; i < n; i++) sw_int(w, s->piv[i]);
     sw_f64(w, s->g_prev);
+    sw_int(w, s->dense_rebased); sw_int(w, s->event_pending); sw_int(w, s->out_rebased);
+    sw_f64(w, s->t_out); sw_f64s(w, s->x_out, n);
     for (int i = 0; i < SOLVER_N_STATS; i++) sw_int(w, s->stats[i]);
 }
 
@@ -556,13 +695,14 @@ int solver_load(Solver *s, const OdeProblem *prob, StateReader *r) {
     partition_active(s);
     int n = prob->n;
     if (sr_int(r) != n) return bad_field(s, "n (number of states)");
-    long long method = sr_int(r), current = sr_int(r);
+    long long method = sr_int(r), current = sr_int(r), stiff = sr_int(r), interpolate = sr_int(r);
     if (method < 0 || method >= SOLVER_N_METHODS) return bad_field(s, "method");
-    if (current != SOLVER_DOPRI54 && current != SOLVER_ROW23) return bad_field(s, "current method");
-    if (method != SOLVER_AUTO && current != (method == SOLVER_ROW23 ? SOLVER_ROW23 : SOLVER_DOPRI54))
-        return bad_field(s, "current method (differs from the method chosen)");
-    if ((method != SOLVER_DOPRI54 || current == SOLVER_ROW23) && !prob->jac) return bad_field(s, "method (no Jacobian)");
-    s->method = (int)method; s->current = (int)current;
+    if (current != SOLVER_DOPRI54 && !is_rosenbrock((int)current)) return bad_field(s, "current method");
+    if (method != SOLVER_AUTO && current != method) return bad_field(s, "current method (differs from the method chosen)");
+    if (!is_rosenbrock((int)stiff)) return bad_field(s, "stiff method");
+    if (interpolate != 0 && interpolate != 1) return bad_field(s, "interpolate");
+    if ((method != SOLVER_DOPRI54 || current != SOLVER_DOPRI54) && !prob->jac) return bad_field(s, "method (no Jacobian)");
+    s->method = (int)method; s->current = (int)current; s->stiff_method = (int)stiff; s->interpolate = (int)interpolate;
     s->rtol = sr_f64(r); s->atol = sr_f64(r); s->h_fixed = sr_f64(r);
     long long max_steps = sr_int(r);
     if (!(s->rtol > 0) || !isfinite(s->rtol)) return bad_field(s, "rtol");
@@ -593,7 +733,7 @@ int solver_load(Solver *s, const OdeProblem *prob, StateReader *r) {
     s->stiff_count = (int)counts[0]; s->nonstiff_count = (int)counts[1]; s->row_checks_ok = (int)counts[2];
     s->t_prev = sr_f64(r); s->h_prev = sr_f64(r);
     long long dense = sr_int(r);
-    if (dense != -1 && dense != SOLVER_DOPRI54 && dense != SOLVER_ROW23) return bad_field(s, "dense_method");
+    if (dense != -1 && dense != SOLVER_DOPRI54 && !is_rosenbrock((int)dense)) return bad_field(s, "dense_method");
     s->dense_method = (int)dense;
     for (int j = 0; j < 5; j++) sr_f64s(r, s->cont[j], n);
     if (dense >= 0) {
@@ -603,15 +743,25 @@ int solver_load(Solver *s, const OdeProblem *prob, StateReader *r) {
     }
     sr_f64s(r, s->J, n * n); sr_f64s(r, s->T, n);
     if (s->J_valid && (!all_finite(s->J, n * n) || !all_finite(s->T, n))) return bad_field(s, "J (not finite)");
-    sr_f64s(r, s->W, n * n); s->W_h = sr_f64(r);
+    sr_f64s(r, s->W, n * n); s->W_hd = sr_f64(r);
     for (int i = 0; i < n; i++) {
         long long p = sr_int(r);
         if (p < 0 || p >= (s->n_act > 0 ? s->n_act : 1)) return bad_field(s, "pivot");
         s->piv[i] = (int)p;
     }
-    if (s->W_valid && (!all_finite(s->W, n * n) || !isfinite(s->W_h))) return bad_field(s, "W (not finite)");
+    if (s->W_valid && (!all_finite(s->W, n * n) || !isfinite(s->W_hd))) return bad_field(s, "W (not finite)");
     s->g_prev = sr_f64(r);
     if (!isfinite(s->g_prev)) return bad_field(s, "g_prev");
+    long long outflags[3];
+    for (int i = 0; i < 3; i++) {
+        outflags[i] = sr_int(r);
+        if (outflags[i] != 0 && outflags[i] != 1) return bad_field(s, "output flag");
+    }
+    s->dense_rebased = (int)outflags[0]; s->event_pending = (int)outflags[1]; s->out_rebased = (int)outflags[2];
+    s->t_out = sr_f64(r);
+    sr_f64s(r, s->x_out, n);
+    if (!isfinite(s->t_out) || s->t_out > s->t || !all_finite(s->x_out, n)) return bad_field(s, "output (t_out, x_out)");
+    if (s->t_out < s->t && s->dense_method < 0) return bad_field(s, "output time (no dense output)");
     for (int i = 0; i < SOLVER_N_STATS; i++) {
         long long v = sr_int(r);
         if (v < 0) return bad_field(s, "statistics");

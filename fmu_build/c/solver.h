@@ -1,7 +1,11 @@
 /* Embedded ODE solvers: DOPRI54 (Dormand-Prince 5(4), FSAL, PI step control,
  * 4th-order dense output), ROW23 (Shampine & Reichelt's ode23s with an
- * analytic Jacobian) and AUTO (DOPRI54 with Hairer's stiffness test,
- * switching to ROW23 and back). One implementation serves the Python
+ * analytic Jacobian), RODAS4 (Hairer & Wanner's stiffly accurate, L-stable
+ * Rosenbrock method of order 4(3) with 3rd-order dense output) and AUTO
+ * (DOPRI54 with Hairer's stiffness test, switching to ROW23 -- RODAS4 at
+ * rtol < 1e-5 -- and back). With `interpolate` set, the solver steps across
+ * output times and returns the dense output there (co-simulation: a
+ * communication point costs no step). One implementation serves the Python
  * toolkit and the Co-Simulation FMUs. No allocation: all work arrays live in
  * the Solver struct. The method names, their enum order (SOLVER_*) and the
  * statistics (STAT_*) come from the generated shared_lists.h. SI units (time in s). */
@@ -15,7 +19,7 @@
 
 #define SOLVER_MAX_N 16
 
-typedef int SolverMethod;          /* SOLVER_AUTO, SOLVER_ROW23, SOLVER_DOPRI54 */
+typedef int SolverMethod;          /* SOLVER_AUTO, SOLVER_ROW23, SOLVER_DOPRI54, SOLVER_RODAS4 */
 
 typedef enum {
     SOLVER_OK = 0,          /* reached the target time */
@@ -43,7 +47,9 @@ typedef struct {
     OdeProblem prob;
     /* ---- the solver's state: plain numbers, saved and restored by solver_save/solver_load ---- */
     SolverMethod method;           /* as chosen by the user */
-    int current;                   /* SOLVER_DOPRI54 or SOLVER_ROW23 now */
+    int current;                   /* the method stepping now */
+    int stiff_method;              /* the Rosenbrock method auto switches to */
+    int interpolate;               /* step across output times, return the dense output there */
     double rtol, atol, h_fixed;
     long max_steps;                /* per solver_advance call */
     double t, h;                   /* current time, proposed step */
@@ -55,9 +61,13 @@ typedef struct {
     int dense_method;              /* -1: none */
     double cont[5][SOLVER_MAX_N];
     double J[SOLVER_MAX_N * SOLVER_MAX_N], T[SOLVER_MAX_N];
-    double W[SOLVER_MAX_N * SOLVER_MAX_N], W_h;
+    double W[SOLVER_MAX_N * SOLVER_MAX_N], W_hd;   /* LU of I - W_hd J */
     int piv[SOLVER_MAX_N];
     double g_prev;
+    int dense_rebased;             /* the step hook re-expressed x after the last step */
+    int event_pending;             /* a stop event at t found past the last output time */
+    double t_out, x_out[SOLVER_MAX_N];   /* the output: the state at the last output time */
+    int out_rebased;               /* x_out is in the coordinates before the step hook's change */
     long stats[SOLVER_N_STATS];    /* indexed by STAT_* */
     /* ---- derived from prob ---- */
     int act[SOLVER_MAX_N], passive[SOLVER_MAX_N], n_act, n_pas;
@@ -76,9 +86,10 @@ typedef struct {
 int solver_init(Solver *s, const OdeProblem *prob, SolverMethod method,
                 double rtol, double atol, double h_fixed, double t0, const double *x0);
 
-/* Integrate to t_target exactly, or to the first state event before it
- * (then t is the event time, located to 1e-10 s or a few ulp of t, and x the state there).
- * Fails after max_steps steps in one call. */
+/* Integrate to t_target, or to the first state event before it (located to 1e-10 s or a few
+ * ulp of t). The result is (t_out, x_out): t_target or the event time. Without `interpolate`
+ * the steps end at t_target exactly and (t, x) = (t_out, x_out); with it, (t, x) may lie past
+ * t_out. Fails after max_steps steps in one call. */
 SolverStatus solver_advance(Solver *s, double t_target);
 
 /* Replace the state (e.g. after an input change or an event): restarts the method. */
