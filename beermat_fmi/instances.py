@@ -27,9 +27,5 @@ def open_instance(path, model_description, fmi_type: str):
         yield unzipdir, fmu
     finally:
         if fmu is not None:
-            try:
-                fmu.freeInstance()
-            finally:
-                with LOAD_LOCK:
-                    fmu.freeLibrary()
+            fmu.freeInstance()                  # FMPy unloads the library with it
         shutil.rmtree(unzipdir, ignore_errors=True)

@@ -11,7 +11,9 @@ import csv
 import hashlib
 import math
 import os
+import shutil
 import tempfile
+import weakref
 import zipfile
 from pathlib import Path
 
@@ -34,6 +36,7 @@ class ThrowRunner:
         self.stop_time, self.interval = stop_time, output_interval
         self.messages: list[str] = []
         self._dir = extract(path)
+        weakref.finalize(self, shutil.rmtree, self._dir, True)     # the extraction goes with the runner
         ident = self.md.coSimulation.modelIdentifier
         if self.version == 2:
             from fmpy.fmi2 import FMU2Slave

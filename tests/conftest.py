@@ -14,3 +14,11 @@ def fmus(tmp_path_factory):
     paths = build_all(out)
     keys = [(m, v) for m in ("full", "effective") for v in (2, 3)]
     return dict(zip(keys, paths))
+
+
+@pytest.fixture(autouse=True)
+def _close_fmu_instances():
+    """Every FMU instance a test opened is freed and its extraction removed after the test."""
+    yield
+    from fmi_helpers import Opened
+    Opened.close_all()

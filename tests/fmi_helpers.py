@@ -15,7 +15,17 @@ from fmpy import calloc, free
 
 
 class Opened:
-    """An instance with its model description, value references by name and captured log."""
+    """An instance with its model description, value references by name and captured log.
+
+    Every instance a test opens is closed after the test (conftest calls close_all): the
+    extraction is removed, nothing is left in the temporary folder."""
+
+    _open: list = []
+
+    @classmethod
+    def close_all(cls):
+        while cls._open:
+            cls._open.pop().close()
 
     def __init__(self, path, version, kind="cs", name="instance", instantiate=True, unzipped=None, md=None,
                  **kwargs):
@@ -23,6 +33,8 @@ class Opened:
         self.md = md or read_model_description(path)
         self.own_dir = unzipped is None
         self.dir = extract(path) if unzipped is None else unzipped
+        self.closed = self.library_freed = False
+        Opened._open.append(self)
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
         self.log = []
         ident = (self.md.coSimulation if kind == "cs" else self.md.modelExchange).modelIdentifier
@@ -84,15 +96,23 @@ class Opened:
         return self.fmu.doStep(t, h)
 
     def free(self):
-        self.fmu.freeInstance()
+        """Free the instance (and remove the extraction, as close)."""
+        self.close()
 
     def close(self):
-        """Free the instance, unload the library and remove the extracted FMU."""
+        """Free the instance, unload the library and remove the extracted FMU (once)."""
+        if self.closed:
+            return
+        self.closed = True
+        if self in Opened._open:
+            Opened._open.remove(self)
         try:
-            self.fmu.freeInstance()
+            if getattr(self.fmu, "component", None):
+                self.fmu.freeInstance()         # FMPy unloads the library with it
+            elif not self.library_freed:
+                self.fmu.freeLibrary()
         finally:
             if self.own_dir:
-                self.fmu.freeLibrary()
                 shutil.rmtree(self.dir, ignore_errors=True)
 
     def __enter__(self):

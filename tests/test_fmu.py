@@ -249,6 +249,7 @@ def test_instantiate_free_cycles_do_not_grow_memory(fmus):
         f.doStep(0.0, 0.01)
         f.terminate()
         f.fmi3FreeInstance(f.component)
+        f.component = None
     for _ in range(50):
         cycle()
     before = _rss_kb()

@@ -19,6 +19,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from beermat_fmi.fmu_build.interface import DEFAULT_ATOL, DEFAULT_RTOL
 from beermat_fmi.integrate import fly
 from beermat_fmi.model import FullParameters
 from beermat_fmi.native import full_native
@@ -178,7 +179,8 @@ def test_legal_random_schedules_equal_the_direct_simulation(fmus, version):
             o.do_step(t, h)
             t += h
             points.append(t)
-        ref = fly(FullParameters(), t, method=solver, wind=wind, t_eval=np.array(points))
+        ref = fly(FullParameters(), t, method=solver, wind=wind, t_eval=np.array(points), rtol=DEFAULT_RTOL,
+                  atol=DEFAULT_ATOL)                 # the FMU's defaults: the same steps
         got = np.array(o.get("x", "y", "z", "vx", "vy", "vz"))
         want = ref.outputs[-1, :6]
         assert np.abs(got - want).max() <= 1e-12 * max(1.0, np.abs(want).max())
