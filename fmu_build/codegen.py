@@ -31,7 +31,10 @@ INTERNAL_C = ("solver.c", "model_problem.c", "fmu_common.c")
 class ModelSpec:
     """A model as CasADi Functions, per chart, all with inputs (t, x, u, p).
 
-    rhs[k] -> xdot, outputs[k] -> y, events[k] -> g (the event indicators, a
+    rhs[m] -> xdot for mode m = chart * n_variant + variant (variant: the
+    integer code in p[variant_param], e.g. a String option choosing a form
+    of the equations; one generated function each, dispatched in C),
+    outputs[k] -> y, events[k] -> g (the event indicators, a
     state event where one falls through 0; none if empty). stop_event: the
     index in g of the terminal event (the motion stops there), or None. For
     charted models chart_next[k]: x -> the chart to use next (the
@@ -51,12 +54,18 @@ class ModelSpec:
     chart_next: list = field(default_factory=list)
     chart_change: dict = field(default_factory=dict)
     chart_event: int | None = None
+    n_variant: int = 1
+    variant_param: int | None = None
     state_names: tuple = ()
     output_names: tuple = ()
     extra: list = field(default_factory=list)   # further Functions to generate (FMI derivatives)
 
     @property
     def n_chart(self) -> int:
+        return len(self.outputs)
+
+    @property
+    def n_mode(self) -> int:
         return len(self.rhs)
 
     @property
@@ -64,9 +73,10 @@ class ModelSpec:
         return self.events[0].size1_out(0) if self.events else 0
 
     def event_rates(self) -> list[ca.Function]:
-        """Per chart (t, x, u, p) -> (g, dg/dt along the motion)."""
+        """Per mode (t, x, u, p) -> (g, dg/dt along the motion)."""
         out = []
-        for k, (f, g) in enumerate(zip(self.rhs, self.events)):
+        for k, f in enumerate(self.rhs if self.events else []):
+            g = self.events[k // self.n_variant]
             t, x, u, p = (ca.SX.sym(n, f.size1_in(i)) for i, n in enumerate("txup"))
             gk = g(t, x, u, p)
             gdot = ca.jtimes(gk, x, f(t, x, u, p)) + ca.jacobian(gk, t)
@@ -74,7 +84,7 @@ class ModelSpec:
         return out
 
     def jacobians(self) -> list[ca.Function]:
-        """Per chart (t, x, u, p) -> (J = df/dx sparse, T = df/dt dense), by AD."""
+        """Per mode (t, x, u, p) -> (J = df/dx sparse, T = df/dt dense), by AD."""
         out = []
         for k, f in enumerate(self.rhs):
             t, x, u, p = (ca.SX.sym(n, f.size1_in(i)) for i, n in enumerate("txup"))
@@ -155,7 +165,7 @@ def _events_c(events: list[ca.Function]) -> str:
     double gd[MODEL_NEVENT];
     const double *arg[4] = {{&t, x, u, p}};
     double *res[2] = {{g, gdot ? gdot : gd}};
-    switch (chart) {{
+    switch (model_mode(chart, p)) {{
 {cases}    default: return -1;
     }}
 }}
@@ -206,12 +216,22 @@ def generate(spec: ModelSpec, out_dir: Path) -> list[Path]:
         sp = J.sparsity_out(0)
         glue.append(_int_array(f"jac_colind{k}", sp.colind()))
         glue.append(_int_array(f"jac_row{k}", sp.row()))
+    if spec.n_variant > 1:
+        glue.append(f"""
+int model_mode(int chart, const double *p) {{
+    int v = (int)p[{spec.variant_param}];
+    if (chart < 0 || chart >= MODEL_NCHART || v < 0 || v >= {spec.n_variant}) return -1;
+    return chart * {spec.n_variant} + v;
+}}
+""")
+    else:
+        glue.append("\nint model_mode(int chart, const double *p) { (void)p; return chart; }\n")
     glue.append(_events_c(events))
     glue.append(f"""
 int model_rhs(int chart, double t, const double *x, const double *u, const double *p, double *xdot) {{
     const double *arg[4] = {{&t, x, u, p}};
     double *res[1] = {{xdot}};
-    switch (chart) {{
+    switch (model_mode(chart, p)) {{
 {"".join(f"    case {k}: return call_{f.name()}(arg, res);{chr(10)}" for k, f in enumerate(spec.rhs))}    default: return -1;
     }}
 }}
@@ -230,7 +250,7 @@ int model_jac(int chart, double t, const double *x, const double *u, const doubl
     double *res[2] = {{nz, T}};
     const int *colind, *row;
     int status;
-    switch (chart) {{
+    switch (model_mode(chart, p)) {{
 {"".join(f"    case {k}: status = call_{J.name()}(arg, res); colind = jac_colind{k}; row = jac_row{k}; break;{chr(10)}" for k, J in enumerate(jacs))}    default: return -1;
     }}
     memset(J, 0, sizeof(double) * MODEL_NX * MODEL_NX);

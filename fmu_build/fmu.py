@@ -63,7 +63,8 @@ def token(itf: FmuInterface) -> str:
 def _fmu_functions(itf: FmuInterface) -> tuple[list, list, list]:
     spec = itf.spec
     dd, ad = [], []
-    for k, (f, y) in enumerate(zip(spec.rhs, spec.outputs)):
+    for k, f in enumerate(spec.rhs):                  # per mode: chart * n_variant + variant
+        y = spec.outputs[k // spec.n_variant]
         t, x, u, p = (ca.SX.sym(n, f.size1_in(i)) for i, n in enumerate("txup"))
         F = ca.vertcat(f(t, x, u, p), y(t, x, u, p))
         xu = ca.vertcat(x, u)
@@ -161,6 +162,7 @@ int fmu_model_initial_state(const double *ic, int *chart, double *x) {{
 #include <math.h>
 #include <string.h>
 #include "fmu_model.h"
+#include "model.h"
 #include "{spec.identifier}_casadi.h"
 {"".join(codegen._caller(f) for f in [*dd, *ad, *init])}
 {"".join(option_arrays)}
@@ -175,7 +177,7 @@ int fmu_model_directional(int chart, double t, const double *x, const double *u,
                           const double *sx, const double *su, double *dxdot, double *dy) {{
     const double *arg[6] = {{&t, x, u, p, sx, su}};
     double *res[2] = {{dxdot, dy}};
-    switch (chart) {{
+    switch (model_mode(chart, p)) {{
 {cases_dd}    default: return -1;
     }}
 }}
@@ -184,7 +186,7 @@ int fmu_model_adjoint(int chart, double t, const double *x, const double *u, con
                       const double *bxdot, const double *by, double *bx, double *bu) {{
     const double *arg[6] = {{&t, x, u, p, bxdot, by}};
     double *res[2] = {{bx, bu}};
-    switch (chart) {{
+    switch (model_mode(chart, p)) {{
 {cases_ad}    default: return -1;
     }}
 }}
@@ -204,18 +206,19 @@ def _dependencies(itf: FmuInterface) -> dict:
     known_init = ca.vertcat(ic, p, u)
     stop0, chart0 = set(), set()       # discrete initial unknowns: which knowns they depend on at all
     events = spec.event_rates()
-    for k in range(spec.n_chart):
-        f, y = spec.rhs[k](t, x, u, p), spec.outputs[k](t, x, u, p)
+    for m in range(spec.n_mode):                      # every chart and variant
+        k = m // spec.n_variant
+        f, y = spec.rhs[m](t, x, u, p), spec.outputs[k](t, x, u, p)
         xu = ca.vertcat(x, u)
         for S, target in ((ca.jacobian(f, xu).sparsity(), dx_xu), (ca.jacobian(y, xu).sparsity(), dy_xu)):
             target.update(zip(S.get_triplet()[0], S.get_triplet()[1]))
         xk = itf.init[k](ic)
-        f0, y0 = spec.rhs[k](t, xk, u, p), spec.outputs[k](t, xk, u, p)
+        f0, y0 = spec.rhs[m](t, xk, u, p), spec.outputs[k](t, xk, u, p)
         for expr, target in ((f0, dx0), (y0, dy0), (xk, x0d)):
             S = ca.jacobian(expr, known_init).sparsity()
             target.update(zip(S.get_triplet()[0], S.get_triplet()[1]))
         if spec.stop_event is not None:
-            g, gdot = events[k](t, xk, u, p)
+            g, gdot = events[m](t, xk, u, p)
             stop = ca.vertcat(g[spec.stop_event], gdot[spec.stop_event])
             stop0.update(j for j in range(known_init.numel()) if ca.depends_on(stop, known_init[j]))
     if itf.initial_chart is not None:

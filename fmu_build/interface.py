@@ -233,22 +233,18 @@ def _second_output(fn: ca.Function) -> ca.Function:
 
 
 def full_spec_with_laminar_option() -> ModelSpec:
-    """The full model with the laminar form chosen at run time by a last parameter (0 invariant, 1 paper)."""
-    inv, pap = full_spec("invariant"), full_spec("paper")
+    """The full model with the laminar form chosen at run time by a last parameter (0 invariant, 1 paper):
+    one generated right-hand side per chart and form, dispatched in C (no if_else evaluating both)."""
+    forms = [full_spec(form) for form in LAMINAR]
+    inv = forms[0]
     n_p = inv.n_p + 1
-    rhs = []
-    for k in range(3):
+
+    def widened(f: ca.Function, name: str) -> ca.Function:
         t, x, u, p = ca.SX.sym("t"), ca.SX.sym("x", inv.n_x), ca.SX.sym("u", inv.n_u), ca.SX.sym("p", n_p)
-        pp = p[:inv.n_p]
-        f = ca.if_else(p[inv.n_p] > 0.5, pap.rhs[k](t, x, u, pp), inv.rhs[k](t, x, u, pp))
-        rhs.append(ca.Function(f"BeerMat_rhs{k}", [t, x, u, p], [f]))
-    outputs = []
-    for k in range(3):
-        t, x, u, p = ca.SX.sym("t"), ca.SX.sym("x", inv.n_x), ca.SX.sym("u", inv.n_u), ca.SX.sym("p", n_p)
-        outputs.append(ca.Function(f"BeerMat_out{k}", [t, x, u, p], [inv.outputs[k](t, x, u, p[:inv.n_p])]))
-    events = []
-    for k in range(3):
-        t, x, u, p = ca.SX.sym("t"), ca.SX.sym("x", inv.n_x), ca.SX.sym("u", inv.n_u), ca.SX.sym("p", n_p)
-        events.append(ca.Function(f"BeerMat_g{k}", [t, x, u, p], [inv.events[k](t, x, u, p[:inv.n_p])]))
-    inv.rhs, inv.outputs, inv.events, inv.n_p = rhs, outputs, events, n_p
+        return ca.Function(name, [t, x, u, p], [f(t, x, u, p[:inv.n_p])])
+    rhs = [widened(forms[v].rhs[k], f"BeerMat_rhs{k * len(LAMINAR) + v}")
+           for k in range(3) for v in range(len(LAMINAR))]
+    inv.outputs = [widened(f, f"BeerMat_out{k}") for k, f in enumerate(inv.outputs)]
+    inv.events = [widened(f, f"BeerMat_g{k}") for k, f in enumerate(inv.events)]
+    inv.rhs, inv.n_p, inv.n_variant, inv.variant_param = rhs, n_p, len(LAMINAR), n_p - 1
     return inv

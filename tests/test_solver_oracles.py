@@ -267,3 +267,31 @@ def test_many_communication_steps_cost_no_more_and_stay_accurate(fmus, solver, t
             errors[n] = worst
     assert counts[n_points] <= 1.3 * counts[1]
     assert errors[n_points] < (5e-5 if solver == "ROW23" else 1e-7)     # ROW23: second order
+
+
+# ---- each laminar form is its own generated function: both match their CasADi model --------------
+
+@pytest.mark.parametrize("laminar", ["invariant", "paper"])
+def test_each_laminar_form_matches_scipy_and_its_casadi_model(fmus, laminar):
+    import ctypes
+    from beermat_fmi.model import FullParameters, full_model
+    flight, landing = full_reference({"laminar": laminar}, 2.0)
+    with Opened(fmus[("full", 2)], 2, "cs") as o:
+        o.init(laminar=laminar, rtol=1e-10, atol=1e-13)
+        o.do_step(0.0, 2.0)
+        assert o.get("x", "y", "t_landing") == pytest.approx([float(flight["x"][-1]), float(flight["y"][-1]), landing],
+                                                             abs=1e-8)
+    rng = np.random.default_rng(3)
+    with Opened(fmus[("full", 2)], 2, "me") as o:             # derivatives at random states
+        o.init(laminar=laminar)
+        o.fmu.enterContinuousTimeMode()
+        derivatives = [v.name for v in o.md.modelVariables if v.derivative is not None]
+        chart = o.fmu.getInteger([o.vr["chart"]])[0]
+        for theta in (0.4, 1.1, 2.6):
+            x = rng.normal(size=12)
+            x[3] = theta
+            xs = np.ascontiguousarray(x)
+            o.fmu.setContinuousStates(xs.ctypes.data_as(ctypes.POINTER(ctypes.c_double)), 12)
+            got = np.array(o.get(*derivatives))
+            want = np.array(full_model(int(chart), laminar).rhs(x, [0, 0, 0], FullParameters().vector())).ravel()
+            assert got == pytest.approx(want, rel=1e-12, abs=1e-12)

@@ -12,6 +12,8 @@
  * MODEL_CHART_EVENT (index of the chart-boundary indicator, or -1) */
 #include "model_config.h"
 
+/* the mode of the equations: chart * MODEL_NVARIANT + the variant chosen in p (-1 if invalid) */
+int model_mode(int chart, const double *p);
 /* dx/dt; returns 0 on success */
 int model_rhs(int chart, double t, const double *x, const double *u, const double *p, double *xdot);
 /* J = df/dx (dense, column-major, written in full) and T = df/dt */
