@@ -127,6 +127,7 @@ def _worker_runner(fmu_bytes: bytes, stop_time: float, interval) -> ThrowRunner:
         path = folder / f"{key[0][:16]}.fmu"
         path.write_bytes(fmu_bytes)
         _RUNNERS[key] = ThrowRunner(str(path), stop_time, interval)
+        weakref.finalize(_RUNNERS[key], shutil.rmtree, folder, True)   # at the latest when the process ends
     return _RUNNERS[key]
 
 

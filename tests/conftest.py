@@ -1,9 +1,22 @@
+import os
+import shutil
 import sys
+import tempfile
 from pathlib import Path
 
 import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))   # test helper modules
+
+# The tests never write into the user's cache (~/.cache/beermat-fmi): compiled libraries and FMUs
+# go into a folder of this session (also for the CLI processes the tests start), removed at the end.
+_CACHE = tempfile.mkdtemp(prefix="beermat-test-cache-")
+os.environ["BEERMAT_FMI_CACHE"] = _CACHE
+os.environ.pop("BEERMAT_FMI_BUILD", None)
+
+
+def pytest_sessionfinish(session, exitstatus):
+    shutil.rmtree(_CACHE, ignore_errors=True)
 
 
 @pytest.fixture(scope="session")

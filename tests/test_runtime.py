@@ -212,3 +212,28 @@ def test_sweep_on_an_existing_scheduler(build_dir):
         remote = sweep(throws, stop_time=1.0, scheduler=cluster.scheduler_address, batch_size=5)
     assert cluster.scheduler_address.startswith("tcp://")
     assert remote == sweep(throws, stop_time=1.0, scheduler="serial")
+
+
+def test_a_sweep_leaves_the_temporary_folder_as_it_found_it(build_dir):
+    import glob
+    import subprocess
+    import sys
+    import tempfile
+
+    def ours():
+        tmp = tempfile.gettempdir()
+        return set(glob.glob(f"{tmp}/*/modelDescription.xml")) | set(glob.glob(f"{tmp}/beermat-sweep-*"))
+    before = ours()
+    code = ("from beermat_fmi.sweep import sweep, orientation_throws\n"
+            "rows = sweep(orientation_throws(3), 'full', scheduler='serial', stop_time=0.5)\n"
+            "assert len(rows) == 3 and all(r['error'] is None for r in rows)\n")
+    subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True, timeout=300)
+    assert ours() - before == set()
+
+
+def test_the_tests_never_write_into_the_users_cache():
+    from pathlib import Path
+
+    from beermat_fmi.fmu_build.compiler import cache_dir
+    home_cache = Path.home() / ".cache" / "beermat-fmi"
+    assert home_cache not in cache_dir().parents and cache_dir() != home_cache
