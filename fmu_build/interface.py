@@ -116,8 +116,8 @@ def _common_settings(event_names: dict) -> list[Variable]:
                  "a start below it is an error, one on it moving down lands at the start", code="stop_event"),
         _setting("terminate_on_landing", "Boolean", False, "on landing terminate the simulation (false: the disk "
                  "rests on the floor, outputs frozen)", code="terminate_on_stop"),
-        _setting("solver", "String", "auto", "Co-Simulation solver: auto (DOPRI54, switching to ROW23 when stiff), "
-                 "ROW23 or DOPRI54", options=SOLVER_METHODS),
+        _setting("solver", "String", "auto", "Co-Simulation solver: auto (DOPRI54, switching to ROW23 when stiff, "
+                 "to RODAS4 when stiff and rtol < 1e-5), ROW23, DOPRI54 or RODAS4", options=SOLVER_METHODS),
     ]
     stats = [Variable(name, "Int32", "output", "discrete", "statistic", SOLVER_STATS.index(stat), None, "",
                       f"{text} (Co-Simulation; 0 in Model Exchange)", initial="calculated")
