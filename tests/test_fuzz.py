@@ -260,7 +260,8 @@ def test_states_restored_in_another_process_continue_as_the_original(fmus, versi
                     f"for k in range(5):\n    o.do_step({t!r} + 0.02 * k, 0.02)\n"
                     "    rows.append([v.hex() for v in o.get('x', 'y', 'z', 'vx', 'time')])\n"
                     "o.close()\nprint(json.dumps(rows))\n")
-            proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+            proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
+                                  cwd=tmp)           # outside the source tree: the installed package
             assert proc.returncode == 0, proc.stderr[-2000:]
             assert json.loads(proc.stdout) == expected
     run()

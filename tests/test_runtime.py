@@ -214,7 +214,7 @@ def test_sweep_on_an_existing_scheduler(build_dir):
     assert remote == sweep(throws, stop_time=1.0, scheduler="serial")
 
 
-def test_a_sweep_leaves_the_temporary_folder_as_it_found_it(build_dir):
+def test_a_sweep_leaves_the_temporary_folder_as_it_found_it(build_dir, tmp_path):
     import glob
     import subprocess
     import sys
@@ -227,7 +227,9 @@ def test_a_sweep_leaves_the_temporary_folder_as_it_found_it(build_dir):
     code = ("from beermat_fmi.sweep import sweep, orientation_throws\n"
             "rows = sweep(orientation_throws(3), 'full', scheduler='serial', stop_time=0.5)\n"
             "assert len(rows) == 3 and all(r['error'] is None for r in rows)\n")
-    subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True, timeout=300)
+    # run outside the source tree, so that the installed package is imported
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-2000:]
     assert ours() - before == set()
 
 
