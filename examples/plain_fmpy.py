@@ -4,6 +4,7 @@ Run with the path of an FMU built by `beermat-fmi build`, e.g.
     python3 examples/plain_fmpy.py build/BeerMat-fmi3.fmu
 """
 
+import shutil
 import sys
 
 from fmpy import extract, read_model_description
@@ -12,7 +13,8 @@ from fmpy.fmi3 import FMU3Slave
 path = sys.argv[1] if len(sys.argv) > 1 else "build/BeerMat-fmi3.fmu"
 md = read_model_description(path)
 vr = {v.name: v.valueReference for v in md.modelVariables}
-fmu = FMU3Slave(guid=md.guid, unzipDirectory=extract(path), modelIdentifier=md.coSimulation.modelIdentifier,
+unzipdir = extract(path)
+fmu = FMU3Slave(guid=md.guid, unzipDirectory=unzipdir, modelIdentifier=md.coSimulation.modelIdentifier,
                 instanceName="beer_mat")
 fmu.instantiate()
 fmu.setFloat64([vr["vx0"], vr["dpsi0"], vr["z0"]], [2.6, 49.4, 0.98])
@@ -27,3 +29,4 @@ x, y, t_landing = fmu.getFloat64([vr["x"], vr["y"], vr["t_landing"]])
 print(f"landed at t = {t_landing:.4f} s at (x, y) = ({x:.3f}, {y:.3f}) m")
 fmu.terminate()
 fmu.freeInstance()
+shutil.rmtree(unzipdir, ignore_errors=True)     # leave nothing in the temporary folder
