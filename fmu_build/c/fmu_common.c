@@ -546,19 +546,24 @@ int fmu_get_derivatives(Instance *inst, double *dx, size_t n) {
     return ST_OK;
 }
 
-/* event indicator `index` as the importer sees it: 1 while it is switched off or the motion has
- * stopped; NaN (with an error logged) if it cannot be evaluated */
-static double event_value(Instance *inst, int index) {
+/* the event indicators as the importer sees them: 1 while one is switched off or the motion has
+ * stopped; ST_ERROR (logged) if they cannot be evaluated */
+static int event_values(Instance *inst, double *g) {
 #if MODEL_NEVENT > 0
-    double g[MODEL_NEVENT];
-    if (inst->stopped || index < 0 || index >= MODEL_NEVENT) return 1.0;
-    if (index == MODEL_STOP_EVENT && !stop_event_on(inst)) return 1.0;
-    if (event_indicators(inst, g, NULL)) { error(inst, "evaluating the event indicators failed"); return NAN; }
-    return g[index];
+    if (!inst->stopped && event_indicators(inst, g, NULL))
+        return error(inst, "evaluating the event indicators failed");
+    for (int i = 0; i < MODEL_NEVENT; i++)
+        if (inst->stopped || (i == MODEL_STOP_EVENT && !stop_event_on(inst))) g[i] = 1.0;
 #else
-    (void)inst; (void)index;
-    return 1.0;
+    (void)inst; (void)g;
 #endif
+    return ST_OK;
+}
+
+static double event_value(Instance *inst, int index) {
+    double g[MODEL_NEVENT > 0 ? MODEL_NEVENT : 1];
+    if (index < 0 || index >= MODEL_NEVENT) return 1.0;
+    return event_values(inst, g) ? NAN : g[index];
 }
 
 int fmu_get_event_indicators(Instance *inst, double *g, size_t n) {
@@ -568,11 +573,7 @@ int fmu_get_event_indicators(Instance *inst, double *g, size_t n) {
     if (n == 0) return ST_OK;
     if (!g) return error(inst, "%s: null pointer", fn);
     if (inst->mode == MODE_INIT && (validate(inst) || initial_state(inst))) return ST_ERROR;
-    for (size_t i = 0; i < n; i++) {
-        g[i] = event_value(inst, (int)i);
-        if (isnan(g[i])) return ST_ERROR;
-    }
-    return ST_OK;
+    return event_values(inst, g);              /* n == MODEL_NEVENT: all of them, evaluated once */
 }
 
 int fmu_get_nominals(Instance *inst, double *nominals, size_t n) {
