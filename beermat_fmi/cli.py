@@ -123,7 +123,7 @@ def _sweep(args: argparse.Namespace) -> int:
         common["floor"] = "false"
     rows = sweep(throws, args.fmu, fmi_version=int(args.fmi_version), stop_time=args.stop_time,
                  output_interval=args.output_interval, common=common, scheduler=args.scheduler,
-                 n_workers=args.workers, progress=not args.json)
+                 n_workers=args.workers, progress=not args.json, backend=args.backend)
     if args.out:
         write_table(rows, args.out)
     failed = [r for r in rows if r["error"]]
@@ -276,6 +276,9 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--output-interval", type=float, default=None, help="s: sample to find tau (slower)")
     sw.add_argument("--workers", type=int, default=None, help="local workers (default: all cores)")
     sw.add_argument("--scheduler", help="tcp://HOST:PORT of a running Dask scheduler, or serial")
+    sw.add_argument("--backend", choices=("auto", "batch", "fmpy"), default="auto",
+                    help="batch: the FMU's own core, one C call per task (FMUs made by beermat-fmi); "
+                         "fmpy: through FMPy (any FMU); auto: batch where possible")
     sw.add_argument("--out", metavar="FILE", help="results table, .csv or .parquet")
     sw.add_argument("--json", action="store_true")
     sw.set_defaults(func=_sweep)

@@ -18,6 +18,24 @@ from beermat_fmi.throws import LAUNCH_HEIGHT, rpm_to_throw
 INTERFACES = {"cs": "CoSimulation", "me": "ModelExchange"}
 
 
+def halving_time(t, tilt) -> float | None:
+    """The first time (s) the tilt from backspin has halved from its first value, linear between
+    samples; None if it never does (or starts at 0)."""
+    t, a = np.asarray(t, dtype=float), np.asarray(tilt, dtype=float)
+    if not a.size or not a[0] > 0:
+        return None
+    below = np.nonzero(a <= a[0] / 2)[0]
+    if not below.size:
+        return None
+    i = below[0]
+    return float(t[i - 1] + (a[i - 1] - a[0] / 2) / (a[i - 1] - a[i]) * (t[i] - t[i - 1]))
+
+
+def tilt_from_backspin(name: str, value):
+    """The angle from backspin (rad) from the FMU's backspin_angle, or |vartheta + pi/2|."""
+    return value if name == "backspin_angle" else np.abs(np.asarray(value, dtype=float) + math.pi / 2)
+
+
 @dataclass
 class SimulationResult:
     """Samples of one flight (named columns, SI units) and its landing."""
@@ -44,20 +62,12 @@ class SimulationResult:
 
     def tilt(self) -> np.ndarray:
         """Angle from backspin (rad): the backspin angle, or |vartheta + pi/2| (effective theory)."""
-        if "backspin_angle" in self.columns:
-            return self["backspin_angle"]
-        return np.abs(self["vartheta"] + math.pi / 2)
+        name = "backspin_angle" if "backspin_angle" in self.columns else "vartheta"
+        return tilt_from_backspin(name, self[name])
 
     def stable_time(self) -> float | None:
         """tau: the first time the tilt from backspin has halved (s), None if it never does."""
-        t, a = self["time"], self.tilt()
-        below = np.nonzero(a <= a[0] / 2)[0]
-        if a[0] <= 0 or not below.size:
-            return None
-        i = below[0]
-        if i == 0:
-            return float(t[0])
-        return float(np.interp(a[0] / 2, [a[i], a[i - 1]], [t[i], t[i - 1]]))
+        return halving_time(self["time"], self.tilt())
 
     def summary(self) -> dict:
         point = self.landing_point
@@ -173,8 +183,13 @@ def wind_input(wind, stop_time: float):
 
 def simulate(fmu: str | Path = "full", *, interface: str = "cs", fmi_version: int = 3, preset: str | None = None,
              values: dict | None = None, stop_time: float = 2.0, output_interval: float = 0.002, wind=None,
-             rpm=None, outputs=None) -> SimulationResult:
-    """Fly an FMU (a path, or 'full' / 'effective', built on demand) through FMPy."""
+             rpm=None, outputs=None, output_times=None) -> SimulationResult:
+    """Fly an FMU (a path, or 'full' / 'effective', built on demand) through FMPy.
+
+    output_times: the times (s, ascending, from 0) to sample instead of every output_interval up
+    to stop_time; Co-Simulation of an FMU made by beermat-fmi only, flown by its own core in one
+    C call (beermat_fmi.batch), with a constant wind (wx, wy, wz) at most.
+    """
     if interface.lower() not in INTERFACES:
         raise ValueError(f"unknown interface {interface!r}; valid: cs, me")
     for name, v in (("stop_time", stop_time), ("output_interval", output_interval)):
@@ -191,9 +206,44 @@ def simulate(fmu: str | Path = "full", *, interface: str = "cs", fmi_version: in
     if unknown:
         raise ValueError(f"unknown output(s) {', '.join(unknown)}; valid: {', '.join(variables)}")
     fmi_type = INTERFACES[interface.lower()]
+    if output_times is not None:
+        return _simulate_at(path, fmi_type, sv, names, output_times, wind, {n: variables[n] for n in names})
     with open_instance(path, md, fmi_type) as (unzipdir, instance):
         result = simulate_fmu(unzipdir, model_description=md, fmu_instance=instance, fmi_type=fmi_type,
                               start_values=sv, stop_time=stop_time, output_interval=output_interval,
                               input=wind_input(wind, stop_time), output=names)
     columns = {n: np.asarray(result[n]) for n in result.dtype.names}
     return SimulationResult(columns, path, INTERFACES[interface.lower()], sv)
+
+
+_DTYPES = {"Boolean": bool, "Integer": np.int32, "Int32": np.int32}
+
+
+def _simulate_at(path: Path, fmi_type: str, sv: dict, names: list, output_times, wind, variables) -> SimulationResult:
+    """One Co-Simulation flight sampled at output_times by the FMU's own core (beermat_fmi.batch)."""
+    from beermat_fmi.batch import batch_library, supports_batch
+    if fmi_type != "CoSimulation":
+        raise ValueError("output_times needs interface cs (Model Exchange samples every output_interval)")
+    if not supports_batch(path):
+        raise ValueError(f"output_times needs an FMU made by beermat-fmi (with its sources); {path.name} is not: "
+                         "give output_interval instead")
+    start = dict(sv)
+    if wind is not None:
+        w = np.asarray(wind, dtype=float)
+        if w.shape != (3,) or not np.all(np.isfinite(w)):
+            raise ValueError("with output_times, wind must be a constant (wx, wy, wz) in m/s")
+        start.update(zip(("wind_x", "wind_y", "wind_z"), map(float, w)))
+    times = np.asarray(output_times, dtype=float).ravel()
+    if not (times.size and np.all(np.isfinite(times)) and times[0] >= 0 and np.all(np.diff(times) > 0)):
+        raise ValueError("output_times must be finite, strictly ascending times in s from 0")
+    result = batch_library(path).fly([start], times, names)
+    if result.errors[0] is not None:
+        raise RuntimeError(f"{path.name}: {result.errors[0]}")
+    columns = {"time": times.copy()}
+    for k, n in enumerate(names):
+        values = result.values[0, :, k]
+        kind = variables[n].type
+        if kind == "String":
+            raise ValueError(f"output {n} is a String; give numeric outputs with output_times")
+        columns[n] = values.astype(_DTYPES[kind]) if kind in _DTYPES else values
+    return SimulationResult(columns, path, fmi_type, sv)

@@ -1,8 +1,11 @@
 """Sweeps: many throws of a Co-Simulation FMU in parallel with Dask, one row per throw.
 
-Each worker process instantiates the FMU once and resets it between throws.
-A failing throw is recorded with its error; the sweep goes on. Rows come back
-in the order of the throws, so results do not depend on the number of workers.
+Two ways to fly a batch of throws, with the same rows: ``batch`` — the FMU's
+own C core driven for the whole batch in one call (``beermat_fmi.batch``;
+FMUs made by beermat-fmi, which carry their sources) — and ``fmpy`` — one
+FMPy instance per worker, reset between throws (any FMU). A failing throw is
+recorded with its error; the sweep goes on. Rows come back in the order of
+the throws, so results do not depend on the number of workers.
 """
 
 from __future__ import annotations
@@ -11,18 +14,42 @@ import csv
 import hashlib
 import math
 import os
+import pickle
 import shutil
 import tempfile
 import weakref
 import zipfile
 from pathlib import Path
 
+import numpy as np
 
 from beermat_fmi.fmus import fmu_path
 from beermat_fmi.instances import LOAD_LOCK
+from beermat_fmi.simulate import halving_time, set_value, tilt_from_backspin
 
 RESULT_FIELDS = ("landing_time", "landing_x", "landing_y", "final_tilt", "final_spin", "final_vh", "tau", "error")
+BACKENDS = ("auto", "batch", "fmpy")
 _RUNNERS: dict = {}
+
+
+def _throw_row(landed, t_landing, x, y, vx, vy, tilt, spin, times, sampled: bool) -> dict:
+    return {"landing_time": float(t_landing) if landed else None, "landing_x": float(x) if landed else None,
+            "landing_y": float(y) if landed else None, "final_tilt": float(tilt[-1]),
+            "final_spin": None if spin is None else float(spin), "final_vh": math.hypot(vx, vy),
+            "tau": halving_time(times, tilt) if sampled else None, "error": None}
+
+
+def _failed_row(message: str) -> dict:
+    row = {k: None for k in RESULT_FIELDS}
+    row["error"] = message
+    return row
+
+
+def _output_times(stop_time: float, interval) -> np.ndarray:
+    if not interval:
+        return np.array([0.0, stop_time])
+    n = int(round(stop_time / interval))
+    return np.arange(n + 1) * interval
 
 
 class ThrowRunner:
@@ -66,7 +93,6 @@ class ThrowRunner:
         self._fresh = True
 
     def _set(self, name: str, value) -> None:
-        from beermat_fmi.simulate import set_value
         if name not in self.vars or self.vars[name].causality != "parameter":
             raise ValueError(f"unknown parameter {name!r}")
         set_value(self.fmu, self.version, self.vars[name], value)
@@ -76,8 +102,7 @@ class ThrowRunner:
         return (self.fmu.getReal if self.version == 2 else self.fmu.getFloat64)(vrs)
 
     def _tilt_value(self) -> float:
-        value = self._get(self._tilt)[0]
-        return value if self._tilt == "backspin_angle" else abs(value + math.pi / 2)
+        return float(tilt_from_backspin(self._tilt, self._get(self._tilt)[0]))
 
     def run(self, values: dict) -> dict:
         self.messages.clear()
@@ -93,57 +118,134 @@ class ThrowRunner:
             else:
                 self.fmu.enterInitializationMode(startTime=0.0)
             self.fmu.exitInitializationMode()
-            tilt0, tau = self._tilt_value(), None
-            if self.interval:
-                n = int(round(self.stop_time / self.interval))
-                previous = tilt0
-                for i in range(n):
-                    self.fmu.doStep(i * self.interval, self.interval)
-                    now = self._tilt_value()
-                    if tau is None and now <= tilt0 / 2 < previous:
-                        frac = (previous - tilt0 / 2) / (previous - now)
-                        tau = (i + frac) * self.interval
-                    previous = now
-            else:
-                self.fmu.doStep(0.0, self.stop_time)
+            times = _output_times(self.stop_time, self.interval)
+            tilt = [self._tilt_value()]
+            for i in range(1, times.size):
+                self.fmu.doStep(times[i - 1], times[i] - times[i - 1])
+                tilt.append(self._tilt_value())
             landed = bool(self.fmu.getBoolean([self.vars["landed"].valueReference])[0])
             t_land, x, y, vx, vy = self._get("t_landing", "x", "y", "vx", "vy")
-            row = {"landing_time": t_land if landed else None, "landing_x": x if landed else None,
-                   "landing_y": y if landed else None, "final_tilt": self._tilt_value(),
-                   "final_spin": self._get(self._spin)[0] if self._spin else None,
-                   "final_vh": math.hypot(vx, vy), "tau": tau, "error": None}
+            spin = self._get(self._spin)[0] if self._spin else None
+            return _throw_row(landed, t_land, x, y, vx, vy, tilt, spin, times, bool(self.interval))
         except Exception as err:   # the throw failed: record why and go on
             detail = "; ".join(self.messages[-3:])
-            row = {k: None for k in RESULT_FIELDS}
-            row["error"] = f"{err}" + (f": {detail}" if detail else "")
-        return row
+            return _failed_row(f"{err}" + (f": {detail}" if detail else ""))
 
 
-def _worker_runner(fmu_bytes: bytes, stop_time: float, interval) -> ThrowRunner:
-    key = (hashlib.sha256(fmu_bytes).hexdigest(), stop_time, interval)
+def _batch_rows(path, stop_time: float, interval, batch: list[dict]) -> list[dict]:
+    """The rows of a batch of throws flown by the FMU's own core in one call."""
+    from beermat_fmi.batch import batch_library
+    lib = batch_library(path)
+    tilt_name = "backspin_angle" if "backspin_angle" in lib._vars else "vartheta"
+    spin = ["spin"] if "spin" in lib._vars else []
+    names = ["landed", "t_landing", "x", "y", "vx", "vy", tilt_name, *spin]
+    times = _output_times(stop_time, interval)
+    result = lib.fly(batch, times, names)
+    rows = []
+    for j, error in enumerate(result.errors):
+        if error is not None:
+            rows.append(_failed_row(error))
+            continue
+        v = result.values[j]
+        last = v[-1]
+        rows.append(_throw_row(bool(last[0]), *last[1:6], tilt_from_backspin(tilt_name, v[:, 6]),
+                               last[7] if spin else None, times, bool(interval)))
+    return rows
+
+
+class _WorkerFile:
+    """The sweep's FMU written into a temporary folder of this worker process (removed with it,
+    at the latest when the process ends)."""
+
+    def __init__(self, data: bytes):
+        self.folder = Path(tempfile.mkdtemp(prefix=f"beermat-sweep-{os.getpid()}-"))
+        self.path = self.folder / "sweep.fmu"
+        self.path.write_bytes(data)
+        weakref.finalize(self, shutil.rmtree, self.folder, True)
+
+
+def _worker_fmu(fmu_bytes: bytes) -> tuple[str, Path]:
+    key = hashlib.sha256(fmu_bytes).hexdigest()
     if key not in _RUNNERS:
-        folder = Path(tempfile.gettempdir()) / f"beermat-sweep-{os.getpid()}"
-        folder.mkdir(exist_ok=True)
-        path = folder / f"{key[0][:16]}.fmu"
-        path.write_bytes(fmu_bytes)
-        _RUNNERS[key] = ThrowRunner(str(path), stop_time, interval)
-        weakref.finalize(_RUNNERS[key], shutil.rmtree, folder, True)   # at the latest when the process ends
-    return _RUNNERS[key]
+        _RUNNERS[key] = _WorkerFile(fmu_bytes)
+    return key, _RUNNERS[key].path
 
 
-def run_batch(fmu_bytes: bytes, stop_time: float, interval, batch: list[dict]) -> list[dict]:
-    """Run a batch of throws on this worker's FMU instance."""
-    runner = _worker_runner(fmu_bytes, stop_time, interval)
+def run_batch(fmu, stop_time: float, interval, batch: list[dict], backend: str = "fmpy") -> list[dict]:
+    """Run a batch of throws (fmu: the FMU's path, or its bytes in a Dask worker)."""
+    if isinstance(fmu, (bytes, bytearray)):
+        key, path = _worker_fmu(bytes(fmu))
+    else:
+        path = Path(fmu)
+        key = str(path.resolve())
+    if backend == "batch":
+        return _batch_rows(path, stop_time, interval, batch)
+    runner_key = (key, stop_time, interval)
+    if runner_key not in _RUNNERS:
+        _RUNNERS[runner_key] = ThrowRunner(str(path), stop_time, interval)
+    runner = _RUNNERS[runner_key]
     return [runner.run(values) for values in batch]
+
+
+class _Throws:
+    """A batch of throws handed to a Dask task as one object (Dask does not walk through it looking
+    for futures, as it would through a list of thousands of dicts)."""
+
+    def __init__(self, throws: list[dict]):
+        self.throws = throws
+
+
+def _numbered_rows(start: int, batch: list[dict], results: list[dict]) -> list[dict]:
+    return [{"throw": start + i, **values, **row} for i, (values, row) in enumerate(zip(batch, results))]
+
+
+def run_batch_packed(fmu, stop_time: float, interval, start: int, batch: _Throws, backend: str) -> bytes:
+    """The sweep's rows of a batch (numbered from start), pickled for the trip back from a Dask
+    worker: Dask returns one bytes object at once, while a list of thousands of dicts costs it
+    more to send than flying the throws."""
+    rows = _numbered_rows(start, batch.throws, run_batch(fmu, stop_time, interval, batch.throws, backend))
+    return pickle.dumps(rows, protocol=pickle.HIGHEST_PROTOCOL)
+
+
+def choose_backend(path: Path, backend: str = "auto") -> str:
+    """'batch' for an FMU made by beermat-fmi (when its batch library builds), else 'fmpy'."""
+    from beermat_fmi.batch import BatchError, batch_library, supports_batch
+    from beermat_fmi.fmu_build.compiler import CompileError
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown backend {backend!r}; valid: {', '.join(BACKENDS)}")
+    if backend == "fmpy":
+        return backend
+    if backend == "auto" and not supports_batch(path):
+        return "fmpy"
+    try:
+        batch_library(path)            # build it once here, not in every worker
+    except (BatchError, CompileError):
+        if backend == "batch":
+            raise
+        return "fmpy"
+    return "batch"
+
+
+def _batches(throws: list[dict], batch_size: int | None, workers: int, backend: str) -> list[tuple]:
+    """(index of the first throw, throws) of tasks of batch_size throws; by default one task per worker (batch: a C call per task costs
+    nothing, and fewer tasks cost Dask less), at most 200 throws per task for fmpy."""
+    if batch_size is None:
+        per_worker = max(1, math.ceil(len(throws) / workers))
+        batch_size = per_worker if backend == "batch" else min(200, per_worker)
+    return [(i, throws[i:i + batch_size]) for i in range(0, len(throws), batch_size)]
 
 
 def sweep(throws: list[dict], fmu: str | Path = "full", *, fmi_version: int = 3, stop_time: float = 2.0,
           output_interval: float | None = None, common: dict | None = None, scheduler: str | None = None,
-          n_workers: int | None = None, batch_size: int = 50, progress: bool = False) -> list[dict]:
+          n_workers: int | None = None, batch_size: int | None = None, progress: bool = False,
+          backend: str = "auto") -> list[dict]:
     """Fly every throw (a dict of start values, merged over ``common``); one result row per throw.
 
     scheduler: None for a LocalCluster on this machine's cores (n_workers), "serial" for this
-    process, or the address of a running Dask scheduler ("tcp://HOST:PORT").
+    process, or the address of a running Dask scheduler ("tcp://HOST:PORT"). backend: "batch"
+    (the FMU's own core, one C call per batch; FMUs made by beermat-fmi), "fmpy" (any FMU), or
+    "auto" (batch where possible). batch_size: throws per task (default: one task per worker for
+    batch, at most 200 throws per task for fmpy).
     """
     if not throws:
         raise ValueError("no throws to sweep")
@@ -152,34 +254,38 @@ def sweep(throws: list[dict], fmu: str | Path = "full", *, fmi_version: int = 3,
     path = fmu_path(fmu, fmi_version)
     if not zipfile.is_zipfile(path):
         raise ValueError(f"{path} is not an FMU archive")
-    data = path.read_bytes()
+    if output_interval is not None and not (math.isfinite(output_interval) and 0 < output_interval <= stop_time):
+        raise ValueError(f"output_interval must be a time in s in (0, stop_time], got {output_interval!r}")
+    if batch_size is not None and not (isinstance(batch_size, int) and batch_size > 0):
+        raise ValueError(f"batch_size must be a positive integer, got {batch_size!r}")
+    backend = choose_backend(path, backend)
     merged = [{**(common or {}), **t} for t in throws]
-    batches = [merged[i:i + batch_size] for i in range(0, len(merged), batch_size)]
     if scheduler == "serial":
-        results = [run_batch(data, stop_time, output_interval, b) for b in batches]
+        rows = []
+        for start, batch in _batches(merged, batch_size, 1, backend):
+            rows += _numbered_rows(start, batch, run_batch(path, stop_time, output_interval, batch, backend))
+        return rows
+    from dask.distributed import Client, LocalCluster, progress as show_progress
+    cluster = None
+    if scheduler is None:
+        cluster = LocalCluster(n_workers=n_workers or os.cpu_count() or 1, threads_per_worker=1,
+                               processes=True, dashboard_address=None)
+        client = Client(cluster)
     else:
-        from dask.distributed import Client, LocalCluster, progress as show_progress
-        cluster = None
-        if scheduler is None:
-            cluster = LocalCluster(n_workers=n_workers or os.cpu_count() or 1, threads_per_worker=1,
-                                   processes=True, dashboard_address=None)
-            client = Client(cluster)
-        else:
-            client = Client(scheduler)
-        try:
-            shared = client.scatter(data, broadcast=True)
-            futures = [client.submit(run_batch, shared, stop_time, output_interval, b, pure=False) for b in batches]
-            if progress:
-                show_progress(futures)
-            results = client.gather(futures)
-        finally:
-            client.close()
-            if cluster is not None:
-                cluster.close()
-    rows = []
-    for i, (values, row) in enumerate(zip(merged, (r for batch in results for r in batch))):
-        rows.append({"throw": i, **values, **row})
-    return rows
+        client = Client(scheduler)
+    try:
+        workers = sum(w.get("nthreads", 1) for w in client.scheduler_info()["workers"].values())
+        shared = client.scatter(path.read_bytes(), broadcast=True)
+        futures = [client.submit(run_batch_packed, shared, stop_time, output_interval, start, _Throws(b), backend,
+                                 pure=False)
+                   for start, b in _batches(merged, batch_size, max(workers, 1), backend)]
+        if progress:
+            show_progress(futures)
+        return [row for packed in client.gather(futures) for row in pickle.loads(packed)]
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
 
 
 def write_table(rows: list[dict], path: str | Path) -> Path:
@@ -212,4 +318,5 @@ def grid_throws(v0s, omega0s) -> list[dict]:
     return [{"vx0": float(v), "dpsi0": float(w)} for v in v0s for w in omega0s]
 
 
-__all__ = ["sweep", "write_table", "ThrowRunner", "orientation_throws", "grid_throws", "RESULT_FIELDS"]
+__all__ = ["sweep", "write_table", "ThrowRunner", "orientation_throws", "grid_throws", "halving_time",
+           "RESULT_FIELDS", "BACKENDS"]

@@ -40,6 +40,13 @@ def compile_shared(sources: list[Path], output: Path, include_dirs: list[Path],
     return proc.stderr
 
 
+def compiler_id() -> str:
+    """The compiler's path and version line (for cache keys: another compiler, another library)."""
+    cc = compiler()
+    proc = subprocess.run([cc, "--version"], capture_output=True, text=True)
+    return f"{shutil.which(cc)} {proc.stdout.splitlines()[0] if proc.stdout else ''}"
+
+
 def cache_dir() -> Path:
     """Where compiled native libraries are kept ($BEERMAT_FMI_CACHE or ~/.cache/beermat-fmi)."""
     root = os.environ.get("BEERMAT_FMI_CACHE") or Path.home() / ".cache" / "beermat-fmi"
@@ -56,4 +63,15 @@ def digest(paths: list[Path], *extra: str) -> str:
         h.update(p.read_bytes())
     for e in extra:
         h.update(e.encode())
+    return h.hexdigest()[:16]
+
+
+def digest_bytes(named: list[tuple[str, bytes]], *extra) -> str:
+    """A hash of (name, contents) pairs and extra strings or bytes (for cache keys)."""
+    h = hashlib.sha256()
+    for name, data in sorted(named):
+        h.update(name.encode())
+        h.update(data)
+    for e in extra:
+        h.update(e if isinstance(e, bytes) else e.encode())
     return h.hexdigest()[:16]

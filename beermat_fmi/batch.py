@@ -1,0 +1,223 @@
+"""Many Co-Simulation flights of a beermat-fmi FMU in one C call, values into one array.
+
+An FMU made by beermat-fmi carries its complete C sources (``sources/``).
+Compiled together with the toolkit's ``batch.c`` they give a library that
+drives the FMU's own core — the same initialisation, parameter checks,
+embedded solvers and error messages as ``fmi2DoStep``/``fmi3DoStep`` — for a
+whole batch of throws, without the FMI wrappers and without a Python call per
+value. The library is cached (``$BEERMAT_FMI_CACHE``, default
+``~/.cache/beermat-fmi``) under a hash of the FMU's sources, so it always
+belongs to the FMU it was made from. Other FMUs fly through FMPy instead.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+import tempfile
+import threading
+import xml.etree.ElementTree as ET
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from beermat_fmi.fmu_build import codegen, compiler
+
+BATCH_C = codegen.C_DIR / "batch.c"
+_MSG_LEN = 512
+_lock = threading.Lock()
+_loaded: dict = {}
+
+
+class BatchError(RuntimeError):
+    """The FMU cannot be flown in batches (not made by beermat-fmi, or no C compiler)."""
+
+
+@dataclass
+class BatchResult:
+    """values[j, i, k]: variable outputs[k] of throw j at times[i] (NaN after a failure);
+    errors[j]: None, or why throw j failed."""
+    times: np.ndarray
+    outputs: list
+    values: np.ndarray
+    errors: list
+
+    def column(self, name: str) -> np.ndarray:
+        """(throws x times) values of one variable."""
+        return self.values[:, :, self.outputs.index(name)]
+
+
+def supports_batch(path: str | Path) -> bool:
+    """True if path is an FMU made by beermat-fmi with its sources (it can be flown in batches)."""
+    try:
+        with zipfile.ZipFile(path) as z:
+            names = set(z.namelist())
+            if "sources/fmu_common.c" not in names or "modelDescription.xml" not in names:
+                return False
+            root = ET.fromstring(z.read("modelDescription.xml"))
+    except (OSError, zipfile.BadZipFile, ET.ParseError):
+        return False
+    return root.get("generationTool") == "beermat-fmi"
+
+
+def _compiled(name: str) -> bool:
+    """A file of sources/ that goes into the batch library (not the FMI wrappers and headers, so that
+    the FMI 2 and FMI 3 FMUs of one model share a library)."""
+    base = name.rsplit("/", 1)[-1]
+    return name.startswith("sources/") and bool(base) and not base.startswith("fmi") \
+        and base != "buildDescription.xml"
+
+
+def _compile(fmu: zipfile.ZipFile, identifier: str, output: Path) -> str:
+    with tempfile.TemporaryDirectory() as tmp:
+        src = Path(tmp)
+        for name in filter(_compiled, fmu.namelist()):
+            (src / Path(name).name).write_bytes(fmu.read(name))
+        sources = sorted(src.glob("*.c")) + [BATCH_C]
+        tmp_out = src / output.name
+        warnings = compiler.compile_shared(sources, tmp_out, [src])
+        output.parent.mkdir(parents=True, exist_ok=True)
+        tmp_out.replace(output)            # atomic: parallel workers may build the same library
+    return warnings
+
+
+class BatchLibrary:
+    """The batch library of one FMU (compiled on first use, then cached)."""
+
+    def __init__(self, path: str | Path):
+        path = Path(path)
+        if not supports_batch(path):
+            raise BatchError(f"{path} is not an FMU made by beermat-fmi with its sources; fly it through FMPy")
+        with zipfile.ZipFile(path) as z:
+            root = ET.fromstring(z.read("modelDescription.xml"))
+            sources = sorted((n, z.read(n)) for n in z.namelist() if _compiled(n))
+            identifier = root.find("CoSimulation").get("modelIdentifier")
+            key = compiler.digest_bytes(sources, BATCH_C.read_bytes(), compiler.compiler_id(),
+                                        " ".join(compiler.CFLAGS))
+            lib_path = compiler.cache_dir() / f"batch-{identifier}-{key}{compiler.shared_library_suffix()}"
+            self.warnings = "" if lib_path.exists() else _compile(z, identifier, lib_path)
+        self.fmi_version = 3 if root.get("fmiVersion", "").startswith("3") else 2
+        self.token = root.get("instantiationToken" if self.fmi_version == 3 else "guid")
+        lib = ctypes.CDLL(str(lib_path))
+        lib.bm_batch_token.restype = ctypes.c_char_p
+        lib.bm_batch_start.restype = ctypes.c_double
+        lib.bm_batch_start.argtypes = [ctypes.c_uint]
+        lib.bm_batch_option.restype = ctypes.c_char_p
+        lib.bm_batch_option.argtypes = [ctypes.c_uint, ctypes.c_int]
+        lib.bm_batch.restype = ctypes.c_int
+        self._lib = lib
+        sizes = (ctypes.c_int * 5)()
+        if lib.bm_batch_token(sizes).decode() != self.token:
+            raise BatchError(f"{path}: the compiled sources do not belong to this FMU (token mismatch)")
+        self.path, self.library = path, lib_path
+        self._vars = _variables(root, self.fmi_version)
+
+    def variable(self, name: str) -> dict:
+        try:
+            return self._vars[name]
+        except KeyError:
+            raise ValueError(f"unknown variable {name!r}; valid: {', '.join(self._vars)}") from None
+
+    def _code(self, var: dict, value) -> float:
+        """A start value as the number the batch call takes (a String as its option code)."""
+        if var["type"] == "String":
+            options = []
+            while (o := self._lib.bm_batch_option(var["vr"], len(options))) is not None:
+                options.append(o.decode())
+            if str(value) not in options:
+                raise ValueError(f"unknown {var['name']} {value!r}; valid: {', '.join(options)}")
+            return float(options.index(str(value)))
+        if var["type"] == "Boolean":
+            if isinstance(value, str):
+                if value.lower() not in ("true", "false", "1", "0"):
+                    raise ValueError(f"{var['name']} is Boolean: give true or false, got {value!r}")
+                return float(value.lower() in ("true", "1"))
+            return float(bool(value))
+        try:
+            number = float(value)
+        except (TypeError, ValueError):
+            raise ValueError(f"{var['name']} takes a number, got {value!r}") from None
+        if var["type"] == "Int32" and number != int(number):
+            raise ValueError(f"{var['name']} takes an integer, got {value!r}")
+        return number
+
+    def fly(self, throws: list[dict], times, outputs: list[str], *, t0: float = 0.0) -> BatchResult:
+        """Fly every throw (start values by name, over the FMU's defaults) from t0 through times
+        (s, ascending, >= t0); the outputs' values at each time (see BatchResult)."""
+        times = np.ascontiguousarray(np.asarray(times, dtype=float).ravel())
+        if not math.isfinite(t0):
+            raise ValueError(f"t0 must be finite, got {t0!r}")
+        if times.size == 0 or not np.all(np.isfinite(times)) or np.any(np.diff(times) < 0) or times[0] < t0:
+            raise ValueError("output times must be finite, ascending and not before t0")
+        get_vars = [self.variable(n) for n in outputs]
+        names = list(dict.fromkeys(n for t in throws for n in t))
+        set_vars = [self.variable(n) for n in names]
+        for v in set_vars:
+            if v["causality"] not in ("parameter", "input"):
+                raise ValueError(f"{v['name']} is not a start value (causality {v['causality']})")
+        n, errors = len(throws), [None] * len(throws)
+        values = np.empty((n, len(names)))
+        for j, throw in enumerate(throws):
+            for k, v in enumerate(set_vars):
+                try:
+                    values[j, k] = self._code(v, throw[v["name"]]) if v["name"] in throw \
+                        else self._lib.bm_batch_start(v["vr"])
+                except ValueError as err:
+                    errors[j] = str(err)
+        todo = [j for j in range(n) if errors[j] is None]
+        out = np.full((n, times.size, len(get_vars)), np.nan)
+        if todo:
+            m = len(todo)
+            sub = np.ascontiguousarray(values[todo])
+            res = np.empty((m, times.size, len(get_vars)))
+            status = np.zeros(m, dtype=np.intc)
+            messages = ctypes.create_string_buffer(m * _MSG_LEN)
+            set_vr = np.array([v["vr"] for v in set_vars] or [0], dtype=np.uintc)
+            get_vr = np.array([v["vr"] for v in get_vars] or [0], dtype=np.uintc)
+            failed = self._lib.bm_batch(
+                ctypes.c_int(self.fmi_version), ctypes.c_int(m), ctypes.c_int(len(set_vars)),
+                set_vr.ctypes.data_as(ctypes.c_void_p), sub.ctypes.data_as(ctypes.c_void_p),
+                ctypes.c_double(t0), ctypes.c_int(times.size), times.ctypes.data_as(ctypes.c_void_p),
+                ctypes.c_int(len(get_vars)), get_vr.ctypes.data_as(ctypes.c_void_p),
+                res.ctypes.data_as(ctypes.c_void_p), status.ctypes.data_as(ctypes.c_void_p),
+                messages, ctypes.c_int(_MSG_LEN))
+            if failed < 0:
+                raise BatchError(f"{self.path}: could not make an instance")
+            out[todo] = res
+            raw = messages.raw
+            for i, j in enumerate(todo):
+                if status[i] != 0:
+                    text = raw[i * _MSG_LEN:(i + 1) * _MSG_LEN].split(b"\0", 1)[0].decode(errors="replace")
+                    errors[j] = text or f"failed with status {int(status[i])}"
+        return BatchResult(times, list(outputs), out, errors)
+
+
+def _variables(root: ET.Element, fmi_version: int) -> dict:
+    out = {}
+    if fmi_version == 2:
+        for sv in root.iter("ScalarVariable"):
+            child = next(iter(sv))
+            kind = {"Real": "Float64", "Integer": "Int32"}.get(child.tag, child.tag)
+            out[sv.get("name")] = {"name": sv.get("name"), "vr": int(sv.get("valueReference")), "type": kind,
+                                   "causality": sv.get("causality", "local")}
+    else:
+        for v in root.find("ModelVariables"):
+            out[v.get("name")] = {"name": v.get("name"), "vr": int(v.get("valueReference")), "type": v.tag,
+                                  "causality": v.get("causality", "local")}
+    return out
+
+
+def batch_library(path: str | Path) -> BatchLibrary:
+    """The (process-wide, cached) batch library of the FMU at path."""
+    path = Path(path).resolve()
+    stat = path.stat()
+    key = (str(path), stat.st_size, stat.st_mtime_ns)
+    with _lock:
+        if key not in _loaded:
+            _loaded[key] = BatchLibrary(path)
+        return _loaded[key]
+
+
+__all__ = ["BatchLibrary", "BatchResult", "BatchError", "batch_library", "supports_batch"]
