@@ -169,13 +169,25 @@ def _fit_functions(kind: str, n: int):
     return solver, ca.Function(f"jac_{kind}", [q, p], [ca.jacobian(r, q), r])
 
 
-def _least_squares(kind: str, t, data, extra, starts, lbq, ubq) -> tuple[np.ndarray, np.ndarray, float]:
-    """Minimise |model(q) - data|^2 with IPOPT from each start; (q, covariance scaled by RSS/dof, RSS)."""
+def _parameters(t, data, extra) -> tuple[np.ndarray, int]:
+    """The solver's parameter vector (t, data, weights, extra), padded to the bucket of len(t)."""
     n = len(t)
     size = _bucket(n)
-    solver, jac = _fit_functions(kind, size)
     pad = size - n
-    p = np.concatenate([t, np.full(pad, t[-1]), data, np.zeros(pad), np.ones(n), np.zeros(pad), extra])
+    return np.concatenate([t, np.full(pad, t[-1]), data, np.zeros(pad), np.ones(n), np.zeros(pad), extra]), size
+
+
+def _covariance(kind: str, t, data, extra, q) -> np.ndarray:
+    """Gauss-Newton covariance of a closed-form fit at q, scaled by RSS/dof."""
+    p, size = _parameters(t, data, extra)
+    J, r = (np.array(v) for v in _fit_functions(kind, size)[1](q, p))
+    return np.linalg.pinv(J.T @ J) * float(r.ravel() @ r.ravel()) / (len(t) - len(q))
+
+
+def _least_squares(kind: str, t, data, extra, starts, lbq, ubq) -> tuple[np.ndarray, np.ndarray, float]:
+    """Minimise |model(q) - data|^2 with IPOPT from each start; (q, covariance scaled by RSS/dof, RSS)."""
+    p, size = _parameters(t, data, extra)
+    solver, jac = _fit_functions(kind, size)
     best = None
     for q0 in starts:
         qhat = np.array(solver(x0=q0, p=p, lbx=lbq, ubx=ubq)["x"]).ravel()
@@ -202,13 +214,28 @@ def y_start_values(t: np.ndarray, y: np.ndarray) -> tuple[float, float, float]:
     return tau, 0.15 * tau, float(-b / (G * tau))
 
 
+def y_by_projection(t: np.ndarray, y: np.ndarray, g: float = G) -> list[float]:
+    """(tau, t_i, c2eps) of the best fit on a grid of (tau, t_i): at fixed tau, t_i the closed form
+    is linear in c2eps (variable projection), so every grid point is a one-line least squares."""
+    span = t[-1] - t[0]
+    tau = np.geomspace(0.01 * span, 3.0 * span, 48)[:, None, None]
+    t_i = np.geomspace(0.002 * span, span, 32)[None, :, None]
+    f = -g * tau * t_i * np.logaddexp(0.0, (t[None, None, :] - tau) / t_i)     # y = c2eps * f
+    ff = np.sum(f * f, axis=2)
+    c2eps = np.clip(np.sum(f * y, axis=2) / np.where(ff > 0, ff, np.inf), -100.0, 100.0)
+    rss = np.sum((c2eps[:, :, None] * f - y) ** 2, axis=2)
+    i, j = np.unravel_index(int(np.argmin(rss)), rss.shape)
+    return [float(tau[i, 0, 0]), float(t_i[0, j, 0]), float(c2eps[i, j])]
+
+
 def fit_flight(data, g: float = G) -> FlightFit:
-    """Fit y(t) = -c2 g eps tau t_i log(1 + exp((t - tau)/t_i)) (and x(t) if present) by least squares."""
+    """Fit y(t) = -c2 g eps tau t_i log(1 + exp((t - tau)/t_i)) (and x(t) if present) by least squares:
+    IPOPT from the best point of a grid over (tau, t_i) (y_by_projection) and from the data's late
+    straight line (y_start_values)."""
     t, y = np.asarray(data.t, float), np.asarray(data.y, float)
     if t.size < 6:
         raise ValueError(f"{t.size} samples: at least 6 are needed to fit 3 parameters")
-    tau0, ti0, c0 = y_start_values(t, y)
-    qhat, cov, rss = _least_squares("y", t, y, [g], [[tau0, ti0 * f, c0] for f in (1.0, 0.4, 2.5)],
+    qhat, cov, rss = _least_squares("y", t, y, [g], [y_by_projection(t, y, g), list(y_start_values(t, y))],
                                     [1e-4, 1e-5, -100.0], [10 * t[-1], 2 * t[-1], 100.0])
     dof = t.size - 3
     err = np.sqrt(np.maximum(np.diag(cov), 0))
@@ -223,11 +250,58 @@ def fit_flight(data, g: float = G) -> FlightFit:
                      float(math.sqrt(rss / dof)), dof, tau_x, tau_x_err, z_fit)
 
 
+#: the z fit's range of tau_z (s) and the grid its start is chosen on
+TAU_Z_RANGE = (1e-3, 100.0)
+_TAU_Z_GRID = np.geomspace(*TAU_Z_RANGE, 121)
+
+
+def _z_basis(tt: np.ndarray, tau_z: float, soft: np.ndarray, g: float) -> np.ndarray:
+    """Columns multiplying h, 1 - eps and c_rel - 1 + eps in the appendix's z(t) at fixed tau_z."""
+    return np.stack([np.ones_like(tt), -g * tau_z * (tt + tau_z * np.expm1(-tt / tau_z)), tau_z * soft], 1)
+
+
+def z_by_projection(t: np.ndarray, z: np.ndarray, tau: float, t_i: float, g: float) -> tuple[list, bool]:
+    """((eps, tau_z, c_rel, h), feasible) minimising the z(t) least squares by variable projection:
+    at fixed tau_z the model is linear in h, 1 - eps and c_rel - 1 + eps, so the problem is one
+    dimensional in tau_z. A grid over TAU_Z_RANGE finds the global minimum's neighbourhood (the
+    full problem has local minima an arbitrary start falls into), Brent's method refines it.
+    tau_z is searched within TAU_Z_RANGE (the optimum may lie on its bound); feasible: 0 <= eps <= 1
+    and c_rel >= 0 there (else the values are clipped)."""
+    from scipy.optimize import minimize_scalar
+    tt = t - t[0]
+    soft = -g * t_i * np.logaddexp(0.0, (tt - tau) / t_i)
+
+    def solve(tau_z):
+        A = _z_basis(tt, tau_z, soft, g)
+        coef = np.linalg.lstsq(A, z, rcond=None)[0]
+        return float(np.sum((A @ coef - z) ** 2)), coef
+
+    def ok(coef):
+        return 0.0 <= 1.0 - coef[1] <= 1.0 and coef[1] + coef[2] >= 0.0
+    fits = [solve(tz) for tz in _TAU_Z_GRID]
+    i = min(range(len(fits)), key=lambda k: (not ok(fits[k][1]), fits[k][0]))
+    lo, hi = np.log(_TAU_Z_GRID[max(i - 1, 0)]), np.log(_TAU_Z_GRID[min(i + 1, len(fits) - 1)])
+    best = minimize_scalar(lambda s: solve(math.exp(s))[0], bounds=(lo, hi), method="bounded",
+                           options={"xatol": 1e-10})
+    tau_z = math.exp(best.x)
+    rss, coef = solve(tau_z)
+    if rss > fits[i][0]:
+        tau_z, (rss, coef) = float(_TAU_Z_GRID[i]), fits[i]
+    h, a, b = coef
+    q = [float(np.clip(1.0 - a, 0.0, 1.0)), float(tau_z), float(max(a + b, 0.0)), float(h)]
+    return q, bool(ok(coef))
+
+
 def _fit_z(t: np.ndarray, z: np.ndarray, tau: float, t_i: float, g: float) -> dict:
-    """The appendix's z(t) (eps, tau_z, c_rel, h) with tau, t_i of the y fit."""
-    qhat, cov, _ = _least_squares("z", t, z, [tau, t_i, g, t[0]],
-                                  [[0.3, tau_z0, 2.0, float(z[0])] for tau_z0 in (0.05, 0.2, 1.0)],
-                                  [0.0, 1e-3, 0.0, -1e3], [1.0, 100.0, 1e3, 1e3])
+    """The appendix's z(t) (eps, tau_z, c_rel, h) with tau, t_i of the y fit: by variable projection,
+    and where that optimum violates a bound, by IPOPT with the bounds from it."""
+    extra = [tau, t_i, g, t[0]]
+    q, feasible = z_by_projection(t, z, tau, t_i, g)
+    if feasible:
+        qhat, cov = np.array(q), _covariance("z", t, z, extra, q)
+    else:
+        qhat, cov, _ = _least_squares("z", t, z, extra, [q], [0.0, TAU_Z_RANGE[0], 0.0, -1e3],
+                                      [1.0, TAU_Z_RANGE[1], 1e3, 1e3])
     err = np.sqrt(np.maximum(np.diag(cov), 0))
     names = ("eps", "tau_z", "c_rel", "h")
     return {**dict(zip(names, map(float, qhat))), **{f"{n}_err": float(e) for n, e in zip(names, err)}}

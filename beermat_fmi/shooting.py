@@ -26,6 +26,7 @@ import subprocess
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Callable
 
 import casadi as ca
 import numpy as np
@@ -60,12 +61,26 @@ class ShootingFlight:
 @dataclass
 class ShootingResult:
     c: np.ndarray                      # fitted constants
-    cov: np.ndarray                    # covariance of the constants (zero rows/columns where fixed)
     x0: list                           # fitted initial state per flight
     rss: float                         # m^2
-    dof: int
     iterations: int
     residuals: list                    # per flight (n, 3) fitted minus observed, m
+    statistics: Callable = field(repr=False, default=None)   # () -> (cov, dof), computed once on demand
+    _stats: tuple | None = field(repr=False, default=None)
+
+    def _computed(self) -> tuple:
+        if self._stats is None:
+            self._stats = self.statistics()
+        return self._stats
+
+    @property
+    def cov(self) -> np.ndarray:
+        """Covariance of the constants (zero rows/columns where fixed), scaled by RSS/dof."""
+        return self._computed()[0]
+
+    @property
+    def dof(self) -> int:
+        return self._computed()[1]
 
     @property
     def rms(self) -> float:
@@ -162,6 +177,22 @@ def simulate(step: ca.Function, x0, c, a, dt: float, n: int, substeps: int = SUB
     return np.vstack([x0, rest.T])
 
 
+def positions_for_constants(fl: ShootingFlight, candidates) -> np.ndarray:
+    """(m, n, 3) positions of flight fl flown from fl.x0 with each of m constant vectors (rows of
+    candidates): all m at once, segment by segment, through the compiled segment Function."""
+    C = np.asarray(candidates, float)
+    m, n = C.shape[0], fl.t.size
+    seg = compiled(_segment_function(fl.step, fl.substeps)).map(m)
+    X, Cm = np.tile(np.asarray(fl.x0, float)[:, None], (1, m)), C.T
+    a = np.tile(np.asarray(fl.args, float)[:, None], (1, m))
+    out = []
+    for _ in range(-(-n // NODE_EVERY)):
+        positions, X = seg(X, Cm, a, fl.dt)
+        out.append(np.array(positions).reshape(NODE_EVERY, 3, m))
+        X = np.array(X)
+    return np.concatenate(out)[:n].transpose(2, 0, 1)
+
+
 def trajectory_data(fl, fit: str) -> tuple[np.ndarray, float]:
     """(positions (n, 3) in m, omega0 in rad/s) of a FlightData for a trajectory-level fit."""
     name = fl.source or "a flight"
@@ -200,6 +231,61 @@ def check_flights(flights) -> None:
             raise ValueError(f"flight {i + 1}: samples must be equally spaced in time")
 
 
+@dataclass
+class _Problem:
+    """The multiple-shooting NLP of one structure of flights, parametric in the data (built once)."""
+    solver: ca.Function
+    residuals: ca.Function            # (w, p) -> residuals
+    kkt_parts: ca.Function            # (w, p) -> (d residuals / dw, d continuity / dw)
+    starts: list                      # index in w of each flight's initial state
+    n_residuals: int
+
+
+def _structure(fl: ShootingFlight) -> tuple:
+    return (fl.step, fl.substeps, fl.t.size, fl.x0.size, len(fl.args))
+
+
+@functools.lru_cache(maxsize=16)
+def _problem(structure: tuple, nc: int, max_iter: int, tol: float) -> _Problem:
+    """The NLP for flights of the given structures: p = (Levenberg term, scale of the constants, then per
+    flight its observed positions, known constants and sample interval)."""
+    cs, mu, scale = ca.MX.sym("cs", nc), ca.MX.sym("levenberg"), ca.MX.sym("scale", nc)
+    c = cs * scale                                # constants relative to their scale
+    w_vars, params, cons, residuals, starts = [cs], [mu, scale], [], [], []
+    for step, substeps, n, nx, na in structure:
+        observed, a, dt = ca.MX.sym("observed", 3 * n), ca.MX.sym("a", na), ca.MX.sym("dt")
+        params += [observed, a, dt]
+        # nodes at samples 0, NODE_EVERY, 2 NODE_EVERY, ... (all but the last sample); the segments
+        # between nodes go through one mapped Function, the last one is integrated sample by sample
+        node_at = list(range(0, n - 1, NODE_EVERY))
+        nodes = [ca.MX.sym(f"x{len(starts)}_{m}", nx) for m in node_at]
+        starts.append(sum(v.numel() for v in w_vars))
+        w_vars += nodes
+        full = len(node_at) - 1
+        if full:
+            seg = compiled(_segment_function(step, substeps)).map(full)
+            positions, ends = seg(ca.horzcat(*nodes[:-1]), c, a, dt)
+            residuals.append(ca.vec(positions) - observed[:3 * full * NODE_EVERY])
+            cons.append(ca.vec(ends - ca.horzcat(*nodes[1:])))
+        state = nodes[-1]
+        for k in range(node_at[-1], n):
+            residuals.append(state[0:3] - observed[3 * k:3 * k + 3])
+            if k < n - 1:
+                state = propagate(step, state, c, a, dt, substeps)
+    w, res, p = ca.vertcat(*w_vars), ca.vertcat(*residuals), ca.vertcat(*params)
+    g = ca.vertcat(*cons) if cons else ca.MX(0, 1)
+    lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g.numel())
+    Jr = ca.jacobian(res, w)
+    H = lam_f * (ca.mtimes(Jr.T, Jr) + mu * ca.DM.eye(w.numel()))
+    hess = ca.Function("gauss_newton", [w, p, lam_f, lam_g], [ca.triu(H)],
+                       ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
+    options = {"hess_lag": hess, "print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes",
+               "ipopt.max_iter": max_iter, "ipopt.tol": tol}
+    solver = ca.nlpsol("shooting_fit", "ipopt", {"x": w, "p": p, "f": 0.5 * ca.sumsqr(res), "g": g}, options)
+    return _Problem(solver, ca.Function("residuals", [w, p], [res]),
+                    ca.Function("kkt_parts", [w, p], [Jr, ca.jacobian(g, w)]), starts, res.numel())
+
+
 def fit(flights: list[ShootingFlight], c_start, c_lower, c_upper, c_free, *, max_iter: int = 200,
         tol: float = 1e-10) -> ShootingResult:
     """Least-squares constants c (and each flight's free initial state) by multiple shooting."""
@@ -208,73 +294,46 @@ def fit(flights: list[ShootingFlight], c_start, c_lower, c_upper, c_free, *, max
     nc = c_start.size
     scale = np.where(np.abs(c_start) > 0, np.abs(c_start), 1.0)
     c_free = np.asarray(c_free, bool)
-    cs = ca.MX.sym("cs", nc)                      # constants relative to their scale
-    c = cs * ca.DM(scale)
+    problem = _problem(tuple(_structure(fl) for fl in flights), nc, max_iter, tol)
     lbw = list(np.where(c_free, np.asarray(c_lower, float) / scale, c_start / scale))
     ubw = list(np.where(c_free, np.asarray(c_upper, float) / scale, c_start / scale))
-    w_vars, w0, cons, residuals, starts = [cs], list(c_start / scale), [], [], []
+    w0, p = list(c_start / scale), [LEVENBERG, *scale]
     for fl in flights:
-        nx, n, dt = fl.x0.size, fl.t.size, fl.dt
-        a = ca.DM(list(fl.args))
-        guess = simulate(fl.step, fl.x0, c_start, a, dt, n, fl.substeps)
+        nx, n = fl.x0.size, fl.t.size
+        guess = simulate(fl.step, fl.x0, c_start, ca.DM(list(fl.args)), fl.dt, n, fl.substeps)
         free = np.ones(nx, bool) if fl.free_state is None else np.asarray(fl.free_state, bool)
         low = np.full(nx, -np.inf) if fl.lower is None else np.asarray(fl.lower, float)
         high = np.full(nx, np.inf) if fl.upper is None else np.asarray(fl.upper, float)
-        # nodes at samples 0, NODE_EVERY, 2 NODE_EVERY, ... (all but the last sample); the segments
-        # between nodes go through one mapped Function, the last one is integrated sample by sample
-        node_at = list(range(0, n - 1, NODE_EVERY))
-        nodes = [ca.MX.sym(f"x{len(starts)}_{m}", nx) for m in node_at]
-        starts.append(sum(v.numel() for v in w_vars))
-        w_vars += nodes
         w0 += list(fl.x0)
         lbw += list(np.where(free, low, fl.x0)); ubw += list(np.where(free, high, fl.x0))
-        for m in node_at[1:]:
+        for m in range(NODE_EVERY, n - 1, NODE_EVERY):
             w0 += list(np.clip(guess[m], low, high)); lbw += list(low); ubw += list(high)
-        full = len(node_at) - 1
-        if full:
-            seg = compiled(_segment_function(fl.step, fl.substeps)).map(full)
-            positions, ends = seg(ca.horzcat(*nodes[:-1]), c, a, dt)
-            observed = fl.positions[:full * NODE_EVERY].reshape(full, 3 * NODE_EVERY).T
-            residuals.append(ca.vec(positions - ca.DM(observed)))
-            cons.append(ca.vec(ends - ca.horzcat(*nodes[1:])))
-        state = nodes[-1]
-        for k in range(node_at[-1], n):
-            residuals.append(state[0:3] - ca.DM(fl.positions[k]))
-            if k < n - 1:
-                state = propagate(fl.step, state, c, a, dt, fl.substeps)
-    w, res = ca.vertcat(*w_vars), ca.vertcat(*residuals)
-    g = ca.vertcat(*cons) if cons else ca.MX(0, 1)
-    lam_f, lam_g, mu = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g.numel()), ca.MX.sym("levenberg")
-    Jr = ca.jacobian(res, w)
-    H = lam_f * (ca.mtimes(Jr.T, Jr) + mu * ca.DM.eye(w.numel()))
-    hess = ca.Function("gauss_newton", [w, mu, lam_f, lam_g], [ca.triu(H)],
-                       ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
-    options = {"hess_lag": hess, "print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes",
-               "ipopt.max_iter": max_iter}
-    nlp = {"x": w, "p": mu, "f": 0.5 * ca.sumsqr(res), "g": g}
-    solver = ca.nlpsol("shooting_fit", "ipopt", nlp, {**options, "ipopt.tol": tol})
-    sol = solver(x0=w0, lbx=lbw, ubx=ubw, lbg=0, ubg=0, p=LEVENBERG)
+        p += [*np.asarray(fl.positions, float).ravel(), *fl.args, fl.dt]
+    solver = problem.solver
+    sol = solver(x0=w0, lbx=lbw, ubx=ubw, lbg=0, ubg=0, p=p)
     stats = solver.stats()
     iterations = int(stats["iter_count"])
     if not stats["success"]:
-        rms = math.sqrt(2 * float(sol["f"]) / max(res.numel(), 1))
+        rms = math.sqrt(2 * float(sol["f"]) / max(problem.n_residuals, 1))
         raise RuntimeError(f"trajectory fit did not converge (IPOPT: {stats['return_status']} after {iterations} "
                            f"iterations, rms {1e3 * rms:.3g} mm at the last iterate)")
     what = np.array(sol["x"]).ravel()
     c_hat = what[:nc] * scale
-    x0_hat = [what[s:s + fl.x0.size] for s, fl in zip(starts, flights)]
-    parts = ca.Function("kkt_parts", [w, mu], [res, Jr, ca.jacobian(g, w)])
-    r, J, G = parts(what, 0.0)
-    r = np.array(r).ravel()
+    x0_hat = [what[s:s + fl.x0.size] for s, fl in zip(problem.starts, flights)]
+    r = np.array(problem.residuals(what, p)).ravel()
     free_w = np.array(lbw) < np.array(ubw)
-    try:
-        cov_scaled, dof = _kkt_covariance(r, J.sparse(), G.sparse(), free_w, nc)
-    except (RuntimeError, ValueError, np.linalg.LinAlgError):      # singular: not all free parameters identifiable
-        return _single_shooting_statistics(flights, c_hat, x0_hat, c_free, iterations)
     offsets = np.cumsum([0] + [3 * fl.t.size for fl in flights])
     residuals = [r[a:b].reshape(-1, 3) for a, b in zip(offsets[:-1], offsets[1:])]
-    return ShootingResult(c_hat, cov_scaled * np.outer(scale, scale), x0_hat, float(r @ r), dof, iterations,
-                          residuals)
+
+    def statistics():                  # the covariance: only for the fits whose errors are reported
+        J, G = problem.kkt_parts(what, p)
+        try:
+            cov_scaled, dof = _kkt_covariance(r, J.sparse(), G.sparse(), free_w, nc)
+        except (RuntimeError, ValueError, np.linalg.LinAlgError):  # singular: not all free parameters identifiable
+            single = _single_shooting_statistics(flights, c_hat, x0_hat, c_free)
+            return single.cov, single.dof
+        return cov_scaled * np.outer(scale, scale), dof
+    return ShootingResult(c_hat, x0_hat, float(r @ r), iterations, residuals, statistics)
 
 
 def _kkt_covariance(r, J, G, free, nc) -> tuple[np.ndarray, int]:
@@ -290,7 +349,7 @@ def _kkt_covariance(r, J, G, free, nc) -> tuple[np.ndarray, int]:
     c_rows = np.flatnonzero(free[:nc])                    # the free constants are the first free variables
     rhs = np.zeros((K.shape[0], c_rows.size))
     rhs[np.arange(c_rows.size), np.arange(c_rows.size)] = 1.0
-    X = splu(K).solve(rhs)[:c_rows.size]
+    X = splu(K, permc_spec="MMD_AT_PLUS_A").solve(rhs)[:c_rows.size]
     if not np.all(np.isfinite(X)) or np.any(np.diag(X) <= 0):
         raise np.linalg.LinAlgError("KKT matrix singular")
     cov = np.zeros((nc, nc))
@@ -298,7 +357,7 @@ def _kkt_covariance(r, J, G, free, nc) -> tuple[np.ndarray, int]:
     return cov, dof
 
 
-def _single_shooting_statistics(flights, c_hat, x0_hat, c_free, iterations) -> ShootingResult:
+def _single_shooting_statistics(flights, c_hat, x0_hat, c_free, iterations: int = 0) -> ShootingResult:
     """Residuals and the Gauss-Newton covariance with every flight integrated from its fitted start."""
     nc = c_hat.size
     cc = ca.MX.sym("c", nc)
@@ -335,5 +394,5 @@ def _single_shooting_statistics(flights, c_hat, x0_hat, c_free, iterations) -> S
     cov = np.zeros((nc, nc))
     idx = np.flatnonzero(free[:nc])
     cov[np.ix_(idx, idx)] = cov_free[:idx.size, :idx.size]
-    return ShootingResult(c_hat, cov, x0_hat, rss, dof, iterations, residuals)
+    return ShootingResult(c_hat, x0_hat, rss, iterations, residuals, lambda: (cov, dof))
 

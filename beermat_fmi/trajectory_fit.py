@@ -145,20 +145,19 @@ def start_from_closed_forms(flights, problems, *, m: float, r: float, rho: float
                               c_damp_x=float(np.clip(np.median(c_damp_x), 1e-3, 1e2)))
 
 
-def best_on_grid(problems, start: EffectiveConstants, fixed=()) -> EffectiveConstants:
-    """The start with c_rot, c_pot scaled by the factors of GRID_FACTORS that fits best when simply
-    flown from each flight's first samples: the tilt constants' least squares have local minima on
-    the bounds (e.g. c_pot = 0) that a start from the noisy closed-form lambdas can fall into."""
-    best, best_rss = start, math.inf
-    for f0 in ([1.0] if "c_rot" in fixed else GRID_FACTORS):
-        for f1 in ([1.0] if "c_pot" in fixed else GRID_FACTORS):
-            trial = start.replace(c_rot=start.c_rot * f0, c_pot=start.c_pot * f1)
-            c = [getattr(trial, n) for n in CONSTANTS]
-            rss = sum(float(np.sum((shooting.simulate(p.step, p.x0, c, p.args, p.dt, p.t.size, p.substeps)[:, :3]
-                                    - p.positions) ** 2)) for p in problems)
-            if rss < best_rss:
-                best, best_rss = trial, rss
-    return best
+def best_on_grid(problems, start: EffectiveConstants, fixed=(), others=()) -> EffectiveConstants:
+    """The start with c_rot, c_pot scaled by the factors of GRID_FACTORS (or one of ``others``) that
+    fits best when simply flown from each flight's first samples: the tilt constants' least squares
+    have local minima on the bounds (e.g. c_pot = 0) that a start from the noisy closed-form lambdas
+    can fall into."""
+    trials = [start.replace(c_rot=start.c_rot * f0, c_pot=start.c_pot * f1)
+              for f0 in ([1.0] if "c_rot" in fixed else GRID_FACTORS)
+              for f1 in ([1.0] if "c_pot" in fixed else GRID_FACTORS)] + list(others)
+    C = np.array([[getattr(t, n) for n in CONSTANTS] for t in trials])
+    rss = sum(np.sum((shooting.positions_for_constants(p, C) - p.positions[None]) ** 2, axis=(1, 2))
+              for p in problems)
+    rss = np.where(np.isfinite(rss), rss, np.inf)
+    return trials[int(np.argmin(rss))]
 
 
 def fit_effective(flights, *, m: float = 0.0059, r: float = 0.053, rho: float = 1.25, g: float = 9.81,
@@ -180,12 +179,14 @@ def fit_effective(flights, *, m: float = 0.0059, r: float = 0.053, rho: float = 
     paper = EffectiveConstants()
     paper = paper.replace(c_damp_theta=start_damping, c_pot=paper.c_pot * start_damping / paper.c_damp_theta,
                           c_rot=paper.c_rot * start_damping / paper.c_damp_theta)   # the paper's lambda0, lambda1
-    if start is None:
+    if start is None:     # one fit, from the best flown start; the other only if that fit fails
         auto = start_from_closed_forms(flights, problems, m=m, r=r, rho=rho, c_damp_theta=start_damping)
-        auto = best_on_grid(problems, auto.replace(**{n: getattr(paper, n) for n in also_fixed}), also_fixed)
-        starts = {"the closed-form fits": auto, "the paper's constants": paper}
+        auto = auto.replace(**{n: getattr(paper, n) for n in also_fixed})
+        best = best_on_grid(problems, auto, also_fixed, others=[paper])
+        starts = {"the paper's constants": paper} if best is paper else {"the closed-form fits": best}
+        fallbacks = {"the closed-form fits": auto} if best is paper else {"the paper's constants": paper}
     else:
-        starts = {"the given constants": start}
+        starts, fallbacks = {"the given constants": start}, {}
     idp = CONSTANTS.index("c_damp_theta")
     free = np.array([n not in also_fixed for n in CONSTANTS])
     free[idp] = damping_free
@@ -194,15 +195,13 @@ def fit_effective(flights, *, m: float = 0.0059, r: float = 0.053, rho: float = 
     lower[CONSTANTS.index("eps")], upper[CONSTANTS.index("eps")] = 0.0, 1.0
     lower[idp], upper[idp] = start_damping / DAMPING_RANGE, c_damp_max
     res, failures = None, []
-    for label, candidate in starts.items():     # the best of the starts (local minima exist)
+    for label, candidate in [*starts.items(), *fallbacks.items()]:
         c0 = np.clip([getattr(candidate, n) for n in CONSTANTS], lower, upper)
         try:
-            trial = shooting.fit(problems, c0, lower, upper, free)
+            res, started = shooting.fit(problems, c0, lower, upper, free), label
+            break
         except RuntimeError as err:
             failures.append(f"from {label}: {err}")
-            continue
-        if res is None or trial.rss < res.rss:
-            res, started = trial, label
     if res is None:
         raise RuntimeError("; ".join(failures) + ". The effective ODE may not describe these flights "
                            "(it has, e.g., no Magnus side drift of a fast spin).")

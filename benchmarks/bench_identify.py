@@ -1,18 +1,23 @@
 """Identification benchmark: the CasADi fits against SciPy on the same problems and data.
 
-1. One flight, closed-form y(t): beermat_fmi.identify.fit_flight (CasADi/IPOPT, three starts)
+1. One flight, closed-form y(t): beermat_fmi.identify.fit_flight (CasADi/IPOPT from two starts)
    against scipy.optimize.least_squares (one start, LM).
 2. Trajectory-level fit of the effective ODE, one flight and five flights (c_pot, c_rot, eps,
    c_damp_x and each flight's initial state; c_damp_theta fixed): beermat_fmi.trajectory_fit
    (multiple shooting, Gauss-Newton, IPOPT) against single shooting with scipy least_squares over
    solve_ivp (DOP853, rtol 1e-9, finite-difference Jacobian), from the same start (one flight:
-   c_pot fixed too, a single decay rate cannot separate it from c_rot). The CasADi side is timed
-   after a first call that compiles its segment Function (kept in the cache folder).
-   Target: the five-flight CasADi fit >= 10x faster at the same optimum (lambda0 within 0.1 sigma);
-   the one-flight ratio is printed as well.
-3. identify effective on seven flights of seven different lengths, warm (the closed-form start
-   solvers and the segment Function built by a first call): target under 2 s on this machine;
-   the number of closed-form solvers built is printed (one per sample-count bucket, not per flight).
+   c_pot fixed too, a single decay rate cannot separate it from c_rot). Both sides are timed warm
+   (median of 5) and cold: SciPy's first call in this process; CasADi's first call in a fresh
+   process with an empty cache (building the NLP and compiling its segment Function with the C
+   compiler). What differs besides the tool: multiple shooting (nodes every 5 samples, RK4 at
+   1 ms, exact derivatives by AD, Gauss-Newton Hessian, IPOPT) against single shooting
+   (adaptive DOP853, finite-difference Jacobian, trust-region least squares).
+   Target: the five-flight CasADi fit >= 10x faster warm at the same optimum (lambda0 within
+   0.1 sigma); the one-flight ratio is printed as well.
+3. identify effective on seven flights of seven different lengths, warm (median of 5; the
+   closed-form solvers, the shooting NLP and its compiled segments built by a first call): target
+   under 2 s on this machine; the number of closed-form solvers built is printed (one per
+   sample-count bucket, not per flight).
 
 Run: python3 benchmarks/bench_identify.py   (a few minutes). Compare the ratios, not the seconds.
 """
@@ -110,6 +115,36 @@ def timed(f, repeats=1):
     return float(np.median(times)), out
 
 
+_COLD = """
+import sys, time
+sys.path.insert(0, {bench!r})
+from bench_identify import flights, FREE
+from beermat_fmi import trajectory_fit as tf
+from beermat_fmi.model import EffectiveConstants
+start = EffectiveConstants(c_pot=0.9 * EffectiveConstants().c_pot, c_rot=1.1 * EffectiveConstants().c_rot,
+                           eps=0.45, c_damp_x=0.55)
+data = flights({n}, seed={n})
+fixed = tuple(k for k in ("c_pot", "c_rot", "eps", "c_damp_x") if k not in FREE[{n}])
+t0 = time.perf_counter()
+tf.fit_effective(data, start=start, also_fixed=fixed)
+print(time.perf_counter() - t0)
+"""
+
+
+def casadi_cold(n: int) -> float:
+    """Seconds of the first trajectory fit in a fresh process with an empty cache folder."""
+    import os
+    import subprocess
+    import sys
+    import tempfile
+    from pathlib import Path
+    with tempfile.TemporaryDirectory() as cache:
+        env = {**os.environ, "BEERMAT_FMI_CACHE": cache}
+        out = subprocess.run([sys.executable, "-c", _COLD.format(bench=str(Path(__file__).parent), n=n)],
+                             capture_output=True, text=True, env=env, cwd=cache, check=True)
+    return float(out.stdout.split()[-1])
+
+
 def main():
     one = flights(1)[0]
     y = one.y
@@ -121,7 +156,7 @@ def main():
     q0 = y_start_values(one.t, y)
     t_sci, ref = timed(lambda: least_squares(lambda q: y_closed_form(one.t, *q) - y, q0, method="lm",
                                              xtol=1e-12, ftol=1e-12), 5)
-    print(f"one flight, closed form: CasADi {t_cas * 1e3:7.1f} ms (3 starts), scipy least_squares "
+    print(f"one flight, closed form: CasADi {t_cas * 1e3:7.1f} ms (a (tau, t_i) grid, then IPOPT from 2 starts), scipy least_squares "
           f"{t_sci * 1e3:7.1f} ms (1 start): ratio scipy/CasADi {t_sci / t_cas:.2f}; "
           f"same tau to {abs(fit.tau - ref.x[0]) / fit.tau_err:.1e} sigma")
 
@@ -132,14 +167,17 @@ def main():
         n = n_flights
         data = flights(n, seed=n)
         fixed = tuple(n for n in ("c_pot", "c_rot", "eps", "c_damp_x") if n not in FREE[n_flights])
+        cold_ms = casadi_cold(n)
         tf.fit_effective(data, start=start, also_fixed=fixed)        # compiles the segment (cached)
-        t_ms, ms = timed(lambda: tf.fit_effective(data, start=start, also_fixed=fixed))
-        t_ss, (l0, l0_err, l1, nfev) = timed(lambda: scipy_single_shooting(data, start, FREE[n_flights]))
+        t_ms, ms = timed(lambda: tf.fit_effective(data, start=start, also_fixed=fixed), 5)
+        cold_ss, _ = timed(lambda: scipy_single_shooting(data, start, FREE[n_flights]))
+        t_ss, (l0, l0_err, l1, nfev) = timed(lambda: scipy_single_shooting(data, start, FREE[n_flights]), 5)
         same = abs(ms.lambda0 - l0) / ms.lambda0_err
         ratio = t_ss / t_ms
         verdicts.append((n, ratio >= 10 and same < 0.1))
-        print(f"{n} flight(s), effective ODE: CasADi multiple shooting {t_ms:6.2f} s ({ms.iterations} iterations), "
-              f"scipy single shooting {t_ss:6.2f} s ({nfev} residual evaluations): ratio {ratio:5.1f}x "
+        print(f"{n} flight(s), effective ODE: CasADi multiple shooting {t_ms:6.2f} s warm, {cold_ms:5.2f} s cold "
+              f"({ms.iterations} iterations); scipy single shooting {t_ss:6.2f} s warm, {cold_ss:5.2f} s cold "
+              f"({nfev} residual evaluations): warm ratio {ratio:5.1f}x, cold {cold_ss / cold_ms:5.1f}x "
               f"(target >= 10); lambda0 {ms.lambda0:.3f} vs {l0:.3f} ({same:.2g} sigma), "
               f"lambda1 {ms.lambda1:.3f} vs {l1:.3f}; error of lambda0 {ms.lambda0_err:.3f} vs {l0_err:.3f}")
     from beermat_fmi import identify

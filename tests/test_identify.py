@@ -293,8 +293,70 @@ def test_compiled_segments_give_the_same_fit_as_casadi_itself(monkeypatch):
     flights = _effective_flights(4, throws=((5000, 0), (15000, 0)), t_end=0.3)
     compiled = fit_effective(flights)
     monkeypatch.setattr(shooting, "compiled", lambda f: f)        # CasADi's virtual machine
-    plain = fit_effective(flights)
+    shooting._problem.cache_clear()                                # (the NLPs are cached by structure)
+    try:
+        plain = fit_effective(flights)
+    finally:
+        shooting._problem.cache_clear()
     for a, b in ((compiled.lambda0, plain.lambda0), (compiled.lambda1, plain.lambda1)):
         assert abs(a - b) < 1e-3 * compiled.lambda0_err          # the same optimum (to IPOPT's tolerance)
     assert compiled.lambda0_err == pytest.approx(plain.lambda0_err, rel=1e-3)
     assert compiled.rms == pytest.approx(plain.rms, rel=1e-8)
+
+
+def test_z_by_projection_finds_the_global_minimum():
+    """Against SciPy's least_squares on the NumPy closed form from a dense grid of starts."""
+    from beermat_fmi.identify import TAU_Z_RANGE, _fit_z, z_by_projection
+    from beermat_fmi.model.effective import z_closed_form
+    for flight in _effective_flights(21, throws=((5000, 0), (13000, 5000), (8000, 2000)), t_end=0.5):
+        t, z = flight.t, flight.z
+        yfit = fit_flight(FlightData(t, None, flight.y, None))
+        tau, t_i = yfit.tau, yfit.t_i
+
+        def res(q):
+            return z_closed_form(t - t[0], q[3], q[0], q[1], q[2], tau, t_i) - z
+        best = min((least_squares(res, [e0, tz0, 2.0, z[0]], bounds=([0, TAU_Z_RANGE[0], 0, -1e3],
+                                                                      [1, TAU_Z_RANGE[1], 1e3, 1e3]),
+                                  xtol=1e-14, ftol=1e-14)
+                    for tz0 in np.geomspace(2e-3, 50, 12) for e0 in (0.2, 0.8)), key=lambda r: r.cost)
+        q, feasible = z_by_projection(t, z, tau, t_i, 9.81)
+        assert feasible
+        assert 0.5 * np.sum(res(q) ** 2) <= best.cost * (1 + 1e-9)
+        fz = _fit_z(t, z, tau, t_i, 9.81)
+        assert 0.5 * np.sum(res([fz["eps"], fz["tau_z"], fz["c_rel"], fz["h"]]) ** 2) <= best.cost * (1 + 1e-9)
+
+
+def test_y_grid_start_is_near_the_least_squares_minimum():
+    from beermat_fmi.identify import y_by_projection
+    y = _noisy(4)
+    q = y_by_projection(T, y)
+    ref = least_squares(lambda q: y_closed_form(T, *q) - y, [0.3, 0.05, 0.2], xtol=1e-14, ftol=1e-14)
+    assert np.sum((y_closed_form(T, *q) - y) ** 2) < 3 * 2 * ref.cost        # within the grid spacing
+    assert q[0] == pytest.approx(ref.x[0], rel=0.1)
+
+
+def test_the_cached_shooting_problem_keeps_no_data():
+    """Two fits with the same structure (one NLP, parametric in the data) = each fitted afresh."""
+    from beermat_fmi import shooting
+    from beermat_fmi.trajectory_fit import fit_effective
+    a, b = (_effective_flights(seed, throws=((5000, 0), (15000, 0)), t_end=0.3) for seed in (31, 32))
+    fit_effective(a)
+    after_a = fit_effective(b)
+    shooting._problem.cache_clear()
+    fresh = fit_effective(b)
+    assert after_a.constants == fresh.constants and after_a.errors == fresh.errors
+
+
+def test_grid_positions_equal_the_trajectory_function():
+    from beermat_fmi import shooting
+    from beermat_fmi.model import EffectiveConstants
+    from beermat_fmi.trajectory_fit import CONSTANTS, rk4_step, shooting_flights
+    problems = shooting_flights(_effective_flights(5, throws=((5000, 0), (13000, 5000)), t_end=0.37),
+                                rk4_step(0.0059, 0.053, 1.25, 9.81), 0.02)
+    base = np.array([getattr(EffectiveConstants(), n) for n in CONSTANTS])
+    C = np.stack([base, base * [1.5, 0.7, 1.0, 0.9, 2.0]])
+    for p in problems:
+        grid = shooting.positions_for_constants(p, C)
+        for k in range(2):
+            one = shooting.simulate(p.step, p.x0, C[k], p.args, p.dt, p.t.size, p.substeps)[:, :3]
+            assert np.allclose(grid[k], one, rtol=1e-12, atol=1e-12)
