@@ -19,7 +19,6 @@ import time
 import casadi as ca
 import numpy as np
 
-from beermat_fmi.integrate import fly as toolkit_fly
 from beermat_fmi.model import FullParameters, InitialConditions, full_model, initial_state
 from beermat_fmi.model.charts import axis_of, change_chart, select_chart
 from beermat_fmi.model.scipy_flight import fly as scipy_fly
@@ -74,14 +73,18 @@ def compiled(problem, method):
 
 
 def toolkit(problem, method):
+    """The embedded solver called from Python once per flight (NativeModel.simulate through ctypes),
+    given x0 and p as CVODES's integrator is: the like-with-like peer of the CVODES rows."""
+    lib, t_out = full_native(), np.array([problem.t_end])
     for rtol in RTOLS:
-        f = toolkit_fly(problem.params, problem.t_end, t_eval=np.array([0.0, problem.t_end]),
-                        method=method, rtol=rtol, atol=rtol * 1e-3)
-        if problem.reached(f.position[-1]):
-            sec, f = timed(lambda: toolkit_fly(problem.params, problem.t_end, t_eval=np.array([0.0, problem.t_end]),
-                                               method=method, rtol=rtol, atol=rtol * 1e-3))
-            s = f.native.stats
-            return dict(rtol=rtol, sec=sec, err=problem.error(f.position[-1]), nfev=s["nfev"], njev=s["njev"],
+        def flight():
+            return lib.simulate(problem.x0, problem.p, t_out, chart=problem.chart, method=method, rtol=rtol,
+                                atol=rtol * 1e-3)
+        res = flight()
+        if problem.reached(res.x[-1][0:3]):
+            sec, res = timed(flight)
+            s = res.stats
+            return dict(rtol=rtol, sec=sec, err=problem.error(res.x[-1][0:3]), nfev=s["nfev"], njev=s["njev"],
                         nlu=s["nlu"], outside=None, note="")
     return None
 

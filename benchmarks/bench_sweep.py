@@ -7,13 +7,17 @@ each flown to the landing or 2 s), and how well Dask workers use their cores.
    `beermat_fmi.batch`).
 2. Sweeps of N throws in this process and on a running LocalCluster of 1 and 2 worker processes
    (one thread each; the cluster's start is timed apart), for both backends. Per-core efficiency
-   = throughput / (workers x the in-process throughput of the same backend); target >= 0.85 for
+   = throughput / (workers x the in-process throughput of the same backend), measured in pairs
+   (each repetition times the in-process and the Dask sweep one after the other, so both see the
+   same load on this shared machine; the median of the 5 ratios), for a sweep of 1e5 throws
+   (a sweep costs Dask about 0.3 s besides the flights: task set-up, the rows' trip back);
+   target >= 0.85 for
    the batch backend with 2 workers (the machine has 2 cores, shared with the client process and
    Dask's scheduler; idle, the scheduler and each worker take 3-4 % of a core). Also printed: two
    plain processes flying the same batch at once, the machine's own parallel efficiency.
 Every figure is the median of 5 repetitions in this run: compare the ratios, not the seconds.
 
-Run: python3 benchmarks/bench_sweep.py   (about three minutes)
+Run: python3 benchmarks/bench_sweep.py   (about five minutes)
 """
 
 from __future__ import annotations
@@ -30,7 +34,7 @@ from beermat_fmi.model import FullParameters, InitialConditions, initial_state
 from beermat_fmi.native import full_native
 from beermat_fmi.sweep import ThrowRunner, orientation_throws, sweep
 
-N = {"batch": 40000, "fmpy": 4000}
+N = {"batch": 100000, "fmpy": 4000}
 REPEATS = 5
 
 
@@ -83,12 +87,7 @@ def main():
           f"({per_fmpy / compiled:.2f}x the compiled flight)")
     print(f"one throw, batch path (the FMU's core from C):          {per_batch * 1e3:8.3f} ms  "
           f"({per_batch / compiled:.2f}x the compiled flight; {per_fmpy / per_batch:.1f}x faster than FMPy)")
-    rates = {}
-    for backend, n in N.items():
-        sample = throws[:n]
-        serial = median(lambda: sweep(sample, path, stop_time=2.0, scheduler="serial", backend=backend))
-        rates[(backend, 0)] = n / serial
-        print(f"sweep of {n:5d} throws, {backend:5s}, in process:            {n / serial:9.0f} throws/s")
+    efficiency = {}
     for workers in (1, 2):
         t0 = time.perf_counter()
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
@@ -99,19 +98,24 @@ def main():
                 sample = throws[:n]
                 sweep(sample[:workers * 10], path, stop_time=2.0, scheduler=cluster.scheduler_address,
                       backend=backend)                          # workers load the FMU and its library
-                dt = median(lambda: sweep(sample, path, stop_time=2.0, scheduler=cluster.scheduler_address,
-                                          backend=backend))
-                rate = n / dt
-                eff = rate / (workers * rates[(backend, 0)])
-                rates[(backend, workers)] = rate
-                print(f"sweep of {n:5d} throws, {backend:5s}, {workers} Dask worker(s):       {rate:9.0f} throws/s  "
-                      f"per-core efficiency {eff:.2f}")
+                pairs = []
+                for _ in range(REPEATS):     # paired: each repetition times both, under the same load
+                    serial = median(lambda: sweep(sample, path, stop_time=2.0, scheduler="serial",
+                                                  backend=backend), 1)
+                    dask = median(lambda: sweep(sample, path, stop_time=2.0, scheduler=cluster.scheduler_address,
+                                                backend=backend), 1)
+                    pairs.append((serial, dask))
+                serial, dask = (float(np.median(v)) for v in zip(*pairs))
+                eff = float(np.median([s_ / (workers * d_) for s_, d_ in pairs]))
+                efficiency[(backend, workers)] = eff
+                print(f"sweep of {n:6d} throws, {backend:5s}: in process {n / serial:7.0f} throws/s, "
+                      f"{workers} Dask worker(s) {n / dask:7.0f} throws/s: per-core efficiency {eff:.2f}")
         finally:
             client.close()
             cluster.close()
         print(f"  (starting the cluster of {workers} took {start:.1f} s, not included above)")
     print(f"two plain processes flying a batch at once (no Dask): efficiency {machine_parallel_efficiency():.2f}")
-    eff = rates[("batch", 2)] / (2 * rates[("batch", 0)])
+    eff = efficiency[("batch", 2)]
     print(f"target: batch per-core efficiency with 2 workers >= 0.85: {eff:.2f} "
           f"({'met' if eff >= 0.85 else 'NOT met'}); os.cpu_count() = {os.cpu_count()}")
 
