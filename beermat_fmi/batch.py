@@ -27,6 +27,7 @@ from beermat_fmi.fmu_build import codegen, compiler
 
 BATCH_C = codegen.C_DIR / "batch.c"
 _MSG_LEN = 512
+_CHUNK = 4096            # throws per C call
 _lock = threading.Lock()
 _loaded: dict = {}
 
@@ -168,30 +169,35 @@ class BatchLibrary:
                     errors[j] = str(err)
         todo = [j for j in range(n) if errors[j] is None]
         out = np.full((n, times.size, len(get_vars)), np.nan)
-        if todo:
-            m = len(todo)
-            sub = np.ascontiguousarray(values[todo])
-            res = np.empty((m, times.size, len(get_vars)))
-            status = np.zeros(m, dtype=np.intc)
-            messages = ctypes.create_string_buffer(m * _MSG_LEN)
-            set_vr = np.array([v["vr"] for v in set_vars] or [0], dtype=np.uintc)
-            get_vr = np.array([v["vr"] for v in get_vars] or [0], dtype=np.uintc)
-            failed = self._lib.bm_batch(
-                ctypes.c_int(self.fmi_version), ctypes.c_int(m), ctypes.c_int(len(set_vars)),
-                set_vr.ctypes.data_as(ctypes.c_void_p), sub.ctypes.data_as(ctypes.c_void_p),
-                ctypes.c_double(t0), ctypes.c_int(times.size), times.ctypes.data_as(ctypes.c_void_p),
-                ctypes.c_int(len(get_vars)), get_vr.ctypes.data_as(ctypes.c_void_p),
-                res.ctypes.data_as(ctypes.c_void_p), status.ctypes.data_as(ctypes.c_void_p),
-                messages, ctypes.c_int(_MSG_LEN))
-            if failed < 0:
-                raise BatchError(f"{self.path}: could not make an instance")
-            out[todo] = res
-            raw = messages.raw
-            for i, j in enumerate(todo):
+        set_vr = np.array([v["vr"] for v in set_vars] or [0], dtype=np.uintc)
+        get_vr = np.array([v["vr"] for v in get_vars] or [0], dtype=np.uintc)
+        for first in range(0, len(todo), _CHUNK):      # bounded buffers (messages: _MSG_LEN per throw)
+            rows = todo[first:first + _CHUNK]
+            res, status, messages = self._call(np.ascontiguousarray(values[rows]), set_vr, get_vr, len(get_vars),
+                                                t0, times)
+            out[rows] = res
+            for i, j in enumerate(rows):
                 if status[i] != 0:
-                    text = raw[i * _MSG_LEN:(i + 1) * _MSG_LEN].split(b"\0", 1)[0].decode(errors="replace")
+                    text = messages[i * _MSG_LEN:(i + 1) * _MSG_LEN].split(b"\0", 1)[0].decode(errors="replace")
                     errors[j] = text or f"failed with status {int(status[i])}"
         return BatchResult(times, list(outputs), out, errors)
+
+    def _call(self, values, set_vr, get_vr, n_get: int, t0: float, times) -> tuple[np.ndarray, np.ndarray, bytes]:
+        """One bm_batch call: (values (m, times, n_get), status per throw, the message buffer)."""
+        m, n_set = values.shape
+        res = np.empty((m, times.size, n_get))
+        status = np.zeros(m, dtype=np.intc)
+        messages = ctypes.create_string_buffer(m * _MSG_LEN)
+        failed = self._lib.bm_batch(
+            ctypes.c_int(self.fmi_version), ctypes.c_int(m), ctypes.c_int(n_set),
+            set_vr.ctypes.data_as(ctypes.c_void_p), values.ctypes.data_as(ctypes.c_void_p),
+            ctypes.c_double(t0), ctypes.c_int(times.size), times.ctypes.data_as(ctypes.c_void_p),
+            ctypes.c_int(n_get), get_vr.ctypes.data_as(ctypes.c_void_p),
+            res.ctypes.data_as(ctypes.c_void_p), status.ctypes.data_as(ctypes.c_void_p),
+            messages, ctypes.c_int(_MSG_LEN))
+        if failed < 0:
+            raise BatchError(f"{self.path}: could not make an instance")
+        return res, status, messages.raw
 
 
 def _variables(root: ET.Element, fmi_version: int) -> dict:

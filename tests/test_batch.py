@@ -253,3 +253,20 @@ def test_halving_time_of_an_exponential_decay():
     t2 = np.array([0.0, 0.1, 0.2])
     assert halving_time(t2, [1.0, 0.8, 0.4]) == pytest.approx(0.1 + 0.1 * 0.3 / 0.4)   # linear in the step
     assert halving_time(t2, [1.0, 0.9, 0.8]) is None and halving_time(t2, [0.0, 0.0, 0.0]) is None
+
+
+def test_throws_flown_in_chunks_equal_one_call(fmus, monkeypatch):
+    import beermat_fmi.batch as batch
+    lib = batch_library(fmus[("full", 3)])
+    from beermat_fmi.sweep import orientation_throws
+    throws = orientation_throws(7, seed=13)
+    throws[4] = {"m": -1.0}
+    throws.insert(2, {"laminar": "nope"})                 # refused before any C call
+    whole = lib.fly(throws, [0.0, 0.4, 1.0], FULL_OUT)
+    monkeypatch.setattr(batch, "_CHUNK", 3)
+    chunked = lib.fly(throws, [0.0, 0.4, 1.0], FULL_OUT)
+    np.testing.assert_array_equal(whole.values, chunked.values)
+    assert whole.errors == chunked.errors and sum(e is not None for e in whole.errors) == 2
+    assert "unknown laminar 'nope'" in chunked.errors[2] and "m must be > 0" in chunked.errors[5]
+    assert np.isnan(chunked.values[[2, 5]]).all() and not np.isnan(chunked.values[[0, 1, 3, 4, 6, 7]]).any()
+    assert lib.fly([], [0.0, 1.0], ["x"]).values.shape == (0, 2, 1)
