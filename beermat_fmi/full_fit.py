@@ -26,7 +26,7 @@ import casadi as ca
 import numpy as np
 
 from beermat_fmi import shooting
-from beermat_fmi.model.charts import best_chart, state_from_axis
+from beermat_fmi.model.charts import best_chart, state_from_axis, z_chart_initial_conditions
 from beermat_fmi.model.full import PARAMETER_NAMES, STATE_NAMES, full_model
 from beermat_fmi.model.parameters import Aerodynamics, FullParameters
 
@@ -129,10 +129,8 @@ def fmu_start_values(fit: FullFit, i: int) -> dict:
     (the FMU takes the axis and rates in the z chart)."""
     x = fit.initial_states[i]
     _, _, omega, D, _ = (np.array(v).ravel() for v in full_model(fit.chart).invariants(x, fit.parameters.vector()))
-    z = state_from_axis(x[0:3], x[6:9], D, omega, "z")
     values = dict(zip(("x0", "y0", "z0", "vx0", "vy0", "vz0"), map(float, x[[0, 1, 2, 6, 7, 8]])))
-    values.update(theta0=float(z[3]), phi0=float(z[4]), dtheta0=float(z[9]), dphi0=float(z[10]),
-                  dpsi0=float(z[11]))
+    values.update(z_chart_initial_conditions(D, omega))     # regular also for a flat disk (theta = 0)
     values.update(fit.parameters.flat())
     values["laminar"] = fit.laminar
     return values

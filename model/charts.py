@@ -162,6 +162,46 @@ def state_from_axis(position, velocity, D, omega, chart: int | str, psi: float =
 
 
 IC_NAMES = ("x0", "y0", "z0", "vx0", "vy0", "vz0", "theta0", "phi0", "dtheta0", "dphi0", "dpsi0")
+#: sin(theta) below which the z-chart angles of an axis are taken at the pole (theta = 0 or pi)
+POLE_SIN = 1e-9
+
+
+def z_chart_initial_conditions(D, omega) -> dict:
+    """theta0, phi0, dtheta0, dphi0, dpsi0 (the axis and its rates in the z chart, as the FMUs and
+    InitialConditions take them) of the unit axis D and the angular velocity omega (rad/s).
+
+    At the z chart's poles (D = +-e_z, sin theta < POLE_SIN) the angles are singular; there any
+    omega is still represented exactly: dphi0 = 0, dpsi0 = omega . D, and phi0 chosen so that the
+    axis tilts along D_phi(phi0) at dtheta0 = |omega - (omega . D) D|. The result is checked by
+    mapping it back (a ValueError names what does not match)."""
+    D, omega = np.asarray(D, dtype=float).ravel(), np.asarray(omega, dtype=float).ravel()
+    if D.size != 3 or omega.size != 3 or not (np.isfinite(D).all() and np.isfinite(omega).all()):
+        raise ValueError(f"D and omega must be finite 3-vectors, got {D!r}, {omega!r}")
+    if abs(np.linalg.norm(D) - 1) > 1e-9:
+        raise ValueError(f"D must be a unit vector, got |D| = {np.linalg.norm(D)!r}")
+    if math.hypot(D[0], D[1]) >= POLE_SIN:
+        x = state_from_axis(np.zeros(3), np.zeros(3), D, omega, "z")
+        names = ("theta", "phi", "p_theta", "p_phi", "p_psi")
+        values = [float(x[STATE_NAMES.index(n)]) for n in names]
+    else:
+        theta = 0.0 if D[2] > 0 else math.pi
+        a, b = (np.array(axis_frame(theta, phi, "z")[2]).ravel() for phi in (0.0, math.pi / 2))
+        spin = float(omega @ D)
+        tilt = omega - spin * D
+        values = [theta, math.atan2(tilt @ b, tilt @ a), float(np.linalg.norm(tilt)), 0.0, spin]
+    ic = dict(zip(("theta0", "phi0", "dtheta0", "dphi0", "dpsi0"), values))
+    D_back, omega_back = (np.array(v).ravel() for v in _axis_and_omega_function()(
+        [ic.get(n, 0.0) for n in IC_NAMES]))
+    scale = 1.0 + np.linalg.norm(omega)
+    if np.linalg.norm(D_back - D) > 1e-8 or np.linalg.norm(omega_back - omega) > 1e-9 * scale:
+        raise ValueError(f"cannot express D = {D}, omega = {omega} in the z chart (got back {D_back}, {omega_back})")
+    return ic
+
+
+@functools.lru_cache(maxsize=None)
+def _axis_and_omega_function() -> ca.Function:
+    ic = ca.SX.sym("ic", len(IC_NAMES))
+    return ca.Function("axis_and_omega", [ic], list(_initial_axis_and_omega(ic)), ["ic"], ["D", "omega"])
 
 
 def _initial_axis_and_omega(ic):

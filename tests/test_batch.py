@@ -270,3 +270,18 @@ def test_throws_flown_in_chunks_equal_one_call(fmus, monkeypatch):
     assert "unknown laminar 'nope'" in chunked.errors[2] and "m must be > 0" in chunked.errors[5]
     assert np.isnan(chunked.values[[2, 5]]).all() and not np.isnan(chunked.values[[0, 1, 3, 4, 6, 7]]).any()
     assert lib.fly([], [0.0, 1.0], ["x"]).values.shape == (0, 2, 1)
+
+
+def test_a_flat_start_from_axis_and_omega_flies_in_the_fmu(fmus):
+    """A flat disk (D = e_z, singular in the z chart) with any angular velocity, given to the FMU
+    through z_chart_initial_conditions: the FMU starts with that D and spin and tilts along omega x D."""
+    from beermat_fmi.model.charts import z_chart_initial_conditions
+    lib = batch_library(fmus[("full", 3)])
+    D, omega = np.array([0.0, 0.0, 1.0]), np.array([3.0, -4.0, 60.0])
+    ic = z_chart_initial_conditions(D, omega)
+    h = 1e-5
+    r = lib.fly([{**ic, "rtol": 1e-10, "atol": 1e-12}], [0.0, h], ["Dx", "Dy", "Dz", "spin"])
+    assert r.errors == [None]
+    (d0x, d0y, d0z, spin0), (d1x, d1y, d1z, _) = r.values[0]
+    assert np.allclose([d0x, d0y, d0z], D, atol=1e-15) and spin0 == pytest.approx(omega @ D, rel=1e-12)
+    assert np.allclose((np.array([d1x, d1y, d1z]) - D) / h, np.cross(omega, D), rtol=1e-3, atol=1e-3)

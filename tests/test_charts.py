@@ -67,3 +67,28 @@ def test_initial_state_at_the_z_pole_uses_a_regular_chart():
     assert x[11] == pytest.approx(49.0) and x[9] == 0 and x[10] == pytest.approx(0.0, abs=1e-12)
     k, x = initial_state(InitialConditions(theta0=1.0, phi0=0.5, dtheta0=2.0, dphi0=-1.0), chart="z")
     assert k == 2 and x[[3, 4, 9, 10, 11]] == pytest.approx([1.0, 0.5, 2.0, -1.0, 49.0])
+
+
+def _axis_and_omega_numpy(theta, phi, dtheta, dphi, dpsi):
+    """The z chart's D and omega = dtheta D_phi + dphi e_z + dpsi D, typed in NumPy."""
+    D = np.array([math.sin(theta) * math.cos(phi), math.sin(theta) * math.sin(phi), math.cos(theta)])
+    D_phi = np.array([-math.sin(phi), math.cos(phi), 0.0])
+    return D, dtheta * D_phi + dphi * np.array([0.0, 0.0, 1.0]) + dpsi * D
+
+
+@pytest.mark.parametrize("D", [(0, 0, 1), (0, 0, -1), (3e-10, 0, 1), (0.6, 0, 0.8), (0, 0.3, -math.sqrt(0.91)),
+                               (1, 0, 0), (-0.48, 0.6, 0.64)])
+def test_z_chart_initial_conditions_represent_any_axis_and_rate(D):
+    from beermat_fmi.model.charts import z_chart_initial_conditions
+    D = np.asarray(D, float) / np.linalg.norm(D)
+    rng = np.random.default_rng(int(1000 * (D[0] + 2 * D[1] + 3 * D[2])) % 2 ** 32)
+    for omega in [rng.normal(size=3) * 20 for _ in range(5)] + [np.zeros(3), 50 * D]:
+        ic = z_chart_initial_conditions(D, omega)
+        assert all(math.isfinite(v) for v in ic.values())
+        D_back, omega_back = _axis_and_omega_numpy(*(ic[n] for n in ("theta0", "phi0", "dtheta0", "dphi0", "dpsi0")))
+        assert np.allclose(D_back, D, atol=1e-9)
+        assert np.allclose(omega_back, omega, atol=1e-9 * (1 + np.linalg.norm(omega)))   # D within 1e-9 of a pole
+    with pytest.raises(ValueError, match="unit vector"):
+        z_chart_initial_conditions(2 * D, np.zeros(3))
+    with pytest.raises(ValueError, match="finite"):
+        z_chart_initial_conditions(D, [np.nan, 0, 0])
