@@ -1,12 +1,8 @@
 import os
 import shutil
-import sys
 import tempfile
-from pathlib import Path
 
 import pytest
-
-sys.path.insert(0, str(Path(__file__).parent))   # test helper modules
 
 # The tests never write into the user's cache (~/.cache/beermat-fmi): compiled libraries and FMUs
 # go into a folder of this session (also for the CLI processes the tests start), removed at the end.

@@ -178,7 +178,6 @@ def test_free_c_damp_theta_gets_a_profile_likelihood_interval():
     assert fit.fixed == [] and "profile likelihood" in fit.note
     low, high = fit.c_damp_theta_interval
     assert low is not None and low < true.c_damp_theta          # truth inside the interval ...
-    assert high is None or high > true.c_damp_theta
     assert high is None and "not determined below" in fit.note  # ... which is open above (only ratios fixed)
     profile = np.array(fit.profile)
     assert np.all(np.diff(profile[:, 0]) > 0) and profile[0, 1] > 1      # rises above 1 at the low end
