@@ -16,13 +16,14 @@ import ctypes
 import math
 import tempfile
 import threading
-import xml.etree.ElementTree as ET
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from fmpy import read_model_description
 
+from beermat_fmi import simulate
 from beermat_fmi.fmu_build import codegen, compiler
 
 BATCH_C = codegen.C_DIR / "batch.c"
@@ -54,13 +55,11 @@ def supports_batch(path: str | Path) -> bool:
     """True if path is an FMU made by beermat-fmi with its sources (it can be flown in batches)."""
     try:
         with zipfile.ZipFile(path) as z:
-            names = set(z.namelist())
-            if "sources/fmu_common.c" not in names or "modelDescription.xml" not in names:
+            if "sources/fmu_common.c" not in z.namelist():
                 return False
-            root = ET.fromstring(z.read("modelDescription.xml"))
-    except (OSError, zipfile.BadZipFile, ET.ParseError):
+        return read_model_description(str(path), validate=False).generationTool == "beermat-fmi"
+    except Exception:         # not a zip, no or a broken modelDescription.xml: not ours
         return False
-    return root.get("generationTool") == "beermat-fmi"
 
 
 def _compiled(name: str) -> bool:
@@ -91,16 +90,15 @@ class BatchLibrary:
         path = Path(path)
         if not supports_batch(path):
             raise BatchError(f"{path} is not an FMU made by beermat-fmi with its sources; fly it through FMPy")
+        md = read_model_description(str(path), validate=False)
+        identifier = md.coSimulation.modelIdentifier
         with zipfile.ZipFile(path) as z:
-            root = ET.fromstring(z.read("modelDescription.xml"))
             sources = sorted((n, z.read(n)) for n in z.namelist() if _compiled(n))
-            identifier = root.find("CoSimulation").get("modelIdentifier")
             key = compiler.digest_bytes(sources, BATCH_C.read_bytes(), compiler.compiler_id(),
                                         " ".join(compiler.CFLAGS))
             lib_path = compiler.cache_dir() / f"batch-{identifier}-{key}{compiler.shared_library_suffix()}"
             self.warnings = "" if lib_path.exists() else _compile(z, identifier, lib_path)
-        self.fmi_version = 3 if root.get("fmiVersion", "").startswith("3") else 2
-        self.token = root.get("instantiationToken" if self.fmi_version == 3 else "guid")
+        self.fmi_version = 3 if md.fmiVersion.startswith("3") else 2
         lib = ctypes.CDLL(str(lib_path))
         lib.bm_batch_token.restype = ctypes.c_char_p
         lib.bm_batch_start.restype = ctypes.c_double
@@ -109,40 +107,33 @@ class BatchLibrary:
         lib.bm_batch_option.argtypes = [ctypes.c_uint, ctypes.c_int]
         lib.bm_batch.restype = ctypes.c_int
         self._lib = lib
-        sizes = (ctypes.c_int * 5)()
-        if lib.bm_batch_token(sizes).decode() != self.token:
+        if lib.bm_batch_token().decode() != md.guid:      # FMPy keeps FMI 3's instantiationToken there too
             raise BatchError(f"{path}: the compiled sources do not belong to this FMU (token mismatch)")
         self.path, self.library = path, lib_path
-        self._vars = _variables(root, self.fmi_version)
+        #: the FMU's variables by name (FMPy's ModelVariable)
+        self.variables = simulate.variables_by_name(md)
+        self._options = {}                  # String variables: their allowed values, from the C table
+        for v in self.variables.values():
+            if v.type == "String":
+                self._options[v.name] = []
+                while (o := lib.bm_batch_option(v.valueReference, len(self._options[v.name]))) is not None:
+                    self._options[v.name].append(o.decode())
 
-    def variable(self, name: str) -> dict:
+    def variable(self, name: str):
         try:
-            return self._vars[name]
+            return self.variables[name]
         except KeyError:
-            raise ValueError(f"unknown variable {name!r}; valid: {', '.join(self._vars)}") from None
+            raise ValueError(f"unknown variable {name!r}; valid: {', '.join(self.variables)}") from None
 
-    def _code(self, var: dict, value) -> float:
+    def _code(self, var, value) -> float:
         """A start value as the number the batch call takes (a String as its option code)."""
-        if var["type"] == "String":
-            options = []
-            while (o := self._lib.bm_batch_option(var["vr"], len(options))) is not None:
-                options.append(o.decode())
-            if str(value) not in options:
-                raise ValueError(f"unknown {var['name']} {value!r}; valid: {', '.join(options)}")
-            return float(options.index(str(value)))
-        if var["type"] == "Boolean":
-            if isinstance(value, str):
-                if value.lower() not in ("true", "false", "1", "0"):
-                    raise ValueError(f"{var['name']} is Boolean: give true or false, got {value!r}")
-                return float(value.lower() in ("true", "1"))
-            return float(bool(value))
-        try:
-            number = float(value)
-        except (TypeError, ValueError):
-            raise ValueError(f"{var['name']} takes a number, got {value!r}") from None
-        if var["type"] == "Int32" and number != int(number):
-            raise ValueError(f"{var['name']} takes an integer, got {value!r}")
-        return number
+        value = simulate.coerce(var, value)
+        if var.type == "String":
+            options = self._options[var.name]
+            if value not in options:
+                raise ValueError(f"unknown {var.name} {value!r}; valid: {', '.join(options)}")
+            return float(options.index(value))
+        return float(value)
 
     def fly(self, throws: list[dict], times, outputs: list[str], *, t0: float = 0.0) -> BatchResult:
         """Fly every throw (start values by name, over the FMU's defaults) from t0 through times
@@ -156,21 +147,21 @@ class BatchLibrary:
         names = list(dict.fromkeys(n for t in throws for n in t))
         set_vars = [self.variable(n) for n in names]
         for v in set_vars:
-            if v["causality"] not in ("parameter", "input"):
-                raise ValueError(f"{v['name']} is not a start value (causality {v['causality']})")
+            if v.causality not in ("parameter", "input"):
+                raise ValueError(f"{v.name} is not a start value (causality {v.causality})")
         n, errors = len(throws), [None] * len(throws)
         values = np.empty((n, len(names)))
         for j, throw in enumerate(throws):
             for k, v in enumerate(set_vars):
                 try:
-                    values[j, k] = self._code(v, throw[v["name"]]) if v["name"] in throw \
-                        else self._lib.bm_batch_start(v["vr"])
+                    values[j, k] = self._code(v, throw[v.name]) if v.name in throw \
+                        else self._lib.bm_batch_start(v.valueReference)
                 except ValueError as err:
                     errors[j] = str(err)
         todo = [j for j in range(n) if errors[j] is None]
         out = np.full((n, times.size, len(get_vars)), np.nan)
-        set_vr = np.array([v["vr"] for v in set_vars] or [0], dtype=np.uintc)
-        get_vr = np.array([v["vr"] for v in get_vars] or [0], dtype=np.uintc)
+        set_vr = np.array([v.valueReference for v in set_vars] or [0], dtype=np.uintc)
+        get_vr = np.array([v.valueReference for v in get_vars] or [0], dtype=np.uintc)
         for first in range(0, len(todo), _CHUNK):      # bounded buffers (messages: _MSG_LEN per throw)
             rows = todo[first:first + _CHUNK]
             res, status, messages = self._call(np.ascontiguousarray(values[rows]), set_vr, get_vr, len(get_vars),
@@ -198,21 +189,6 @@ class BatchLibrary:
         if failed < 0:
             raise BatchError(f"{self.path}: could not make an instance")
         return res, status, messages.raw
-
-
-def _variables(root: ET.Element, fmi_version: int) -> dict:
-    out = {}
-    if fmi_version == 2:
-        for sv in root.iter("ScalarVariable"):
-            child = next(iter(sv))
-            kind = {"Real": "Float64", "Integer": "Int32"}.get(child.tag, child.tag)
-            out[sv.get("name")] = {"name": sv.get("name"), "vr": int(sv.get("valueReference")), "type": kind,
-                                   "causality": sv.get("causality", "local")}
-    else:
-        for v in root.find("ModelVariables"):
-            out[v.get("name")] = {"name": v.get("name"), "vr": int(v.get("valueReference")), "type": v.tag,
-                                  "causality": v.get("causality", "local")}
-    return out
 
 
 def batch_library(path: str | Path) -> BatchLibrary:

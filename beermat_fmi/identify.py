@@ -177,11 +177,16 @@ def _parameters(t, data, extra) -> tuple[np.ndarray, int]:
     return np.concatenate([t, np.full(pad, t[-1]), data, np.zeros(pad), np.ones(n), np.zeros(pad), extra]), size
 
 
+def _scaled_covariance(J: np.ndarray, rss: float, n: int) -> np.ndarray:
+    """Gauss-Newton covariance pinv(J^T J) scaled by RSS/dof (n samples, J's columns parameters)."""
+    return np.linalg.pinv(J.T @ J) * rss / (n - J.shape[1])
+
+
 def _covariance(kind: str, t, data, extra, q) -> np.ndarray:
     """Gauss-Newton covariance of a closed-form fit at q, scaled by RSS/dof."""
     p, size = _parameters(t, data, extra)
     J, r = (np.array(v) for v in _fit_functions(kind, size)[1](q, p))
-    return np.linalg.pinv(J.T @ J) * float(r.ravel() @ r.ravel()) / (len(t) - len(q))
+    return _scaled_covariance(J, float(r.ravel() @ r.ravel()), len(t))
 
 
 def _least_squares(kind: str, t, data, extra, starts, lbq, ubq) -> tuple[np.ndarray, np.ndarray, float]:
@@ -201,8 +206,7 @@ def _least_squares(kind: str, t, data, extra, starts, lbq, ubq) -> tuple[np.ndar
         raise RuntimeError(f"the closed-form {kind}(t) fit did not converge from any of {len(starts)} starts "
                            f"(IPOPT: {solver.stats()['return_status']}); does the flight look like the model?")
     qhat, J, rss = best
-    cov = np.linalg.pinv(J.T @ J) * rss / (len(t) - qhat.size)
-    return qhat, cov, rss
+    return qhat, _scaled_covariance(J, rss, len(t)), rss
 
 
 def y_start_values(t: np.ndarray, y: np.ndarray) -> tuple[float, float, float]:

@@ -31,6 +31,12 @@ def halving_time(t, tilt) -> float | None:
     return float(t[i - 1] + (a[i - 1] - a[0] / 2) / (a[i - 1] - a[i]) * (t[i] - t[i - 1]))
 
 
+def tilt_variable(names) -> str:
+    """The variable the tilt from backspin comes from: the full model's backspin_angle, else the
+    effective theory's vartheta."""
+    return "backspin_angle" if "backspin_angle" in names else "vartheta"
+
+
 def tilt_from_backspin(name: str, value):
     """The angle from backspin (rad) from the FMU's backspin_angle, or |vartheta + pi/2|."""
     return value if name == "backspin_angle" else np.abs(np.asarray(value, dtype=float) + math.pi / 2)
@@ -62,7 +68,7 @@ class SimulationResult:
 
     def tilt(self) -> np.ndarray:
         """Angle from backspin (rad): the backspin angle, or |vartheta + pi/2| (effective theory)."""
-        name = "backspin_angle" if "backspin_angle" in self.columns else "vartheta"
+        name = tilt_variable(self.columns)
         return tilt_from_backspin(name, self[name])
 
     def stable_time(self) -> float | None:
@@ -109,7 +115,8 @@ class SimulationResult:
         return Path(path)
 
 
-def _variables(md) -> dict:
+def variables_by_name(md) -> dict:
+    """An FMPy model description's variables by name."""
     return {v.name: v for v in md.modelVariables}
 
 
@@ -127,7 +134,11 @@ def coerce(var, value):
         number = float(value)
     except (TypeError, ValueError):
         raise ValueError(f"{var.name} takes a number, got {value!r}") from None
-    return int(number) if var.type in ("Integer", "Int32") else number
+    if var.type in ("Integer", "Int32"):
+        if number != int(number):
+            raise ValueError(f"{var.name} takes an integer, got {value!r}")
+        return int(number)
+    return number
 
 
 def set_value(fmu, fmi_version: int, var, value) -> None:
@@ -146,7 +157,7 @@ def set_value(fmu, fmi_version: int, var, value) -> None:
 
 def start_values(md, preset: str | None = None, values: dict | None = None, rpm=None) -> dict:
     """Validated start values by name: preset disk, then the throw of rpm, then explicit values."""
-    variables = _variables(md)
+    variables = variables_by_name(md)
     settable = sorted(n for n, v in variables.items() if v.causality == "parameter")
     out: dict = {}
     if preset is not None:
@@ -197,7 +208,7 @@ def simulate(fmu: str | Path = "full", *, interface: str = "cs", fmi_version: in
             raise ValueError(f"{name} must be a positive time in s, got {v!r}")
     path = fmu_path(fmu, fmi_version)
     md = read_model_description(str(path))
-    variables = _variables(md)
+    variables = variables_by_name(md)
     sv = start_values(md, preset, values, rpm)
     if wind is not None and "wind_x" not in variables:
         raise ValueError(f"{path.name} has no wind input")

@@ -25,7 +25,7 @@ import numpy as np
 
 from beermat_fmi.fmus import fmu_path
 from beermat_fmi.instances import LOAD_LOCK
-from beermat_fmi.simulate import halving_time, set_value, tilt_from_backspin
+from beermat_fmi.simulate import halving_time, set_value, tilt_from_backspin, tilt_variable
 
 RESULT_FIELDS = ("landing_time", "landing_x", "landing_y", "final_tilt", "final_spin", "final_vh", "tau", "error")
 BACKENDS = ("auto", "batch", "fmpy")
@@ -88,7 +88,7 @@ class ThrowRunner:
                 self.fmu = FMU3Slave(guid=self.md.guid, unzipDirectory=self._dir, modelIdentifier=ident,
                                      instanceName="sweep")
             self.fmu.instantiate(logMessage=lambda env, status, cat, msg: self.messages.append(msg.decode()))
-        self._tilt = "backspin_angle" if "backspin_angle" in self.vars else "vartheta"
+        self._tilt = tilt_variable(self.vars)
         self._spin = "spin" if "spin" in self.vars else None
         self._fresh = True
 
@@ -136,8 +136,8 @@ def _batch_rows(path, stop_time: float, interval, batch: list[dict]) -> list[dic
     """The rows of a batch of throws flown by the FMU's own core in one call."""
     from beermat_fmi.batch import batch_library
     lib = batch_library(path)
-    tilt_name = "backspin_angle" if "backspin_angle" in lib._vars else "vartheta"
-    spin = ["spin"] if "spin" in lib._vars else []
+    tilt_name = tilt_variable(lib.variables)
+    spin = ["spin"] if "spin" in lib.variables else []
     names = ["landed", "t_landing", "x", "y", "vx", "vy", tilt_name, *spin]
     times = _output_times(stop_time, interval)
     result = lib.fly(batch, times, names)
@@ -227,8 +227,9 @@ def choose_backend(path: Path, backend: str = "auto") -> str:
 
 
 def _batches(throws: list[dict], batch_size: int | None, workers: int, backend: str) -> list[tuple]:
-    """(index of the first throw, throws) of tasks of batch_size throws; by default one task per worker (batch: a C call per task costs
-    nothing, and fewer tasks cost Dask less), at most 200 throws per task for fmpy."""
+    """(index of the first throw, throws) of tasks of batch_size throws; by default one task per
+    worker (batch: a C call per task costs nothing, and fewer tasks cost Dask less), at most 200
+    throws per task for fmpy."""
     if batch_size is None:
         per_worker = max(1, math.ceil(len(throws) / workers))
         batch_size = per_worker if backend == "batch" else min(200, per_worker)

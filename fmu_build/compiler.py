@@ -57,13 +57,7 @@ def cache_dir() -> Path:
 
 def digest(paths: list[Path], *extra: str) -> str:
     """A hash of files' contents and extra strings (for cache keys)."""
-    h = hashlib.sha256()
-    for p in sorted(paths, key=lambda p: p.name):
-        h.update(p.name.encode())
-        h.update(p.read_bytes())
-    for e in extra:
-        h.update(e.encode())
-    return h.hexdigest()[:16]
+    return digest_bytes([(p.name, p.read_bytes()) for p in paths], *extra)
 
 
 def digest_bytes(named: list[tuple[str, bytes]], *extra) -> str:

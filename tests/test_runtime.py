@@ -239,3 +239,18 @@ def test_the_tests_never_write_into_the_users_cache():
     from beermat_fmi.fmu_build.compiler import cache_dir
     home_cache = Path.home() / ".cache" / "beermat-fmi"
     assert home_cache not in cache_dir().parents and cache_dir() != home_cache
+
+
+def test_start_values_are_coerced_to_the_variables_type():
+    from types import SimpleNamespace
+    from beermat_fmi.simulate import coerce
+    for kind in ("Integer", "Int32"):
+        var = SimpleNamespace(name="n", type=kind)
+        assert coerce(var, "3") == 3 and isinstance(coerce(var, 4.0), int)
+        with pytest.raises(ValueError, match="n takes an integer, got 1.5"):
+            coerce(var, 1.5)
+    assert coerce(SimpleNamespace(name="b", type="Boolean"), "False") is False
+    with pytest.raises(ValueError, match="b is Boolean"):
+        coerce(SimpleNamespace(name="b", type="Boolean"), "maybe")
+    with pytest.raises(ValueError, match="r takes a number"):
+        coerce(SimpleNamespace(name="r", type="Float64"), "fast")

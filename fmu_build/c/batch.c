@@ -28,9 +28,8 @@ static void capture(Instance *inst, int status, const char *category, const char
     if (status >= ST_ERROR && c->msg && c->msg_len > 0) snprintf(c->msg, c->msg_len, "%s", message);
 }
 
-/* the FMU's token and sizes: n_vars, n_x, n_u, n_p, n_y */
-BATCH_EXPORT const char *bm_batch_token(int *sizes) {
-    sizes[0] = FMU_NVARS; sizes[1] = MODEL_NX; sizes[2] = MODEL_NU; sizes[3] = MODEL_NP; sizes[4] = MODEL_NY;
+/* the FMU's GUID / instantiation token (the sources belong to the FMU whose description names it) */
+BATCH_EXPORT const char *bm_batch_token(void) {
     return FMU_TOKEN;
 }
 
