@@ -23,16 +23,22 @@ def _check(args: argparse.Namespace) -> int:
 
 
 def _build(args: argparse.Namespace) -> int:
-    from beermat_fmi.fmu_build.fmu import build_all
+    from beermat_fmi.fmu_build.fmu import build_fmus
     models = ("full", "effective") if args.model == "all" else (args.model,)
     versions = (2, 3) if args.fmi_version == "all" else (int(args.fmi_version),)
-    paths = build_all(args.out, models, versions)
+    paths = [path for model in models for path in build_fmus(model, args.out, versions)]
     if args.json:
         print(json.dumps({"fmus": [str(p) for p in paths]}))
     else:
         for path in paths:
             print(path)
     return 0
+
+
+def _model_choice(text: str) -> str:
+    if text in ("full", "effective", "all") or ":" in text:
+        return text
+    raise argparse.ArgumentTypeError(f"{text!r}: give full, effective, all or path/to/file.py:function")
 
 
 def _report(args: argparse.Namespace, data: dict) -> int:
@@ -222,9 +228,13 @@ def build_parser() -> argparse.ArgumentParser:
     build = sub.add_parser("build", help="build the FMUs (FMI 2.0 / 3.0, Model Exchange + Co-Simulation)",
                            description="Generate C from the CasADi models, compile it with the system C "
                                        "compiler and pack the FMUs BeerMat-fmi2.fmu, BeerMat-fmi3.fmu, "
-                                       "BeerMatEffective-fmi2.fmu, BeerMatEffective-fmi3.fmu.")
+                                       "BeerMatEffective-fmi2.fmu, BeerMatEffective-fmi3.fmu -- or those of your "
+                                       "own model: --model path/to/file.py:function, where the function "
+                                       "returns a beermat_fmi.fmu_build.OdeModel (writes <Id>-fmi2.fmu, "
+                                       "<Id>-fmi3.fmu).")
     build.add_argument("--out", default="build", help="output folder (default: build)")
-    build.add_argument("--model", choices=("full", "effective", "all"), default="all")
+    build.add_argument("--model", default="all", type=_model_choice,
+                       help="full, effective, all (default) or path/to/file.py:function (your own OdeModel)")
     build.add_argument("--fmi-version", choices=("2", "3", "all"), default="all")
     build.add_argument("--json", action="store_true", help="print the paths as one JSON object")
     build.set_defaults(func=_build)

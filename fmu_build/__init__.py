@@ -1,1 +1,15 @@
-"""FMU export of the CasADi models (FMI 2.0 / 3.0, ME and CS) — built in a later step."""
+"""Any CasADi ODE to FMI 2.0 / 3.0 units with Model Exchange and Co-Simulation (embedded solvers).
+
+Public API: OdeModel (describe states, parameters, inputs, outputs and events with CasADi
+symbols), build_fmus / build_fmu (generate C, compile, pack), load_model
+('path/file.py:function'). The disk models use the same build path through their
+FmuInterface (interface.py), which adds coordinate charts and start values computed from
+parameters.
+"""
+
+from .fmu import BuildError, build_fmu, build_fmus, load_interface
+from .interface import FmuInterface, Variable
+from .ode import OdeModel, load_model
+
+__all__ = ["OdeModel", "build_fmus", "build_fmu", "load_model", "load_interface", "FmuInterface", "Variable",
+           "BuildError"]

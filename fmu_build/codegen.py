@@ -58,7 +58,14 @@ class ModelSpec:
     variant_param: int | None = None
     state_names: tuple = ()
     output_names: tuple = ()
+    resets: dict = field(default_factory=dict)
     extra: list = field(default_factory=list)   # further Functions to generate (FMI derivatives)
+
+    def __post_init__(self):
+        bad = [i for i in self.resets if not 0 <= i < max(self.n_event, 0) or i in (self.stop_event, self.chart_event)]
+        if bad:
+            raise ValueError(f"{self.identifier}: reset events {bad} are not separate event indicators "
+                             f"(0 .. {self.n_event - 1}, not the stop or chart event)")
 
     @property
     def n_chart(self) -> int:
@@ -172,6 +179,22 @@ def _events_c(events: list[ca.Function]) -> str:
 """
 
 
+def _resets_c(spec: ModelSpec) -> str:
+    """model_reset over the per-event reset Functions (the same in every chart)."""
+    cases = "".join(f"    case {i}: return call_{spec.resets[i].name()}(arg, res) ? -1 : 1;\n" for i in sorted(spec.resets))
+    return f"""
+int model_reset(int event, int chart, double t, const double *x, const double *u, const double *p,
+                double *x_new, double *stop) {{
+    const double *arg[4] = {{&t, x, u, p}};
+    double *res[2] = {{x_new, stop}};
+    (void)chart; (void)arg; (void)res;
+    switch (event) {{
+{cases}    default: return 0;
+    }}
+}}
+"""
+
+
 def generate(spec: ModelSpec, out_dir: Path) -> list[Path]:
     """Write the model's C sources into out_dir; return their paths."""
     out_dir = Path(out_dir)
@@ -179,8 +202,9 @@ def generate(spec: ModelSpec, out_dir: Path) -> list[Path]:
     ident = spec.identifier
     jacs = spec.jacobians()
     events = spec.event_rates()
+    resets = [spec.resets[i] for i in sorted(spec.resets)]
     functions = [*spec.rhs, *jacs, *spec.outputs, *events, *spec.chart_next, *spec.chart_change.values(),
-                 *spec.extra]
+                 *resets, *spec.extra]
     cg = ca.CodeGenerator(f"{ident}_casadi.c", {"with_header": True, "with_export": False,
                                                  "casadi_real": "double", "casadi_int": "int"})
     for f in functions:
@@ -203,6 +227,7 @@ def generate(spec: ModelSpec, out_dir: Path) -> list[Path]:
 #define MODEL_NEVENT {spec.n_event}
 #define MODEL_STOP_EVENT {-1 if spec.stop_event is None else spec.stop_event}
 #define MODEL_CHART_EVENT {-1 if spec.chart_event is None else spec.chart_event}
+#define MODEL_RESET_MASK {sum(1 << i for i in spec.resets)}u
 #endif
 """
     (out_dir / "model_config.h").write_text(config)
@@ -227,6 +252,7 @@ int model_mode(int chart, const double *p) {{
     else:
         glue.append("\nint model_mode(int chart, const double *p) { (void)p; return chart; }\n")
     glue.append(_events_c(events))
+    glue.append(_resets_c(spec))
     glue.append(f"""
 int model_rhs(int chart, double t, const double *x, const double *u, const double *p, double *xdot) {{
     const double *arg[4] = {{&t, x, u, p}};

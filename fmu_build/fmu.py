@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import hashlib
 import html
+import re
 import shutil
 import tempfile
 import zipfile
@@ -24,14 +25,38 @@ from .interface import DEFAULT_RTOL, FmuInterface, Variable, effective_interface
 from .shared_lists import CAUSALITIES, SETTINGS, VARIABLE_KINDS, VARIABLE_TYPES
 
 MODELS = {"full": full_interface, "effective": effective_interface}
+#: the most states the embedded solvers take (SOLVER_MAX_N in c/solver.h)
+SOLVER_MAX_N = 16
 FMI_HEADERS = {2: ["fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"],
                3: ["fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h"]}
 SHARED_C = ["solver.c", "solver.h", "model.h", "model_problem.c", "model_problem.h", "fmu_common.c",
             "fmu_common.h", "fmu_types.h", "state_io.h"]
-BASE_UNITS = {"m": {"m": 1}, "kg": {"kg": 1}, "s": {"s": 1}, "m/s": {"m": 1, "s": -1},
-              "m/s2": {"m": 1, "s": -2}, "rad": {"rad": 1}, "rad/s": {"rad": 1, "s": -1},
-              "rad/s2": {"rad": 1, "s": -2}, "kg/m3": {"kg": 1, "m": -3},
-              "Pa.s": {"kg": 1, "m": -1, "s": -1}, "N.m": {"kg": 1, "m": 2, "s": -2}, "1/s": {"s": -1}}
+#: the SI base units FMI knows (BaseUnit attributes) and derived units in them
+_SI_BASE = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+_SI_DERIVED = {"N": {"kg": 1, "m": 1, "s": -2}, "J": {"kg": 1, "m": 2, "s": -2}, "W": {"kg": 1, "m": 2, "s": -3},
+               "Pa": {"kg": 1, "m": -1, "s": -2}, "Hz": {"s": -1}, "V": {"kg": 1, "m": 2, "s": -3, "A": -1},
+               "C": {"s": 1, "A": 1}, "Ohm": {"kg": 1, "m": 2, "s": -3, "A": -2}, "1": {}}
+_UNIT_FACTOR = re.compile(r"^([A-Za-z]+?)(-?\d+)?$")
+
+
+def base_units(unit: str) -> dict:
+    """SI exponents of a unit written as factors joined by '.' (times) and '/' (divided by), each with an
+    optional integer power: 'm/s2', 'kg.m2', 'N.m', 'Pa.s', '1/s'. Unknown symbols are an error."""
+    exponents: dict = {}
+    for i, part in enumerate(unit.split("/")):
+        if i > 1:
+            raise BuildError(f"unit {unit!r}: at most one '/'")
+        for factor in part.split("."):
+            m = _UNIT_FACTOR.match(factor) if factor != "1" else None
+            if factor == "1":
+                continue
+            if not m or (m.group(1) not in _SI_BASE and m.group(1) not in _SI_DERIVED):
+                raise BuildError(f"unit {unit!r}: unknown factor {factor!r} (SI symbols: "
+                                 f"{', '.join((*_SI_BASE, *_SI_DERIVED))}, joined by '.' and '/', powers as 'm2')")
+            power = int(m.group(2) or 1) * (-1 if i else 1)
+            for base, e in ({m.group(1): 1} if m.group(1) in _SI_BASE else _SI_DERIVED[m.group(1)]).items():
+                exponents[base] = exponents.get(base, 0) + e * power
+    return {b: exponents[b] for b in _SI_BASE if exponents.get(b)}
 
 
 class BuildError(RuntimeError):
@@ -42,13 +67,30 @@ def fmu_filename(interface: FmuInterface, fmi_version: int) -> str:
     return f"{interface.identifier}-fmi{fmi_version}.fmu"
 
 
-def load_interface(model: str) -> FmuInterface:
-    if model not in MODELS:
-        raise ValueError(f"unknown model {model!r}; valid: {', '.join(MODELS)}")
-    itf = MODELS[model]()
+def load_interface(model) -> FmuInterface:
+    """The FmuInterface of a model: 'full' or 'effective' (the disk), 'path/file.py:function', an OdeModel
+    or an FmuInterface."""
+    from .ode import OdeModel, load_model
+    if isinstance(model, str):
+        if model in MODELS:
+            model = MODELS[model]()
+        elif ":" in model:
+            model = load_model(model)
+        else:
+            raise ValueError(f"unknown model {model!r}; valid: {', '.join(MODELS)} or path/to/file.py:function")
+    itf = model.interface() if isinstance(model, OdeModel) else model
+    if not isinstance(itf, FmuInterface):
+        raise ValueError(f"cannot build an FMU from {type(model).__name__}; give an OdeModel or an FmuInterface")
+    if itf.spec.n_x > SOLVER_MAX_N:
+        raise BuildError(f"{itf.identifier}: {itf.spec.n_x} states; the embedded solvers take at most {SOLVER_MAX_N}")
+    if itf.spec.n_y < 1:
+        raise BuildError(f"{itf.identifier}: no outputs (give a state output=True or an output)")
     events = sorted(v.index for v in itf.by_kind("event"))
     if events != list(range(itf.spec.n_event)):
         raise BuildError(f"{itf.identifier}: event indicator variables {events} for {itf.spec.n_event} indicators")
+    for v in itf.variables:
+        if v.unit:
+            base_units(v.unit)
     return itf
 
 
@@ -108,7 +150,8 @@ def _fmu_c(itf: FmuInterface, dd, ad, init) -> tuple[str, str]:
         rows.append(f'    {{"{v.name}", T_{v.type.upper()}, K_{v.kind.upper()}, {v.index}, '
                     f'C_{v.causality.upper()}, {_c_number(start)}, {_c_number(v.low or 0.0)}, '
                     f'{_c_number(v.high or 0.0)}, {int(v.low is not None)}, {int(v.low_open)}, '
-                    f'{int(v.high is not None)}, {options}, {n_options}}},')
+                    f'{int(v.high is not None)}, {options}, {n_options}, '
+                    f'{-1 if v.start_ic is None else v.start_ic}}},')
     assert all(v.type in VARIABLE_TYPES and v.kind in VARIABLE_KINDS and v.causality in CAUSALITIES
                for v in itf.variables)
     state_out = [spec.output_names.index(n) if n in spec.output_names else -1 for n in spec.state_names]
@@ -212,7 +255,7 @@ def _dependencies(itf: FmuInterface) -> dict:
         xu = ca.vertcat(x, u)
         for S, target in ((ca.jacobian(f, xu).sparsity(), dx_xu), (ca.jacobian(y, xu).sparsity(), dy_xu)):
             target.update(zip(S.get_triplet()[0], S.get_triplet()[1]))
-        xk = itf.init[k](ic)
+        xk = itf.init[k if itf.initial_chart is not None else 0](ic)   # a step event's charts start in 0
         f0, y0 = spec.rhs[m](t, xk, u, p), spec.outputs[k](t, xk, u, p)
         for expr, target in ((f0, dx0), (y0, dy0), (xk, x0d)):
             S = ca.jacobian(expr, known_init).sparsity()
@@ -235,6 +278,7 @@ def _structure(itf: FmuInterface):
     state = {v.index: v for v in itf.by_kind("state")}
     inp = {v.index: v for v in itf.by_kind("input")}
     icv = {v.index: v for v in itf.by_kind("ic")}
+    icv.update({v.start_ic: v for v in itf.variables if v.start_ic is not None})
     par = {v.index: v for v in itf.by_kind("param")}
 
     def xu_var(j):
@@ -265,7 +309,8 @@ def _structure(itf: FmuInterface):
     initial = []
     for v in itf.variables:
         if v.kind == "state":
-            initial.append((v, deps(dep["x0"], v.index, init_var)))
+            if v.initial != "exact":
+                initial.append((v, deps(dep["x0"], v.index, init_var)))
         elif v.kind == "der":
             initial.append((v, deps(dep["dx0"], v.index, init_var)))
         elif v.kind == "output":
@@ -291,7 +336,7 @@ def _fmt(x) -> str:
 
 def _units_xml(itf: FmuInterface) -> str:
     used = sorted({v.unit for v in itf.variables if v.unit})
-    items = "".join(f'    <Unit name="{u}"><BaseUnit{_attrs(**BASE_UNITS[u])}/></Unit>\n' for u in used)
+    items = "".join(f'    <Unit name="{u}"><BaseUnit{_attrs(**base_units(u))}/></Unit>\n' for u in used)
     return f"  <UnitDefinitions>\n{items}  </UnitDefinitions>\n"
 
 
@@ -333,7 +378,9 @@ def model_description(itf: FmuInterface, fmi_version: int, sources: list[str]) -
     src = "".join(f'      <File name="{s}"/>\n' for s in sources if s.endswith(".c"))
     cats = ('  <LogCategories>\n    <Category name="logEvents" description="events: initialization, chart changes, stop events"/>\n'
             '    <Category name="logStatusError" description="errors"/>\n  </LogCategories>\n')
-    default = f'  <DefaultExperiment startTime="0" stopTime="2" tolerance="{DEFAULT_RTOL!r}" stepSize="0.002"/>\n'
+    exp = itf.experiment
+    default = (f'  <DefaultExperiment startTime="0" stopTime="{_fmt(exp["stopTime"])}" tolerance="{DEFAULT_RTOL!r}" '
+               f'stepSize="{_fmt(exp["stepSize"])}"/>\n')
     n_event = itf.spec.n_event
     if fmi_version == 2:
         head = (f'<?xml version="1.0" encoding="UTF-8"?>\n<fmiModelDescription fmiVersion="2.0"'
@@ -448,8 +495,9 @@ def platform_dir(fmi_version: int) -> str:
     return fmpy.platform if fmi_version == 2 else fmpy.platform_tuple
 
 
-def build_fmu(model: str, fmi_version: int, out_dir: Path | str = "build", extra_cflags=None) -> Path:
-    """Build one FMU; returns its path. Compiler warnings fail the build."""
+def build_fmu(model, fmi_version: int, out_dir: Path | str = "build", extra_cflags=None) -> Path:
+    """Build one FMU of `model` (see load_interface) into out_dir; returns its path. Compiler warnings fail
+    the build."""
     if fmi_version not in (2, 3):
         raise ValueError(f"unknown FMI version {fmi_version!r}; valid: 2, 3")
     itf = load_interface(model)
@@ -480,6 +528,13 @@ def build_fmu(model: str, fmi_version: int, out_dir: Path | str = "build", extra
                     z.write(path, path.relative_to(root).as_posix())
         shutil.move(str(tmp_zip), target)
     return target
+
+
+def build_fmus(model, out_dir: Path | str = "build", versions=(2, 3)) -> list[Path]:
+    """The FMI 2.0 and 3.0 FMUs (each with Model Exchange and Co-Simulation) of one model: an OdeModel,
+    an FmuInterface, 'full', 'effective' or 'path/to/file.py:function'. Returns their paths."""
+    itf = load_interface(model)
+    return [build_fmu(itf, v, out_dir) for v in versions]
 
 
 def build_all(out_dir: Path | str = "build", models=("full", "effective"), versions=(2, 3)) -> list[Path]:

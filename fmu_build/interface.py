@@ -50,6 +50,7 @@ class Variable:
     derivative_of: int | None = None   # vr of the state (derivatives)
     nominal: float | None = None
     options: tuple = ()         # String variables: the allowed values
+    start_ic: int | None = None # a state whose start value is settable: its index in the initial conditions
     vr: int = -1
 
 
@@ -63,6 +64,7 @@ class FmuInterface:
     init: list                  # per chart: ic -> x (the initial state in that chart)
     initial_chart: ca.Function | None = None    # ic -> the chart to start in (charted models)
     notes: str = ""             # for the FMU's documentation: what the events do
+    experiment: dict = field(default_factory=lambda: dict(stopTime=2.0, stepSize=0.002))   # DefaultExperiment (s)
 
     def __post_init__(self):
         for vr, v in enumerate(self.variables):

@@ -1,6 +1,7 @@
 /* The model-independent FMU core (see fmu_common.h). */
 #include "fmu_common.h"
 
+#include <float.h>
 #include <math.h>
 #include <stddef.h>
 #include <stdarg.h>
@@ -113,7 +114,7 @@ static double setting_real(const Instance *inst, int code) {
     return vr >= 0 ? inst->real[vr] : NAN;
 }
 
-static const char *setting_name(int code) {
+static inline const char *setting_name(int code) {
     int vr = setting_vr(code);
     return vr >= 0 ? fmu_vars[vr].name : "?";
 }
@@ -132,6 +133,8 @@ static void apply_start_values(Instance *inst) {
     }
     inst->chart = 0;
     inst->stopped = inst->terminated = inst->derived_valid = inst->solver_ready = inst->rtol_user_set = 0;
+    inst->n_fast_resets = 0;
+    inst->last_reset_time = -DBL_MAX;   /* no reset yet */
     inst->time = inst->t_start = inst->last_successful_time = inst->t_stop = 0.0;
     memset(inst->x, 0, sizeof inst->x);
 }
@@ -199,7 +202,7 @@ static int validate(Instance *inst) {
     return ST_OK;
 }
 
-static int event_indicators(const Instance *inst, double *g, double *gdot) {
+static inline int event_indicators(const Instance *inst, double *g, double *gdot) {
 #if MODEL_NEVENT > 0
     return model_events(inst->chart, inst->time, inst->x, inst->u, inst->p, g, gdot);
 #else
@@ -215,13 +218,16 @@ static const char *event_name(int i) {
     return "event indicator";
 }
 
-static void stop_motion(Instance *inst, const char *how) {
+/* the motion stops (outputs frozen from now on); `event`: the indicator that stopped it */
+static void stop_motion_by(Instance *inst, int event, const char *how) {
     inst->stopped = 1;
     inst->t_stop = inst->time;
     inst->derived_valid = 0;
-    fmu_logf(inst, ST_OK, "logEvents", "stop event (%s) %s at t = %.17g s", event_name(MODEL_STOP_EVENT), how,
-             inst->time);
+    fmu_logf(inst, ST_OK, "logEvents", "%s event (%s) %s at t = %.17g s", event == MODEL_STOP_EVENT ? "stop" : "reset",
+             event_name(event), how, inst->time);
 }
+
+static void stop_motion(Instance *inst, const char *how) { stop_motion_by(inst, MODEL_STOP_EVENT, how); }
 
 /* the initial state; with the stop event on, a start beyond it is an error and one on it (moving
  * further) stops at once */
@@ -229,6 +235,7 @@ static int initial_state(Instance *inst) {
     double ic[FMU_NIC > 0 ? FMU_NIC : 1];
     for (int vr = 0; vr < FMU_NVARS; vr++)
         if (fmu_vars[vr].kind == K_IC) ic[fmu_vars[vr].index] = inst->real[vr];
+        else if (fmu_vars[vr].start_ic >= 0) ic[fmu_vars[vr].start_ic] = inst->real[vr];
     fill_parameters(inst);
     inst->stopped = 0;
     inst->t_stop = 0.0;
@@ -336,6 +343,9 @@ static int settable(Instance *inst, const FmuVar *v, const char *function) {
     switch (v->causality) {
     case C_PARAMETER: allowed = MODE_INSTANTIATED | MODE_INIT; break;
     case C_INPUT: allowed = MODES_SET; break;
+    case C_OUTPUT: case C_LOCAL:
+        if (v->start_ic >= 0) { allowed = MODE_INSTANTIATED | MODE_INIT; break; }   /* a state's start value */
+        /* fall through */
     default:
         return error(inst, "%s: %s is not settable (causality %s)", function, v->name,
                      v->causality == C_OUTPUT ? "output" : v->causality == C_INDEPENDENT ? "independent" : "local");
@@ -506,6 +516,85 @@ int fmu_set_string(Instance *inst, const unsigned *vr, size_t n, const char *con
     return ST_OK;
 }
 
+/* ---- reset events ---- */
+/* resets closer together than this (s), ZENO_RESETS times in a row, are an accumulation (Zeno) */
+#define ZENO_INTERVAL 1e-9
+#define ZENO_RESETS 3
+/* a Co-Simulation step handles at most this many events (then fails, never hangs) */
+#define MAX_EVENTS_PER_STEP 100000
+
+/* The reset events due now (indicator at or beyond 0 and not moving back), in index order: the
+ * state is replaced by the reset's; *changed says whether it was. A crossing found late (more than
+ * ZENO_INTERVAL ago by the indicator's rate: an importer that stepped past it) is reset where it
+ * happened -- the state taken back to the crossing, reset, and carried forward again (first order)
+ * -- so a late event neither gains nor loses what the motion did meanwhile. The motion stops after a
+ * reset that says so, after one the indicator does not move back from, or at the ZENO_RESETS-th
+ * reset in a row within ZENO_INTERVAL of the one before: the events accumulate (Zeno). */
+static int apply_resets(Instance *inst, int *changed) {
+    *changed = 0;
+#if MODEL_RESET_MASK
+    double g[MODEL_NEVENT], gdot[MODEL_NEVENT], lag = fmax(ZENO_INTERVAL, 1e-12 * fabs(inst->time));
+    if (inst->stopped) return ST_OK;
+    if (event_indicators(inst, g, gdot))
+        return error(inst, "evaluating the event indicators failed at t = %.17g s", inst->time);
+    for (int i = 0; i < MODEL_NEVENT && !inst->stopped; i++) {
+        if (!((MODEL_RESET_MASK >> i) & 1u) || !(g[i] <= 0 && gdot[i] <= 0)) continue;
+        double late = (gdot[i] < 0 && g[i] < gdot[i] * lag) ? g[i] / gdot[i] : 0.0;   /* s since the crossing */
+        double xc[MODEL_NX], xn[MODEL_NX], dx[MODEL_NX], stop = 0.0;
+        memcpy(xc, inst->x, sizeof xc);
+        if (late > 0) {
+            if (model_rhs(inst->chart, inst->time, inst->x, inst->u, inst->p, dx))
+                return error(inst, "evaluating the derivatives failed at t = %.17g s", inst->time);
+            for (int k = 0; k < MODEL_NX; k++) xc[k] -= late * dx[k];
+        }
+        if (model_reset(i, inst->chart, inst->time - late, xc, inst->u, inst->p, xn, &stop) != 1)
+            return error(inst, "the reset of %s failed at t = %.17g s", event_name(i), inst->time);
+        if (late > 0) {
+            if (model_rhs(inst->chart, inst->time, xn, inst->u, inst->p, dx))
+                return error(inst, "evaluating the derivatives failed at t = %.17g s", inst->time);
+            for (int k = 0; k < MODEL_NX; k++) xn[k] += late * dx[k];
+        }
+        for (int k = 0; k < MODEL_NX; k++)
+            if (!isfinite(xn[k])) return error(inst, "the reset of %s gives a non-finite state %d at t = %.17g s",
+                                               event_name(i), k, inst->time);
+        memcpy(inst->x, xn, sizeof xn);
+        inst->derived_valid = 0;
+        *changed = 1;
+        inst->n_fast_resets = inst->time - late - inst->last_reset_time < ZENO_INTERVAL ? inst->n_fast_resets + 1 : 0;
+        inst->last_reset_time = inst->time - late;
+        if (late > 0)
+            fmu_logf(inst, ST_OK, "logEvents", "reset event (%s) at t = %.17g s, found %.3g s late", event_name(i),
+                     inst->time - late, late);
+        else
+            fmu_logf(inst, ST_OK, "logEvents", "reset event (%s) at t = %.17g s", event_name(i), inst->time);
+        if (stop > 0) { stop_motion_by(inst, i, "stops the motion after its reset"); break; }
+        if (inst->n_fast_resets + 1 >= ZENO_RESETS) {
+            stop_motion_by(inst, i, "accumulates (Zeno: resets less than 1e-9 s apart); the motion stops");
+            break;
+        }
+        if (event_indicators(inst, g, gdot))
+            return error(inst, "evaluating the event indicators failed at t = %.17g s", inst->time);
+        if (g[i] <= 0 && gdot[i] <= 0) {
+            stop_motion_by(inst, i, "does not move the motion back (Zeno: the events accumulate); the motion stops");
+            break;
+        }
+    }
+#else
+    (void)inst;
+#endif
+    return ST_OK;
+}
+
+/* the terminal event is due at the current state (Co-Simulation: at a located event) */
+static int stop_due(Instance *inst) {
+#if MODEL_STOP_EVENT >= 0
+    return !inst->stopped && stop_event_on(inst) && event_value(inst, MODEL_STOP_EVENT) <= 0;
+#else
+    (void)inst;
+    return 0;
+#endif
+}
+
 /* ---- Model Exchange ---- */
 int fmu_set_time(Instance *inst, double t) {
     if (fmu_check(inst, F_SET_TIME)) return ST_ERROR;
@@ -607,10 +696,26 @@ static int chart_event_due(Instance *inst) {
 #endif
 }
 
+/* a reset indicator lies beyond 0, moving further, and crossed it more than ZENO_INTERVAL ago (by
+ * its rate): an event the importer did not locate (a bounce shorter than its step; a located root
+ * lies within the importer's time resolution) is due now, so the motion never passes through it */
+static int missed_reset_due(Instance *inst) {
+#if MODEL_RESET_MASK
+    double g[MODEL_NEVENT], gdot[MODEL_NEVENT];
+    double lag = fmax(ZENO_INTERVAL, 1e-12 * fabs(inst->time));
+    if (inst->stopped || event_indicators(inst, g, gdot)) return 0;
+    for (int i = 0; i < MODEL_NEVENT; i++)
+        if (((MODEL_RESET_MASK >> i) & 1u) && gdot[i] < 0 && g[i] < gdot[i] * lag) return 1;
+#else
+    (void)inst;
+#endif
+    return 0;
+}
+
 int fmu_completed_integrator_step(Instance *inst, int *enter_event_mode, int *terminate) {
     if (fmu_check(inst, F_COMPLETED_STEP)) return ST_ERROR;
     *terminate = 0;
-    *enter_event_mode = chart_event_due(inst);
+    *enter_event_mode = chart_event_due(inst) || missed_reset_due(inst);
     return ST_OK;
 }
 
@@ -623,6 +728,12 @@ int fmu_update_discrete_states(Instance *inst, int *states_changed, int *termina
         stop_motion(inst, "reached");
         *states_changed = 1;
         if (setting_int(inst, S_TERMINATE_ON_STOP, 0)) { *terminate = 1; inst->terminated = 1; }
+    }
+    if (!inst->stopped) {
+        int reset;
+        if (apply_resets(inst, &reset)) return ST_ERROR;
+        if (reset) *states_changed = 1;
+        if (inst->stopped && setting_int(inst, S_TERMINATE_ON_STOP, 0)) { *terminate = 1; inst->terminated = 1; }
     }
     if (!inst->stopped) {
         int from = inst->chart, r = model_chart_update(&inst->chart, inst->x);
@@ -686,28 +797,43 @@ int fmu_do_step(Instance *inst, double t, double h, int *terminate, int *returne
         inst->time = inst->last_successful_time = target;
         return ST_OK;
     }
-    SolverStatus st = solver_advance(&inst->solver, target);
-    if (st == SOLVER_ERROR) {                  /* where it failed */
-        inst->chart = inst->ctx.chart;
-        memcpy(inst->x, inst->solver.x, sizeof inst->x);
-        inst->time = inst->last_successful_time = inst->solver.t;
-        return solver_failure(inst);
-    }
-    inst->chart = model_output_chart(&inst->ctx, &inst->solver);
-    memcpy(inst->x, inst->solver.x_out, sizeof inst->x);
-    inst->time = inst->solver.t_out;
-    if (st == SOLVER_EVENT) {
-        stop_motion(inst, "reached");
-        inst->last_successful_time = inst->time;
-        if (setting_int(inst, S_TERMINATE_ON_STOP, 0)) {
-            inst->terminated = *terminate = 1;
-            return inst->fmi_version == 2 ? ST_DISCARD : ST_OK;
+    for (long events = 0;; events++) {
+        if (events > MAX_EVENTS_PER_STEP)
+            return error(inst, "%s: more than %d events in one communication step at t = %.17g s (events accumulate?)",
+                         fn, MAX_EVENTS_PER_STEP, inst->time);
+        SolverStatus st = solver_advance(&inst->solver, target);
+        if (st == SOLVER_ERROR) {                  /* where it failed */
+            inst->chart = inst->ctx.chart;
+            memcpy(inst->x, inst->solver.x, sizeof inst->x);
+            inst->time = inst->last_successful_time = inst->solver.t;
+            return solver_failure(inst);
         }
-        if (inst->fmi_version == 3 && inst->early_return_allowed) {
-            *returned_early = 1;
-            return ST_OK;
+        inst->chart = model_output_chart(&inst->ctx, &inst->solver);
+        memcpy(inst->x, inst->solver.x_out, sizeof inst->x);
+        inst->time = inst->solver.t_out;
+        inst->derived_valid = 0;
+        if (st != SOLVER_EVENT) break;
+        int reset = 0;
+        if (stop_due(inst)) stop_motion(inst, "reached");
+        else if (apply_resets(inst, &reset)) { inst->mode = MODE_ERROR; return ST_ERROR; }
+        if (inst->stopped) {
+            inst->last_successful_time = inst->time;
+            if (setting_int(inst, S_TERMINATE_ON_STOP, 0)) {
+                inst->terminated = *terminate = 1;
+                return inst->fmi_version == 2 ? ST_DISCARD : ST_OK;
+            }
+            if (inst->fmi_version == 3 && inst->early_return_allowed) {
+                *returned_early = 1;
+                return ST_OK;
+            }
+            inst->time = target;   /* at rest until the end of the step */
+            break;
         }
-        inst->time = target;   /* at rest until the end of the step */
+        /* a reset (or an indicator that turned back by itself): the method restarts from here */
+        inst->ctx.chart = inst->ctx.prev_chart = inst->chart;
+        solver_reset_state(&inst->solver, inst->time, inst->x);
+        inst->solver.h = 0.0;     /* a new initial step: the motion after an event is a new problem */
+        if (!(inst->time < target)) break;
     }
     inst->last_successful_time = inst->time;
     return ST_OK;
@@ -787,11 +913,13 @@ int fmu_adjoint(Instance *inst, const unsigned *unknowns, size_t n_unknown,
  *   magic "BMFMUST1", format version, token (48 bytes), FMI version, interface (1 CS, 0 ME),
  *   FMU_NVARS, MODEL_NX, MODEL_NU, MODEL_NCHART, total size in bytes,
  *   mode, real[FMU_NVARS], ival[FMU_NVARS], time, t_start, last_successful_time, t_stop, x, u,
- *   chart, stopped, terminated, rtol_user_set, solver_ready, the solver's state (zeros if not ready),
+ *   chart, stopped, terminated, rtol_user_set, solver_ready, the solver's two charts, the solver's state
+ *   (zeros if not ready), the reset history (last_reset_time, n_fast_resets),
  *   FNV-1a checksum of everything before it. */
 #define STATE_MAGIC 0x315453554d464d42ull     /* "BMFMUST1" */
 #define STATE_FORMAT 1
 #define STATE_TOKEN_WORDS 6
+#define STATE_RESET_WORDS 2
 
 static void write_state(const Instance *inst, StateWriter *w, size_t total_size) {
     char token[8 * STATE_TOKEN_WORDS] = {0};
@@ -821,6 +949,7 @@ static void write_state(const Instance *inst, StateWriter *w, size_t total_size)
         solver_save(&blank, &count);
         for (size_t i = 0; i < count.pos / 8; i++) sw_u64(w, 0);
     }
+    sw_f64(w, inst->last_reset_time); sw_int(w, inst->n_fast_resets);      /* STATE_RESET_WORDS */
 }
 
 size_t fmu_serialized_size(void) {
@@ -921,6 +1050,13 @@ static int read_state(Instance *inst, const unsigned char *buf, size_t size, con
     for (int i = 0; i < MODEL_NU && !bad; i++) if (!isfinite(tmp->u[i])) bad = "u (inputs)";
     long long chart = sr_int(&r), stopped = sr_int(&r), terminated = sr_int(&r), rtol_set = sr_int(&r),
               ready = sr_int(&r), solver_chart = sr_int(&r), prev_chart = sr_int(&r);
+    {   /* the reset history: the last words before the checksum */
+        StateReader h = {buf, size, size - 8 - 8 * STATE_RESET_WORDS, 0, ""};
+        tmp->last_reset_time = sr_f64(&h);
+        long long fast = sr_int(&h);
+        if (!bad && (isnan(tmp->last_reset_time) || fast < 0 || fast >= ZENO_RESETS)) bad = "reset history";
+        tmp->n_fast_resets = (int)fast;
+    }
     if (!bad && (chart < 0 || chart >= MODEL_NCHART)) bad = "chart";
     if (!bad && (solver_chart < 0 || solver_chart >= MODEL_NCHART || prev_chart < 0 || prev_chart >= MODEL_NCHART))
         bad = "solver chart";

@@ -47,6 +47,8 @@ struct Instance {
     double time, t_start, last_successful_time, t_stop;
     double x[MODEL_NX], u[MODEL_NU > 0 ? MODEL_NU : 1];
     int chart, stopped, terminated;
+    double last_reset_time;     /* of the last state reset (reset events) */
+    int n_fast_resets;          /* resets in a row, each within ZENO_INTERVAL of the one before */
     int rtol_user_set;          /* rtol set by SetReal: an importer's tolerance does not override it */
     int solver_ready;
     Solver solver;

@@ -16,6 +16,7 @@ typedef struct {
     int has_low, low_open, has_high;
     const char *const *options;    /* String variables: the allowed values; the code is the index */
     int n_options;
+    int start_ic;                  /* a state whose start value is settable: its index in ic, else -1 */
 } FmuVar;
 
 #endif

@@ -9,7 +9,8 @@
 
 /* MODEL_NX, MODEL_NU, MODEL_NP, MODEL_NY, MODEL_NCHART, MODEL_NEVENT,
  * MODEL_STOP_EVENT (index of the terminal event indicator, or -1),
- * MODEL_CHART_EVENT (index of the chart-boundary indicator, or -1) */
+ * MODEL_CHART_EVENT (index of the chart-boundary indicator, or -1),
+ * MODEL_RESET_MASK (bit i set: event indicator i resets the state where it falls through 0) */
 #include "model_config.h"
 
 /* the mode of the equations: chart * MODEL_NVARIANT + the variant chosen in p (-1 if invalid) */
@@ -24,6 +25,10 @@ int model_outputs(int chart, double t, const double *x, const double *u, const d
 /* the event indicators g (MODEL_NEVENT of them) and their time derivatives gdot (gdot may be NULL) */
 int model_events(int chart, double t, const double *x, const double *u, const double *p,
                  double *g, double *gdot);
+/* the state reset of event indicator `event` at (t, x): x_new, and *stop > 0 if the motion stops
+ * after it; 1 if the indicator has a reset, 0 if not, -1 on error */
+int model_reset(int event, int chart, double t, const double *x, const double *u, const double *p,
+                double *x_new, double *stop);
 /* re-express x in a better chart if the current one nears its pole: 1 if changed, 0 if not, -1 on error */
 int model_chart_update(int *chart, double *x);
 

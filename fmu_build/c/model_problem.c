@@ -21,12 +21,15 @@ static int ctx_hook(void *c, double t, double *x) {
     return r;
 }
 
+/* the solver's event function: the lowest of the terminal event (if on) and the reset events */
 static double ctx_event(void *c, double t, const double *x) {
     SolverContext *ctx = (SolverContext *)c;
-#if MODEL_STOP_EVENT >= 0
-    double g[MODEL_NEVENT];
+#if MODEL_STOP_EVENT >= 0 || MODEL_RESET_MASK
+    double g[MODEL_NEVENT], low = HUGE_VAL;
     if (model_events(ctx->chart, t, x, ctx->u, ctx->p, g, 0) != 0) return NAN;   /* the solver fails */
-    return g[MODEL_STOP_EVENT];
+    for (int i = 0; i < MODEL_NEVENT; i++)
+        if ((i == MODEL_STOP_EVENT && ctx->stop_event) || ((MODEL_RESET_MASK >> i) & 1u)) low = fmin(low, g[i]);
+    return low == HUGE_VAL ? 1.0 : low;
 #else
     (void)ctx; (void)t; (void)x;
     return 1.0;
@@ -36,7 +39,7 @@ static double ctx_event(void *c, double t, const double *x) {
 OdeProblem model_problem(SolverContext *ctx) {
     OdeProblem prob = {MODEL_NX, ctx, ctx_rhs, ctx_jac, model_jac_active, model_n_jac_active,
                        MODEL_NCHART > 1 ? ctx_hook : 0,
-                       (ctx->stop_event && MODEL_STOP_EVENT >= 0) ? ctx_event : 0};
+                       ((ctx->stop_event && MODEL_STOP_EVENT >= 0) || MODEL_RESET_MASK) ? ctx_event : 0};
     return prob;
 }
 

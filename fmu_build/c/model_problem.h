@@ -1,5 +1,5 @@
 /* The ODE problem of a model for the embedded solvers: the model's rhs and
- * Jacobian, its chart update after each step, and its terminal (stop) event.
+ * Jacobian, its chart update after each step, its terminal (stop) event and its reset events.
  * Shared by the Co-Simulation FMUs and the Python toolkit's native library. */
 #ifndef BEERMAT_MODEL_PROBLEM_H
 #define BEERMAT_MODEL_PROBLEM_H

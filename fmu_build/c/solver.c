@@ -70,6 +70,8 @@ static const double RD_DENSE[2][RD_STAGES - 1] = {
 #define EVENT_TOL 1e-10
 #define EVENT_ULPS 4.0
 #define EVENT_MAX_ITER 200
+/* octaves of a step's dense output searched for the near side after starting on the far side */
+#define EVENT_SCAN_OCTAVES 40
 
 static int fail(Solver *s, const char *what) {
     snprintf(s->msg, sizeof s->msg, "%s at t = %.17g s", what, s->t);
@@ -487,9 +489,9 @@ int solver_dense(const Solver *s, double t, double *x) {
     return 0;
 }
 
-/* root of the event function inside the last step (Illinois); sets t, x */
-static void locate_event(Solver *s, double g_a, double g_b) {
-    double a = s->t_prev, b = s->t, xm[SOLVER_MAX_N];
+/* root of the event function in [a, t] of the last step, g(a) = g_a > 0 >= g_b = g(t) (Illinois); sets t, x */
+static void locate_event(Solver *s, double a, double g_a, double g_b) {
+    double b = s->t, xm[SOLVER_MAX_N];
     double tol = fmax(EVENT_TOL, EVENT_ULPS * DBL_EPSILON * fabs(b));
     int side = 0;
     for (int it = 0; it < EVENT_MAX_ITER && b - a > tol; it++) {
@@ -512,6 +514,25 @@ static void locate_event(Solver *s, double g_a, double g_b) {
     memcpy(s->x, xm, sizeof(double) * s->prob.n);
     s->g_prev = g_b;
     s->f0_valid = s->J_valid = s->W_valid = 0;
+}
+
+/* The step began on the far side of the event (g <= 0: at a restart after a state reset, or in
+ * contact) and ends there: the earliest point of its dense output where g > 0, so that a return to
+ * the near side and back within one step (a short bounce) is still located. The points: 2^-k of
+ * the step for k = EVENT_SCAN_OCTAVES .. 1 (a bounce of any length from 2^-k steps on holds one),
+ * then every 1/32 of the second half. Returns g there (> 0) and its time in *t_at, or 0 if the
+ * motion stayed on the far side. */
+static double rearm_point(Solver *s, double *t_at) {
+    double xm[SOLVER_MAX_N];
+    for (int k = -EVENT_SCAN_OCTAVES; k < 16; k++) {
+        double fraction = k < 0 ? ldexp(1.0, k) : (17.0 + k) / 32.0;
+        double tm = s->t_prev + s->h_prev * fraction;
+        if (!(tm > s->t_prev)) continue;
+        solver_dense(s, tm, xm);
+        double gm = s->prob.event(s->prob.ctx, tm, xm);
+        if (gm > 0) { *t_at = tm; return gm; }
+    }
+    return 0.0;
 }
 
 static void log_step(Solver *s, double h) {
@@ -611,20 +632,35 @@ SolverStatus solver_advance(Solver *s, double t_target) {
         if (!all_finite(s->x, n)) { fail(s, "non-finite state"); return SOLVER_ERROR; }
         s->dense_rebased = 0;
         if (s->prob.event) {
-            double g = s->prob.event(s->prob.ctx, s->t, s->x);
+            double g = s->prob.event(s->prob.ctx, s->t, s->x), t_from = s->t_prev;
             if (!isfinite(g)) { fail(s, "event indicator not finite"); return SOLVER_ERROR; }
-            if (s->g_prev > 0 && g <= 0) {
+            double g_from = s->g_prev;
+            int crossed = g_from > 0 && g <= 0;
+            if (!crossed && g <= 0 && (g_from = rearm_point(s, &t_from)) > 0) crossed = 1;
+            if (crossed) {
                 double xt[SOLVER_MAX_N];
                 if (interpolating && t_target < s->t) {   /* the root may lie past the output time */
                     solver_dense(s, t_target, xt);
-                    if (s->prob.event(s->prob.ctx, t_target, xt) > 0) {
-                        locate_event(s, s->g_prev, g);
+                    if (t_target <= t_from || s->prob.event(s->prob.ctx, t_target, xt) > 0) {
+                        locate_event(s, t_from, g_from, g);
                         s->event_pending = 1;
                         set_output(s, t_target, xt, 0);
                         return SOLVER_OK;
                     }
                 }
-                locate_event(s, s->g_prev, g);
+                locate_event(s, t_from, g_from, g);
+                set_output(s, s->t, s->x, 0);
+                return SOLVER_EVENT;
+            }
+            if (s->g_prev <= 0 && g < s->g_prev) {   /* on the far side and going deeper: the event is now */
+                s->g_prev = g;
+                s->f0_valid = s->J_valid = s->W_valid = 0;
+                if (interpolating && t_target < s->t) {
+                    solver_dense(s, t_target, s->x_out);
+                    s->event_pending = 1;
+                    set_output(s, t_target, s->x_out, 0);
+                    return SOLVER_OK;
+                }
                 set_output(s, s->t, s->x, 0);
                 return SOLVER_EVENT;
             }
