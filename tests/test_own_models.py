@@ -136,6 +136,25 @@ def test_bounces_are_located_to_1e_10_s_and_the_ball_comes_to_rest(own, version,
         assert min(heights) >= 0.0                              # never below it
 
 
+@pytest.mark.parametrize("e", [0.0, 1.0])
+def test_restitution_at_the_ends_of_its_range(own, e):
+    t1 = math.sqrt(2 / G)
+    with Opened(own[("BouncingBall", 3)], 3, "cs", loggingOn=True) as o:
+        o.init(e=e, rtol=1e-8)
+        for k in range(300):
+            o.do_step(k * 0.01, 0.01)
+        got = _reset_times(o.log)
+        if e == 0.0:                                   # no rebound: at rest at the first impact
+            assert got == [pytest.approx(t1, abs=1e-10)] and o.get("h", "v", "t_stop") == [0.0, 0.0, got[0]]
+        else:                                          # elastic: the same bounce for ever
+            assert np.allclose(got, t1 * (1 + 2 * np.arange(len(got))), atol=1e-9) and len(got) == 3
+            assert not o.fmu.getBoolean([o.vr["stopped"]])[0]
+    with Opened(own[("BouncingBall", 3)], 3, "cs") as o:
+        with pytest.raises(FMICallException):
+            o.set(e=1.0 + 1e-9)
+        assert "e must be <= 1" in o.messages()
+
+
 @pytest.mark.parametrize("version", [2, 3])
 def test_accumulating_bounces_stop_at_the_zeno_point_without_hanging(own, version):
     t1 = math.sqrt(2 / G)
@@ -289,6 +308,19 @@ def test_directional_derivatives_equal_finite_differences_of_the_fmus_derivative
                 o.fmu.setContinuousStates(x0, 4)
                 o.set(F=0.7)
             assert np.allclose(ad, (fd[0] - fd[1]) / 2e-6, rtol=1e-6, atol=1e-7), known
+
+
+def test_adjoint_derivatives_are_the_transpose_of_the_directional_ones(own):
+    """FMI 3: <w, J v> = <J^T w, v> for the Jacobian of (derivatives, energy) w.r.t. (states, F)."""
+    with Opened(own[("CartPendulum", 3)], 3, "cs") as o:
+        o.init(F=0.7, theta=0.4, omega=0.3, v=-0.2)
+        unknowns = [o.vr[f"der({n})"] for n in ("x", "theta", "v", "omega")] + [o.vr["energy"]]
+        knowns = [o.vr[n] for n in ("x", "theta", "v", "omega", "F")]
+        rng = np.random.default_rng(3)
+        v, w = rng.normal(size=len(knowns)), rng.normal(size=len(unknowns))
+        jv = np.array(o.fmu.getDirectionalDerivative(unknowns, knowns, list(v)))
+        jtw = np.array(o.fmu.getAdjointDerivative(unknowns, knowns, list(w)))
+        assert abs(w @ jv) > 1e-3 and w @ jv == pytest.approx(jtw @ v, rel=1e-12)
 
 
 # ---- describing a model: mistakes get a message ----
