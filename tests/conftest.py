@@ -18,10 +18,13 @@ def pytest_sessionfinish(session, exitstatus):
 @pytest.fixture(scope="session")
 def fmus(tmp_path_factory):
     """All four FMUs, built once per test session: {(model, version): path}."""
-    from beermat_fmi.fmu_build.fmu import build_all
+    from concurrent.futures import ProcessPoolExecutor
+
+    from beermat_fmi.fmu_build.fmu import build_fmu
     out = tmp_path_factory.mktemp("fmus")
-    paths = build_all(out)
     keys = [(m, v) for m in ("full", "effective") for v in (2, 3)]
+    with ProcessPoolExecutor(max_workers=min(4, os.cpu_count() or 1)) as pool:   # code generation and compiler
+        paths = list(pool.map(build_fmu, [m for m, _ in keys], [v for _, v in keys], [out] * len(keys)))
     return dict(zip(keys, paths))
 
 

@@ -21,6 +21,8 @@ from beermat_fmi.batch import BatchError, BatchLibrary, batch_library, supports_
 from beermat_fmi.simulate import simulate
 from beermat_fmi.sweep import choose_backend, sweep
 
+pytestmark = pytest.mark.slow      # the slow lane: pytest -m slow (CI runs both lanes)
+
 FULL_OUT = ["x", "y", "z", "vx", "vy", "vz", "Dx", "Dy", "Dz", "spin", "backspin_angle", "theta", "phi",
             "t_landing", "landed", "chart", "n_steps", "n_rhs", "n_jac", "n_switch"]
 EFFECTIVE_OUT = ["x", "y", "z", "vartheta", "lambda", "t_landing", "landed", "n_steps"]

@@ -6,6 +6,7 @@ import pytest
 from beermat_fmi.model import checks
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("check", checks.CHECKS, ids=lambda c: c.__name__)
 def test_check_passes(check):
     results = check()

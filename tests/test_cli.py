@@ -27,6 +27,7 @@ def test_help_and_unknown_command(tmp_path):
     assert bad.returncode == 2 and "invalid choice" in bad.stderr
 
 
+@pytest.mark.slow
 def test_build_command_writes_valid_fmus(tmp_path):
     from fmpy.validation import validate_fmu
     proc = subprocess.run([sys.executable, "-m", "beermat_fmi", "build", "--out", str(tmp_path / "out"),

@@ -8,6 +8,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.slow      # the slow lane: pytest -m slow (CI runs both lanes)
+
 EXAMPLES = Path(__file__).parent.parent / "examples"
 FIGURES = {"y_of_t": "y_of_t.png", "x_and_z": "x_and_z.png", "orientation": "orientation.png",
            "lambda_fit": "lambda_fit.png", "characteristic_times": "characteristic_times.png",

@@ -25,6 +25,7 @@ def test_all_forces_converge_to_backspin_and_stay(all_forces):
     assert np.all(np.diff(np.abs(el[all_forces.flight.t >= 0.05])) <= 1e-9)
 
 
+@pytest.mark.slow
 def test_the_experiment_agrees_with_the_fmu(fmus, all_forces):
     """SciPy DOP853 (the experiment) against the FMU's embedded solver (its own core through the batch
     path), both tight: the backspin angle at every report time to 1e-5 degrees."""
@@ -42,6 +43,7 @@ def test_without_lever_there_is_no_torque_and_no_convergence():
     assert np.allclose(np.degrees(r.flight["backspin_angle"]), 90, atol=1e-6)
 
 
+@pytest.mark.slow
 def test_without_magnus_and_zero_alpha_drag_it_oscillates_without_converging():
     r = run_experiment("no_magnus_no_drag0")
     t, angle = r.flight.t, np.degrees(r.flight["backspin_angle"])

@@ -68,6 +68,7 @@ def test_me_cvode_euler_and_cs_agree_and_fmi_versions_match(fmus, model):
         assert euler[n][-1] == pytest.approx(cs2[n][i], abs=5e-3)
 
 
+@pytest.mark.slow
 def test_cs_me_and_toolkit_agree_on_the_papers_flight_with_landing(fmus):
     path = fmus[("full", 2)]
     ref = scipy_fly(FullParameters(), 2.0, floor=True, rtol=1e-13, atol=1e-15)
@@ -92,6 +93,7 @@ def test_cs_me_and_toolkit_agree_on_the_papers_flight_with_landing(fmus):
     assert abs(o.fmu.getRealStatus(fmi2LastSuccessfulTime) - ref.landing_time) < 1e-9
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("version", [2, 3])
 def test_cs_takes_the_same_steps_as_the_toolkit(fmus, version):
     names = ["x", "y", "z", "vx", "vy", "vz", "Dx", "Dy", "Dz", "spin"]
@@ -327,6 +329,7 @@ def test_wrong_token_is_rejected(fmus, version):
     assert "wrong" in o.messages() and "{00000000-0000" in o.messages()
 
 
+@pytest.mark.slow
 def test_solver_failure_reports_the_time(fmus):
     # a disk so light and damped so hard that DOPRI54 alone hits its step limit: an error, with the time
     o = Opened(fmus[("full", 2)], 2, "cs").init(solver="DOPRI54", c_dyn=1e12, rtol=1e-12, atol=1e-14)

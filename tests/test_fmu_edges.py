@@ -42,6 +42,7 @@ def _run_isolated(code: str, timeout: float = 120):
     return proc.stdout
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("key", ALL)
 def test_landing_at_large_start_times_is_where_it_is_at_zero(fmus, key):
     code = f"""
@@ -180,6 +181,7 @@ def test_an_importer_tolerance_outside_the_range_is_an_error(fmus, version, tole
 
 @pytest.mark.parametrize("rtol, atol, bound", [(1e-12, 1e-15, 1e-9), (1e-12, 0.1, 1e-2), (0.1, 1e-15, 0.5),
                                                (0.1, 0.1, 0.5)])
+@pytest.mark.slow
 @pytest.mark.parametrize("solver", ["auto", "ROW23", "DOPRI54"])
 def test_the_ends_of_the_tolerance_ranges_land_near_the_reference(fmus, rtol, atol, bound, solver):
     flight, landing = full_reference({}, 2.0)
@@ -251,6 +253,7 @@ def test_co_simulation_logs_every_chart_change(fmus, version):
 
 # ---- a step that cannot finish -------------------------------------------------------------
 
+@pytest.mark.slow
 @pytest.mark.parametrize("version", [2, 3])
 def test_a_step_that_needs_too_many_solver_steps_fails_bounded(fmus, version):
     with Opened(fmus[("full", version)], version, "cs") as o:
@@ -323,6 +326,7 @@ def _me_state_events_only(path, duration, start_time=0.0, **values):
         return o.get("x", "y", "z", "Dx", "Dy", "Dz"), events, o.get("t_landing")[0]
 
 
+@pytest.mark.slow
 def test_model_exchange_changes_chart_at_state_events_alone(fmus):
     throw = dict(TUMBLING, floor=False)
     got, events, _ = _me_state_events_only(fmus[("full", 2)], 2.0, **throw)

@@ -43,6 +43,7 @@ def _sources(path, dest):
     return dest / "sources"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("version", [2, 3])
 def test_two_source_fmus_compile_into_one_program_without_clashes(fmus, version, tmp_path):
     from fmpy import read_model_description

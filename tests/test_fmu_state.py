@@ -24,6 +24,7 @@ def _worker(*args):
     return json.loads(proc.stdout)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("key", ALL)
 def test_state_saved_in_one_process_continues_bit_for_bit_in_another(fmus, key, tmp_path):
     state = tmp_path / "state.bin"

@@ -13,6 +13,8 @@ from beermat_fmi.model import FullParameters
 from beermat_fmi.simulate import simulate
 from beermat_fmi.throws import rpm_to_throw, throw_start_values
 
+pytestmark = pytest.mark.slow      # the slow lane: pytest -m slow (CI runs both lanes)
+
 TRUE = {"c_magnus": 3.0, "c_drag0": 0.2, "c_dyn": 0.5}          # the paper's guesses, the defaults
 START = {"c_magnus": 3.9, "c_drag0": 0.14, "c_dyn": 0.7}
 THROWS = ((5000, 0), (10000, 5000), (15000, 0))

@@ -25,6 +25,8 @@ from beermat_fmi.model import FullParameters
 from beermat_fmi.native import full_native
 from fmi_helpers import FMICallException, Opened
 
+pytestmark = pytest.mark.slow      # the slow lane: pytest -m slow (CI runs both lanes)
+
 EXAMPLES = int(os.environ.get("BEERMAT_FUZZ_EXAMPLES", "40"))
 SETTINGS = settings(max_examples=EXAMPLES, deadline=None, derandomize=True,
                     suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])

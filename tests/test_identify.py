@@ -32,6 +32,7 @@ def test_fit_agrees_with_scipy_least_squares():
     assert fit.lam == pytest.approx(np.log(2) / fit.tau)
 
 
+@pytest.mark.slow
 def test_recovery_and_honest_error_bars_over_noise_draws():
     within1, within2 = [], []
     for seed in range(150):
@@ -100,6 +101,7 @@ def test_cli_identify_flight(tmp_path):
     assert bad.returncode == 2 and "no flight file 'missing.csv'" in bad.stderr
 
 
+@pytest.mark.slow
 def test_closed_form_lambda_is_biased_against_the_ode():
     from beermat_fmi.identify import closed_form_bias
     rows = closed_form_bias()
@@ -222,6 +224,7 @@ def test_cli_identify_effective(tmp_path):
     assert bad.returncode == 2 and "no flight file" in bad.stderr
 
 
+@pytest.mark.slow
 def test_predict_takes_lambda_from_a_fit(tmp_path):
     """identify lambda --json > fit.json; predict --fit fit.json: tau_max = log 2 m / (rho pi r^3 lambda0)."""
     def cli(*args):
@@ -241,6 +244,7 @@ def test_predict_takes_lambda_from_a_fit(tmp_path):
         assert bad.returncode == 2 and words in bad.stderr, bad.stderr
 
 
+@pytest.mark.slow
 def test_one_flight_with_c_pot_held_gives_lambda0():
     """A single throw has one decay rate: with c_pot held at its default, c_rot (lambda0) is determined."""
     from beermat_fmi.model import EffectiveConstants
@@ -270,6 +274,7 @@ def test_trajectory_fit_rejects_bad_flights(change, words):
         fit_effective([change(good)], also_fixed=("c_pot",))
 
 
+@pytest.mark.slow
 def test_multiple_shooting_covariance_equals_single_shooting():
     """The KKT covariance of the multiple-shooting fit = the Gauss-Newton covariance with every flight
     integrated from its fitted start (nodes eliminated), built independently."""
@@ -286,6 +291,7 @@ def test_multiple_shooting_covariance_equals_single_shooting():
     assert np.allclose(np.concatenate(best.residuals), np.concatenate(single.residuals), atol=1e-9)
 
 
+@pytest.mark.slow
 def test_compiled_segments_give_the_same_fit_as_casadi_itself(monkeypatch):
     from beermat_fmi import shooting
     from beermat_fmi.trajectory_fit import fit_effective
@@ -303,6 +309,7 @@ def test_compiled_segments_give_the_same_fit_as_casadi_itself(monkeypatch):
     assert compiled.rms == pytest.approx(plain.rms, rel=1e-8)
 
 
+@pytest.mark.slow
 def test_z_by_projection_finds_the_global_minimum():
     """Against SciPy's least_squares on the NumPy closed form from a dense grid of starts."""
     from beermat_fmi.identify import TAU_Z_RANGE, _fit_z, z_by_projection
@@ -334,6 +341,7 @@ def test_y_grid_start_is_near_the_least_squares_minimum():
     assert q[0] == pytest.approx(ref.x[0], rel=0.1)
 
 
+@pytest.mark.slow
 def test_the_cached_shooting_problem_keeps_no_data():
     """Two fits with the same structure (one NLP, parametric in the data) = each fitted afresh."""
     from beermat_fmi import shooting

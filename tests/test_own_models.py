@@ -39,6 +39,7 @@ def _casadi_rhs(name):
     return m, m.spec().rhs[0]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", MODELS)
 @pytest.mark.parametrize("version", [2, 3])
 def test_validates_cleanly_with_both_interfaces(own, name, version):
@@ -63,6 +64,7 @@ def vdp_reference():
     return grid, ref.y
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("version", [2, 3])
 def test_van_der_pol_co_simulation_matches_scipy_and_switches_to_rosenbrock(own, vdp_reference, version):
     grid, ref = vdp_reference
@@ -73,6 +75,7 @@ def test_van_der_pol_co_simulation_matches_scipy_and_switches_to_rosenbrock(own,
     assert r["n_switch"][-1] >= 1 and r["n_jac"][-1] > 0  # auto went to ROW23/RODAS4
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("version", [2, 3])
 def test_van_der_pol_model_exchange_matches_scipy(own, vdp_reference, version):
     grid, ref = vdp_reference
@@ -81,6 +84,7 @@ def test_van_der_pol_model_exchange_matches_scipy(own, vdp_reference, version):
     assert np.max(np.abs(r["x"] - ref[0])) < 1e-2       # FMPy's CVode at its tolerance
 
 
+@pytest.mark.slow
 def test_start_values_and_parameters_are_settable_and_checked(own):
     with Opened(own[("VanDerPol", 2)], 2, "cs") as o:
         o.init(x=1.5, v=0.25, mu=3.0)
@@ -115,6 +119,7 @@ def _reset_times(log) -> list:
     return [float(m) for _, _, text in log for m in re.findall(r"reset event \(floor\) at t = (\S+) s", text)]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("version", [2, 3])
 @pytest.mark.parametrize("t0", [0.0, 1e4])
 def test_bounces_are_located_to_1e_10_s_and_the_ball_comes_to_rest(own, version, t0):
@@ -136,6 +141,7 @@ def test_bounces_are_located_to_1e_10_s_and_the_ball_comes_to_rest(own, version,
         assert min(heights) >= 0.0                              # never below it
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("e", [0.0, 1.0])
 def test_restitution_at_the_ends_of_its_range(own, e):
     t1 = math.sqrt(2 / G)
@@ -155,6 +161,7 @@ def test_restitution_at_the_ends_of_its_range(own, e):
         assert "e must be <= 1" in o.messages()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("version", [2, 3])
 def test_accumulating_bounces_stop_at_the_zeno_point_without_hanging(own, version):
     t1 = math.sqrt(2 / G)
@@ -165,6 +172,7 @@ def test_accumulating_bounces_stop_at_the_zeno_point_without_hanging(own, versio
     assert r["h"].min() >= 0.0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("version", [2, 3])
 def test_bouncing_ball_model_exchange_matches_the_closed_form(own, version):
     exact = _bounce_times()
@@ -174,6 +182,7 @@ def test_bouncing_ball_model_exchange_matches_the_closed_form(own, version):
     assert r["h"].min() > -1e-8
 
 
+@pytest.mark.slow
 def test_a_crossing_the_importer_stepped_past_is_reset_where_it_happened(own):
     """Model Exchange: the ball found 1 cm below the floor falling at 2 m/s (the importer stepped past
     the crossing) asks for an event, and is reset at the crossing h/v = 5 ms ago, then carried on."""
@@ -194,6 +203,7 @@ def test_a_crossing_the_importer_stepped_past_is_reset_where_it_happened(own):
         assert not o.fmu.completedIntegratorStep()[0]             # above the floor: nothing due
 
 
+@pytest.mark.slow
 def test_the_solver_finds_a_bounce_inside_one_step_that_starts_on_the_floor():
     """A step that starts on the event surface (as after a reset) and ends beyond it: the bounce in
     between is located in the step's dense output (fixed steps of 0.5 s, bounce 0.204 s)."""
@@ -208,6 +218,7 @@ def test_the_solver_finds_a_bounce_inside_one_step_that_starts_on_the_floor():
         assert r.event_time == pytest.approx(2 * 1.0 / G, abs=1e-10), method
 
 
+@pytest.mark.slow
 def test_a_ball_state_saved_between_bounces_continues_bit_for_bit(own):
     path = own[("BouncingBall", 2)]
     with Opened(path, 2, "cs") as o:
@@ -243,6 +254,7 @@ def _cart_reference(force, h, n, x0):
     return np.array(out)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("version", [2, 3])
 def test_cart_pendulum_follows_a_force_changed_every_step(own, version):
     force, h, n = (lambda t: 2.0 * math.sin(3.0 * t) + (0.5 if t > 1.0 else 0.0)), 0.01, 300
@@ -257,6 +269,7 @@ def test_cart_pendulum_follows_a_force_changed_every_step(own, version):
     assert np.max(np.abs(np.array(got) - ref)) < 1e-8
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("version", [2, 3])
 def test_cart_pendulum_conserves_energy_without_force_in_model_exchange(own, version):
     r = fmpy.simulate_fmu(own[("CartPendulum", version)], fmi_type="ModelExchange", stop_time=10.0,
@@ -264,6 +277,7 @@ def test_cart_pendulum_conserves_energy_without_force_in_model_exchange(own, ver
     assert np.ptp(r["energy"]) < 1e-6 and np.ptp(r["x"]) > 0.01          # it moves, and keeps its energy
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("version", [2, 3])
 @pytest.mark.parametrize("interface", ["CoSimulation", "ModelExchange"])
 def test_a_pendulum_over_the_top_is_wrapped_into_minus_pi_pi_by_the_step_event(own, version, interface):
@@ -282,6 +296,7 @@ def test_a_pendulum_over_the_top_is_wrapped_into_minus_pi_pi_by_the_step_event(o
     assert np.ptp(r["energy"]) < tol                                      # the wrap does not touch the motion
 
 
+@pytest.mark.slow
 def test_directional_derivatives_equal_finite_differences_of_the_fmus_derivatives(own):
     import ctypes
     with Opened(own[("CartPendulum", 2)], 2, "me") as o:
@@ -310,6 +325,7 @@ def test_directional_derivatives_equal_finite_differences_of_the_fmus_derivative
             assert np.allclose(ad, (fd[0] - fd[1]) / 2e-6, rtol=1e-6, atol=1e-7), known
 
 
+@pytest.mark.slow
 def test_adjoint_derivatives_are_the_transpose_of_the_directional_ones(own):
     """FMI 3: <w, J v> = <J^T w, v> for the Jacobian of (derivatives, energy) w.r.t. (states, F)."""
     with Opened(own[("CartPendulum", 3)], 3, "cs") as o:

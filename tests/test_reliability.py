@@ -20,6 +20,8 @@ from beermat_fmi.model import FullParameters, InitialConditions
 from beermat_fmi.simulate import simulate
 from fmi_helpers import Opened, expect_error
 
+pytestmark = pytest.mark.slow      # the slow lane: pytest -m slow (CI runs both lanes)
+
 ALL = [("full", 2), ("full", 3), ("effective", 2), ("effective", 3)]
 DRIVERS = Path(__file__).parent / "c"
 

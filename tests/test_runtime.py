@@ -49,6 +49,7 @@ def test_simulate_matches_the_toolkit_and_reports_the_landing(build_dir):
     assert r["time"][1] == pytest.approx(0.002)            # the paper's 500 fps by default
 
 
+@pytest.mark.slow
 def test_simulate_with_preset_rpm_wind_and_me(build_dir, tmp_path):
     r = simulate("full", interface="me", preset="cd", rpm=(10000, 5000), wind=(1.0, 0.0, 0.0), stop_time=1.0)
     v0, w0 = rpm_to_throw(10000, 5000, disk_radius=0.06)
@@ -108,6 +109,7 @@ def test_lambda_fit_reproduces_the_paper_to_its_printed_digits():
         fit_lambda([0.1, 0.2], [1.0, 2.0])
 
 
+@pytest.mark.slow
 def test_sweep_serial_vs_local_cluster_two_workers(build_dir, tmp_path):
     throws = orientation_throws(60, seed=3) + [{"m": -1.0}] + orientation_throws(20, seed=4)
     serial = sweep(throws, stop_time=1.0, scheduler="serial", batch_size=7)
@@ -124,6 +126,7 @@ def test_sweep_serial_vs_local_cluster_two_workers(build_dir, tmp_path):
         write_table(serial, tmp_path / "sweep.xlsx")
 
 
+@pytest.mark.slow
 def test_sweep_rows_equal_single_simulations(build_dir):
     throws = orientation_throws(3, seed=5)
     rows = sweep(throws, stop_time=1.5, scheduler="serial")
@@ -155,6 +158,7 @@ def _cli(*args, cwd):
                           cwd=cwd, timeout=600)
 
 
+@pytest.mark.slow
 def test_cli_simulate_predict_identify_sweep(build_dir, tmp_path):
     r = _cli("simulate", "--json", "--set", "c_magnus=2", "--rpm", "5000,0", "--plot", "p.png", "--csv", "f.csv",
              cwd=tmp_path)
@@ -205,6 +209,7 @@ def test_readme_variables_table_is_current(fmus):
         "the README's FMU variables are stale: run python3 -m beermat_fmi.docs README.md"
 
 
+@pytest.mark.slow
 def test_sweep_on_an_existing_scheduler(build_dir):
     from dask.distributed import LocalCluster
     throws = orientation_throws(12, seed=7)
@@ -214,6 +219,7 @@ def test_sweep_on_an_existing_scheduler(build_dir):
     assert remote == sweep(throws, stop_time=1.0, scheduler="serial")
 
 
+@pytest.mark.slow
 def test_a_sweep_leaves_the_temporary_folder_as_it_found_it(build_dir, tmp_path):
     import glob
     import subprocess

@@ -13,6 +13,8 @@ from fmi_helpers import Opened
 from oracle import TUMBLING, effective_reference, full_reference, full_reference_schedule
 from solver_problems import dahlquist
 
+pytestmark = pytest.mark.slow      # the slow lane: pytest -m slow (CI runs both lanes)
+
 #: ode23s (Shampine & Reichelt 1997): d = 1/(2 + sqrt 2) = 1 - 1/sqrt 2
 D_ODE23S = 1 - 1 / math.sqrt(2)
 

@@ -22,6 +22,7 @@ def _cycle_exact(t, r0=0.5):
     return np.array([r * math.cos(t), r * math.sin(t)])
 
 
+@pytest.mark.slow
 def test_convergence_order_fixed_step():
     """Global error at t = 4 of y' = cos(t) y (y = exp(sin t)) and of the limit cycle."""
     expsin, cycle = time_dependent(), limit_cycle()
@@ -46,6 +47,7 @@ def test_tolerance_proportionality(method):
     assert 0.6 < _slope(rtols, errs) < 1.3
 
 
+@pytest.mark.slow
 def test_van_der_pol_stiff():
     lib = van_der_pol()
     ref = solve_ivp(lambda t, y: [y[1], 1000 * (1 - y[0] ** 2) * y[1] - y[0]], (0, 3000), [2, 0],
@@ -68,6 +70,7 @@ def test_van_der_pol_stiff():
     assert len(to_dopri) == len(jump_starts)
 
 
+@pytest.mark.slow
 def test_robertson_stiff():
     lib = robertson()
     f = lambda t, y: [-0.04 * y[0] + 1e4 * y[1] * y[2], 0.04 * y[0] - 1e4 * y[1] * y[2] - 3e7 * y[1] ** 2, 3e7 * y[1] ** 2]
@@ -101,6 +104,7 @@ def test_auto_stays_on_dopri_for_the_papers_throw():
     assert r.native.stats["nswitch"] == 0 and r.native.stats["steps_row"] == 0
 
 
+@pytest.mark.slow
 def test_floor_event_time_matches_tight_reference():
     params = FullParameters()
     ref = scipy_fly(params, 2.0, floor=True, rtol=1e-13, atol=1e-15)
@@ -110,6 +114,7 @@ def test_floor_event_time_matches_tight_reference():
         assert abs(r.position[-1, 2]) < 1e-8
 
 
+@pytest.mark.slow
 def test_embedded_solvers_agree_with_dop853_through_chart_switches():
     params, t_eval = FullParameters(), np.linspace(0, 6, 61)
     ref = scipy_fly(params, 6.0, t_eval=t_eval, rtol=1e-12, atol=1e-13)
@@ -139,6 +144,7 @@ def test_targets_are_reached_exactly_and_stats_are_counted():
     assert r.stats["njev"] == r.stats["steps"] and r.stats["nlu"] >= r.stats["steps"]
 
 
+@pytest.mark.slow
 def test_blow_up_fails_with_the_time():
     with pytest.raises(SolverError, match=r"(underflow|non-finite).* at t = (0\.99|1\.0)"):
         blow_up().simulate([1.0], [], [2.0], method="DOPRI54")
@@ -168,6 +174,7 @@ def test_native_library_compiles_warning_free():
     assert full_native().warnings == ""
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("experiment", ["all_forces", "no_lever", "no_magnus_no_drag0"])
 def test_papers_experiments_on_the_embedded_solvers_agree_with_dop853(experiment):
     from beermat_fmi.model.experiments import EXPERIMENTS, run_experiment
