@@ -115,7 +115,7 @@ def _predict(args: argparse.Namespace) -> int:
 
 def _sweep(args: argparse.Namespace) -> int:
     import numpy as np
-    from beermat_fmi.sweep import grid_throws, orientation_throws, sweep, write_table
+    from beermat_fmi.sweep import grid_throws, orientation_throws, summary, sweep, write_table
     if args.grid:
         try:
             (v_lo, v_hi, nv), (w_lo, w_hi, nw) = ([float(x) for x in part.split(":")] for part in args.grid.split(","))
@@ -132,15 +132,10 @@ def _sweep(args: argparse.Namespace) -> int:
                  n_workers=args.workers, progress=not args.json, backend=args.backend)
     if args.out:
         write_table(rows, args.out)
-    failed = [r for r in rows if r["error"]]
-    tilt = [r["final_tilt"] for r in rows if not r["error"]]
-    summary = {"throws": len(rows), "failed": len(failed), "out": args.out,
-               "backspin_fraction": sum(t < np.radians(10) for t in tilt) / max(1, len(tilt)),
-               "errors": sorted({r["error"] for r in failed})[:5]}
-    return _report(args, summary)
+    return _report(args, {**summary(rows), "out": args.out})
 
 
-def _identify(args: argparse.Namespace) -> int:
+def _identify_lambda(args: argparse.Namespace) -> int:
     from beermat_fmi.identify import fit_lambda, paper_flights
     ratio, lam, err = paper_flights(args.v0_source)
     fit = fit_lambda(ratio, lam, err, weighted=args.weighted)
@@ -301,7 +296,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="v0, omega0 from the treadmill rpm (default; reproduces the paper) or the rounded table")
     lam.add_argument("--weighted", action="store_true", help="weight by the per-flight errors")
     lam.add_argument("--json", action="store_true")
-    lam.set_defaults(func=_identify)
+    lam.set_defaults(func=_identify_lambda)
     flight = isub.add_parser("flight", help="tau, t_i, c2 eps of one filmed flight (closed-form y(t))",
                              description="Fit y(t) = -c2 g eps tau t_i log(1 + exp((t - tau)/t_i)) to a flight "
                                          "file (CSV t,x,y[,z] with '# key: value' metadata, or Tracker's text "

@@ -29,3 +29,40 @@ def open_instance(path, model_description, fmi_type: str):
         if fmu is not None:
             fmu.freeInstance()                  # FMPy unloads the library with it
         shutil.rmtree(unzipdir, ignore_errors=True)
+
+
+def load_fmu(unzipdir, model_description, version: int, kind: str = "cs", name: str = "instance"):
+    """FMPy's low-level FMU object (FMU2Slave, FMU2Model, FMU3Slave or FMU3Model) of an extracted FMU,
+    its library loaded under LOAD_LOCK; kind 'cs' or 'me'."""
+    from fmpy.fmi2 import FMU2Model, FMU2Slave
+    from fmpy.fmi3 import FMU3Model, FMU3Slave
+    cls = {(2, "cs"): FMU2Slave, (2, "me"): FMU2Model, (3, "cs"): FMU3Slave, (3, "me"): FMU3Model}[(version, kind)]
+    md = model_description
+    ident = (md.coSimulation if kind == "cs" else md.modelExchange).modelIdentifier
+    with LOAD_LOCK:
+        return cls(guid=md.guid, unzipDirectory=str(unzipdir), modelIdentifier=ident, instanceName=name)
+
+
+def instantiate_logging(fmu, version: int, on_message, logging_on: bool = False, **kwargs):
+    """Instantiate an FMPy FMU object with every log message passed to on_message(status, category,
+    message) (str arguments). Returns the callback object, which must live as long as the instance."""
+    if version == 2:
+        from ctypes import byref
+
+        from fmpy import calloc, free
+        from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
+                               fmi2CallbackLoggerTYPE)
+        from fmpy.logging import addLoggerProxy
+        cb = fmi2CallbackFunctions()
+        cb.logger = fmi2CallbackLoggerTYPE(
+            lambda env, name, status, category, message: on_message(status, category.decode(), message.decode()))
+        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        addLoggerProxy(byref(cb))
+        fmu.instantiate(callbacks=cb, loggingOn=logging_on)
+        return cb
+
+    def log3(env, status, category, message):
+        on_message(status, category.decode(), message.decode())
+    fmu.instantiate(logMessage=log3, loggingOn=logging_on, **kwargs)
+    return log3

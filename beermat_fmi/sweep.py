@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from beermat_fmi.fmus import fmu_path
-from beermat_fmi.instances import LOAD_LOCK
+from beermat_fmi.instances import instantiate_logging, load_fmu
 from beermat_fmi.simulate import halving_time, set_value, tilt_from_backspin, tilt_variable
 
 RESULT_FIELDS = ("landing_time", "landing_x", "landing_y", "final_tilt", "final_spin", "final_vh", "tau", "error")
@@ -64,30 +64,9 @@ class ThrowRunner:
         self.messages: list[str] = []
         self._dir = extract(path)
         weakref.finalize(self, shutil.rmtree, self._dir, True)     # the extraction goes with the runner
-        ident = self.md.coSimulation.modelIdentifier
-        if self.version == 2:
-            from fmpy.fmi2 import FMU2Slave
-            with LOAD_LOCK:
-                self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self._dir, modelIdentifier=ident,
-                                     instanceName="sweep")
-            from ctypes import byref
-            from fmpy import calloc, free
-            from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                                   fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
-            from fmpy.logging import addLoggerProxy
-            cb = fmi2CallbackFunctions()
-            cb.logger = fmi2CallbackLoggerTYPE(lambda env, name, status, cat, msg: self.messages.append(msg.decode()))
-            cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-            cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-            addLoggerProxy(byref(cb))
-            self._cb = cb
-            self.fmu.instantiate(callbacks=cb)
-        else:
-            from fmpy.fmi3 import FMU3Slave
-            with LOAD_LOCK:
-                self.fmu = FMU3Slave(guid=self.md.guid, unzipDirectory=self._dir, modelIdentifier=ident,
-                                     instanceName="sweep")
-            self.fmu.instantiate(logMessage=lambda env, status, cat, msg: self.messages.append(msg.decode()))
+        self.fmu = load_fmu(self._dir, self.md, self.version, "cs", "sweep")
+        self._callbacks = instantiate_logging(self.fmu, self.version,
+                                              lambda status, category, message: self.messages.append(message))
         self._tilt = tilt_variable(self.vars)
         self._spin = "spin" if "spin" in self.vars else None
         self._fresh = True
@@ -287,6 +266,20 @@ def sweep(throws: list[dict], fmu: str | Path = "full", *, fmi_version: int = 3,
         client.close()
         if cluster is not None:
             cluster.close()
+
+
+#: a throw "ends in backspin" when its final tilt is within this of the backspin orientation (rad)
+BACKSPIN_WITHIN = float(np.radians(10.0))
+
+
+def summary(rows: list[dict], backspin_within: float = BACKSPIN_WITHIN) -> dict:
+    """Counts of a sweep: throws, failed, the fraction of the flown ones whose final tilt is within
+    backspin_within (rad) of backspin, and up to five distinct error messages."""
+    failed = [r for r in rows if r["error"]]
+    tilt = [r["final_tilt"] for r in rows if not r["error"]]
+    return {"throws": len(rows), "failed": len(failed),
+            "backspin_fraction": sum(t < backspin_within for t in tilt) / max(1, len(tilt)),
+            "errors": sorted({r["error"] for r in failed})[:5]}
 
 
 def write_table(rows: list[dict], path: str | Path) -> Path:

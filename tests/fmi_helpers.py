@@ -1,17 +1,11 @@
 """Driving an FMU through FMPy's low-level API, with its log messages captured."""
 
 import shutil
-from ctypes import byref
 
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import (FMU2Model, FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
-from fmpy.fmi3 import FMU3Model, FMU3Slave
-from fmpy.logging import addLoggerProxy
 
-from beermat_fmi.instances import LOAD_LOCK
-from fmpy import calloc, free
+from beermat_fmi.instances import instantiate_logging, load_fmu
 
 
 class Opened:
@@ -37,32 +31,19 @@ class Opened:
         Opened._open.append(self)
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
         self.log = []
-        ident = (self.md.coSimulation if kind == "cs" else self.md.modelExchange).modelIdentifier
-        token = self.md.guid
-        cls = {(2, "cs"): FMU2Slave, (2, "me"): FMU2Model, (3, "cs"): FMU3Slave, (3, "me"): FMU3Model}[(version, kind)]
-        with LOAD_LOCK:                  # FMPy changes the working directory while it loads
-            self.fmu = cls(guid=token, unzipDirectory=self.dir, modelIdentifier=ident, instanceName=name)
+        self.fmu = load_fmu(self.dir, self.md, version, kind, name)
         self.version, self.kind = version, kind
         if instantiate:
             self.instantiate(**kwargs)
 
-    def _log2(self, env, name, status, category, message):
-        self.log.append((status, category.decode(), message.decode()))
-
     def _log3(self, env, status, category, message):
+        """An FMI 3 logMessage callback into self.log (for tests that instantiate by hand)."""
         self.log.append((status, category.decode(), message.decode()))
 
-    def instantiate(self, **kwargs):
-        if self.version == 2:
-            cb = fmi2CallbackFunctions()
-            cb.logger = fmi2CallbackLoggerTYPE(self._log2)
-            cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-            cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-            addLoggerProxy(byref(cb))
-            self._cb = cb
-            self.fmu.instantiate(callbacks=cb, loggingOn=kwargs.get("loggingOn", False))
-        else:
-            self.fmu.instantiate(logMessage=self._log3, **kwargs)
+    def instantiate(self, loggingOn=False, **kwargs):
+        self._callbacks = instantiate_logging(self.fmu, self.version,
+                                              lambda status, category, message: self.log.append(
+                                                  (status, category, message)), loggingOn, **kwargs)
         return self
 
     def messages(self):

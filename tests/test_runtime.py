@@ -260,3 +260,11 @@ def test_start_values_are_coerced_to_the_variables_type():
         coerce(SimpleNamespace(name="b", type="Boolean"), "maybe")
     with pytest.raises(ValueError, match="r takes a number"):
         coerce(SimpleNamespace(name="r", type="Float64"), "fast")
+
+
+def test_sweep_summary_counts_backspin_within_ten_degrees_of_the_flown_throws():
+    from beermat_fmi.sweep import summary
+    rows = [{"error": "", "final_tilt": np.radians(9.9)}, {"error": "", "final_tilt": np.radians(10.1)},
+            {"error": "m must be > 0", "final_tilt": float("nan")}, {"error": "m must be > 0", "final_tilt": 0.0}]
+    assert summary(rows) == {"throws": 4, "failed": 2, "backspin_fraction": 0.5, "errors": ["m must be > 0"]}
+    assert summary([])["backspin_fraction"] == 0.0
