@@ -56,7 +56,8 @@ class NativeResult:
     step_method: np.ndarray       # 1 ROW23, 2 DOPRI54
 
 
-def _source_key() -> str:
+def source_key() -> str:
+    """A digest of the model and code-generation sources (names the cached libraries and FMUs they build)."""
     files = sorted(Path(_model_pkg.__file__).parent.glob("*.py")) + \
         sorted(Path(fmu_build.__file__).parent.glob("*.py")) + sorted(codegen.C_DIR.glob("*"))
     return compiler.digest([f for f in files if f.is_file()], ca.__version__, " ".join(compiler.CFLAGS))
@@ -211,7 +212,7 @@ def native_model(key: str, make_spec: Callable[[], codegen.ModelSpec]) -> Native
     with _lock:
         if key in _loaded:
             return _loaded[key]
-        path = compiler.cache_dir() / f"{key}-{_source_key()}{compiler.shared_library_suffix()}"
+        path = compiler.cache_dir() / f"{key}-{source_key()}{compiler.shared_library_suffix()}"
         lib = NativeModel(path) if path.exists() else build_native(make_spec(), path)
         _loaded[key] = lib
         return lib

@@ -168,7 +168,7 @@ def _trajectory_function(step: ca.Function, n: int, substeps: int) -> ca.Functio
     return _interval_function(step, substeps).mapaccum("trajectory", n - 1, [0], [0])
 
 
-def simulate(step: ca.Function, x0, c, a, dt: float, n: int, substeps: int = SUBSTEPS) -> np.ndarray:
+def rk4_trajectory(step: ca.Function, x0, c, a, dt: float, n: int, substeps: int = SUBSTEPS) -> np.ndarray:
     """(n, nx) states at the n sample times, from x0 (NumPy)."""
     x0 = np.asarray(x0, float)
     if n < 2:
@@ -300,7 +300,7 @@ def fit(flights: list[ShootingFlight], c_start, c_lower, c_upper, c_free, *, max
     w0, p = list(c_start / scale), [LEVENBERG, *scale]
     for fl in flights:
         nx, n = fl.x0.size, fl.t.size
-        guess = simulate(fl.step, fl.x0, c_start, ca.DM(list(fl.args)), fl.dt, n, fl.substeps)
+        guess = rk4_trajectory(fl.step, fl.x0, c_start, ca.DM(list(fl.args)), fl.dt, n, fl.substeps)
         free = np.ones(nx, bool) if fl.free_state is None else np.asarray(fl.free_state, bool)
         low = np.full(nx, -np.inf) if fl.lower is None else np.asarray(fl.lower, float)
         high = np.full(nx, np.inf) if fl.upper is None else np.asarray(fl.upper, float)

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 from fmpy import read_model_description, simulate_fmu
 
-from beermat_fmi.fmus import fmu_path
+from beermat_fmi.fmu_files import fmu_path
 from beermat_fmi.instances import open_instance
 from beermat_fmi.model import preset as disk_preset
 from beermat_fmi.throws import LAUNCH_HEIGHT, rpm_to_throw

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from beermat_fmi.fmus import fmu_path
+from beermat_fmi.fmu_files import fmu_path
 from beermat_fmi.instances import instantiate_logging, load_fmu
 from beermat_fmi.simulate import halving_time, set_value, tilt_from_backspin, tilt_variable
 

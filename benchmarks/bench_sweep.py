@@ -29,7 +29,7 @@ import numpy as np
 
 from beermat_fmi.batch import batch_library
 from beermat_fmi.fmu_build.interface import DEFAULT_ATOL, DEFAULT_RTOL
-from beermat_fmi.fmus import fmu_path
+from beermat_fmi.fmu_files import fmu_path
 from beermat_fmi.model import FullParameters, InitialConditions, initial_state
 from beermat_fmi.native import full_native
 from beermat_fmi.sweep import ThrowRunner, orientation_throws, sweep

@@ -365,5 +365,5 @@ def test_grid_positions_equal_the_trajectory_function():
     for p in problems:
         grid = shooting.positions_for_constants(p, C)
         for k in range(2):
-            one = shooting.simulate(p.step, p.x0, C[k], p.args, p.dt, p.t.size, p.substeps)[:, :3]
+            one = shooting.rk4_trajectory(p.step, p.x0, C[k], p.args, p.dt, p.t.size, p.substeps)[:, :3]
             assert np.allclose(grid[k], one, rtol=1e-12, atol=1e-12)
