@@ -210,6 +210,7 @@ def _demo(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from beermat_fmi.model.parameters import Disk   # the defaults of --mass, --radius
     parser = argparse.ArgumentParser(
         prog="beermat-fmi",
         description="Flying spinning thin disks: CasADi models, their checks and FMI units.")
@@ -309,8 +310,8 @@ def build_parser() -> argparse.ArgumentParser:
                                             "to the t,x,y,z samples of several flights at once (multiple shooting, "
                                             "IPOPT); each file needs '# omega0: ...' (rad/s).")
     effective.add_argument("files", nargs="+")
-    effective.add_argument("--mass", type=float, default=0.0059, help="kg (default: the beer mat)")
-    effective.add_argument("--radius", type=float, default=0.053, help="m")
+    effective.add_argument("--mass", type=float, default=Disk().m, help="kg (default: the beer mat)")
+    effective.add_argument("--radius", type=float, default=Disk().r, help="m")
     effective.add_argument("--free-c-damp", action="store_true",
                            help="estimate c_damp_theta too (poorly determined by positions; its error then "
                                 "comes from the profile likelihood)")
@@ -325,8 +326,8 @@ def build_parser() -> argparse.ArgumentParser:
     full.add_argument("files", nargs="+")
     full.add_argument("--coefficients", default="c_magnus,c_drag0,c_dyn", metavar="NAME,...",
                       help="the coefficients to fit (any of the aerodynamic parameters)")
-    full.add_argument("--mass", type=float, default=0.0059, help="kg (default: the beer mat)")
-    full.add_argument("--radius", type=float, default=0.053, help="m")
+    full.add_argument("--mass", type=float, default=Disk().m, help="kg (default: the beer mat)")
+    full.add_argument("--radius", type=float, default=Disk().r, help="m")
     full.add_argument("--check-fmu", action="store_true",
                       help="fly the result through the full-model FMU as an independent check")
     full.add_argument("--json", action="store_true")

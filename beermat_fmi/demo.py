@@ -7,6 +7,8 @@ from pathlib import Path
 import numpy as np
 
 from beermat_fmi.identify import fit_paper_lambda, paper_flights
+from beermat_fmi.model.effective import decay_rate_approx
+from beermat_fmi.model.parameters import Disk, Environment
 from beermat_fmi.predict import prediction_table
 from beermat_fmi.simulate import simulate
 
@@ -41,11 +43,11 @@ def _plot_lambda(fit, path: Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     ratio, lam, err = paper_flights("rpm")
-    rho, r, m = 1.25, 0.053, 0.0059
+    disk, air = Disk(), Environment()
     x = np.linspace(0, 1.1 * (ratio ** 2).max(), 50)
     fig, ax = plt.subplots(figsize=(6, 4))
     ax.errorbar(ratio ** 2, lam, yerr=err, fmt="o", label="paper's flights")
-    ax.plot(x, rho * r / m * (fit.lambda1 * x + fit.lambda0 * np.pi * r ** 2),
+    ax.plot(x, decay_rate_approx(fit.lambda0, fit.lambda1, disk.m, disk.r, air.rho, np.sqrt(x), 1.0),
             label=f"fit: lambda0 = {fit.lambda0:.1f}({10 * fit.lambda0_err:.0f}), "
                   f"lambda1 = {fit.lambda1:.1f}({10 * fit.lambda1_err:.0f}) /s")
     ax.set_xlabel("(v0/omega0)^2 / m^2")

@@ -20,7 +20,11 @@ from importlib import resources
 import casadi as ca
 import numpy as np
 
+from beermat_fmi.model.effective import decay_rate_approx
+from beermat_fmi.model.parameters import Disk, Environment
 from beermat_fmi.throws import rpm_to_throw
+
+_DISK, _AIR = Disk(), Environment()     # the beer mat in air: the defaults
 
 
 @dataclass(frozen=True)
@@ -42,7 +46,7 @@ def _table(name: str) -> list[dict]:
         return list(csv.DictReader(f))
 
 
-def paper_flights(v0_source: str = "rpm", r: float = 0.053) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def paper_flights(v0_source: str = "rpm", r: float = _DISK.r) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(v0/omega0 in m, lambda in 1/s, lambda error) of the paper's 13 fitted flights."""
     sets = {row["set"]: row for row in _table("paper_flight_sets.csv")}
     ratio, lam, err = [], [], []
@@ -60,7 +64,7 @@ def paper_flights(v0_source: str = "rpm", r: float = 0.053) -> tuple[np.ndarray,
     return np.array(ratio), np.array(lam), np.array(err)
 
 
-def fit_lambda(ratio, lam, err=None, *, m: float = 0.0059, r: float = 0.053, rho: float = 1.25,
+def fit_lambda(ratio, lam, err=None, *, m: float = _DISK.m, r: float = _DISK.r, rho: float = _AIR.rho,
                weighted: bool = False) -> LambdaFit:
     """lambda0, lambda1 (1/s) with errors, by least squares solved with CasADi (IPOPT)."""
     ratio, lam = np.asarray(ratio, float), np.asarray(lam, float)
@@ -69,10 +73,8 @@ def fit_lambda(ratio, lam, err=None, *, m: float = 0.0059, r: float = 0.053, rho
     if not (np.all(np.isfinite(ratio)) and np.all(np.isfinite(lam))):
         raise ValueError("v0/omega0 and lambda must be finite")
     w = 1 / np.asarray(err, float) if weighted else np.ones_like(lam)
-    k = rho * r / m
-    A = math.pi * r ** 2
     q = ca.SX.sym("q", 2)                     # lambda1, lambda0
-    model = k * (q[0] * ca.DM(ratio ** 2) + q[1] * A)
+    model = decay_rate_approx(q[1], q[0], m, r, rho, ca.DM(ratio), 1.0)
     resid = ca.DM(w) * (model - ca.DM(lam))
     solver = ca.nlpsol("lambda_fit", "ipopt", {"x": q, "f": 0.5 * ca.sumsqr(resid)},
                        {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes"})

@@ -6,11 +6,13 @@ import math
 
 import numpy as np
 
+from beermat_fmi.model.parameters import Disk
+
 GEAR_RADIUS = 0.010      # m, the driving gears of the treadmills (section "Experimental method")
 LAUNCH_HEIGHT = 0.98     # m, the apparatus on its table
 
 
-def rpm_to_throw(u_l: float, u_r: float, disk_radius: float = 0.053,
+def rpm_to_throw(u_l: float, u_r: float, disk_radius: float = Disk().r,
                  gear_radius: float = GEAR_RADIUS) -> tuple[float, float]:
     """(v0 m/s, omega0 rad/s) of a disk shot by treadmills at u_l, u_r rpm.
 

@@ -32,7 +32,9 @@ import numpy as np
 
 from beermat_fmi import shooting
 from beermat_fmi.model import effective as eff
-from beermat_fmi.model.parameters import EffectiveConstants
+from beermat_fmi.model.parameters import Disk, EffectiveConstants, Environment
+
+_DISK, _AIR = Disk(), Environment()     # the beer mat in air: the defaults
 
 CONSTANTS = EffectiveConstants.field_names()          # c_pot, c_rot, c_damp_theta, eps, c_damp_x
 #: fitted initial-state components: all but the tilt rate, which the overdamped tilt forgets within
@@ -135,8 +137,7 @@ def start_from_closed_forms(flights, problems, *, m: float, r: float, rho: float
         except RuntimeError:
             pass
     if not (lambda0 > 0 and lambda1 > 0):       # one flight, or throws too alike: share lambda by ratio
-        k = rho * r / m
-        model = k * (default.lambda1 * np.square(ratio) + default.lambda0 * math.pi * r ** 2)
+        model = eff.decay_rate_approx(default.lambda0, default.lambda1, m, r, rho, np.asarray(ratio), 1.0)
         scale = float(np.mean(lam) / np.mean(model))
         lambda0, lambda1 = default.lambda0 * scale, default.lambda1 * scale
     per_lambda = c_damp_theta / (2 * math.pi)
@@ -160,7 +161,7 @@ def best_on_grid(problems, start: EffectiveConstants, fixed=(), others=()) -> Ef
     return trials[int(np.argmin(rss))]
 
 
-def fit_effective(flights, *, m: float = 0.0059, r: float = 0.053, rho: float = 1.25, g: float = 9.81,
+def fit_effective(flights, *, m: float = _DISK.m, r: float = _DISK.r, rho: float = _AIR.rho, g: float = _AIR.g,
                   start: EffectiveConstants | None = None, fix_c_damp_theta: bool = True,
                   also_fixed: tuple = ()) -> EffectiveFit:
     """Fit the effective ODE's constants to flights (FlightData with x, y, z and meta omega0).

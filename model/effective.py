@@ -19,7 +19,7 @@ import casadi as ca
 import numpy as np
 from scipy.special import sici
 
-from .parameters import EffectiveParameters
+from .parameters import EffectiveParameters, in_plane_inertia
 
 STATE_NAMES = ("x", "y", "z", "vx", "vy", "vz", "vartheta", "dvartheta")
 OUTPUT_NAMES = ("x", "y", "z", "vx", "vy", "vz", "vartheta", "lambda")
@@ -58,7 +58,7 @@ def effective_model():
     P = _named(p)
     m, r, rho, g, w0 = P["m"], P["r"], P["rho"], P["g"], P["omega0"]
     A = ca.pi * r ** 2
-    I = m * r ** 2 / 4
+    I = in_plane_inertia(m, r)
     K = rho * r * A / I
     vel, vt, dvt = x[3:6], x[6], x[7]
     v2 = ca.dot(vel, vel)

@@ -36,7 +36,7 @@ from dataclasses import dataclass
 import casadi as ca
 
 from .geometry import axis_frame, chart_index
-from .parameters import FullParameters
+from .parameters import FullParameters, in_plane_inertia
 
 STATE_NAMES = ("x", "y", "z", "theta", "phi", "psi",
                "vx", "vy", "vz", "p_theta", "p_phi", "p_psi")
@@ -129,7 +129,7 @@ def rhs_expression(s: Symbols, chart: int, laminar: str = "invariant"):
     air = aerodynamics(s, kin)
     F = forces_and_torques(s, kin, air)
     m, r, g = s.param("m"), s.param("r"), s.param("g")
-    I = m * r ** 2 / 4
+    I = in_plane_inertia(m, r)
     th = s.state("theta")
     pth, pph, pps = s.state("p_theta"), s.state("p_phi"), s.state("p_psi")
     st, ct = ca.sin(th), ca.cos(th)
@@ -172,7 +172,7 @@ def invariants_expression(s: Symbols, chart: int):
     """Chart-free quantities: energy (J), angular momentum (kg m^2/s), omega, D."""
     kin = kinematics(s, chart)
     m, r, g = s.param("m"), s.param("r"), s.param("g")
-    I = m * r ** 2 / 4
+    I = in_plane_inertia(m, r)
     T = ca.vertcat(s.param("T_x"), s.param("T_y"), s.param("T_z"))
     v, omega, D, spin = kin["velocity"], kin["omega"], kin["D"], kin["spin"]
     pth, pph, pps = s.state("p_theta"), s.state("p_phi"), s.state("p_psi")

@@ -14,6 +14,7 @@ import functools
 import casadi as ca
 
 from .geometry import axis_frame, chart_index
+from .parameters import in_plane_inertia
 
 
 @functools.lru_cache(maxsize=None)
@@ -25,7 +26,7 @@ def euler_lagrange(chart: int | str) -> ca.Function:
     F = ca.SX.sym("F", 6)        # F_x, F_y, F_z, F_theta, F_phi, F_psi
     par = ca.SX.sym("par", 6)
     m, r, g, T = par[0], par[1], par[2], par[3:6]
-    I = m * r ** 2 / 4
+    I = in_plane_inertia(m, r)
     th = q[3]
     dth, dph, dps = dq[3], dq[4], dq[5]
     D = axis_frame(q[3], q[4], k)[0]

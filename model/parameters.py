@@ -97,6 +97,12 @@ class Environment(_Validated):
     eta: float = _param(18.5e-6, "Pa.s", "dynamic viscosity of air", low=0.0)
 
 
+def in_plane_inertia(m, r):
+    """A thin disk's moment of inertia about an axis in its plane, I = m r^2 / 4 (kg m^2; numbers or
+    CasADi expressions). About the symmetry axis it is 2 I."""
+    return m * r ** 2 / 4
+
+
 @dataclass(frozen=True)
 class Disk(_Validated):
     """A thin disk: mass, radius and thickness (the paper's beer mat by default)."""
@@ -112,7 +118,7 @@ class Disk(_Validated):
     @property
     def inertia(self) -> float:
         """Moment of inertia about an in-plane axis, I = m r^2 / 4 (kg m^2)."""
-        return self.m * self.r ** 2 / 4.0
+        return in_plane_inertia(self.m, self.r)
 
 
 @dataclass(frozen=True)
