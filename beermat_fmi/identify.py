@@ -320,20 +320,16 @@ def closed_form_bias(t_end: float = 1.0, constants=None) -> list[dict]:
     backspin minimum it linearises about, so its tau is biased: the ODE-level
     fit, not the closed form, should define the constants.
     """
-    from scipy.integrate import solve_ivp
     from beermat_fmi.flightdata import FlightData
     from beermat_fmi.model import EffectiveConstants, EffectiveParameters
     from beermat_fmi.model import effective as eff
-    rhs, _, _ = eff.effective_model()
+    from beermat_fmi.synthetic import effective_flights
     out = []
-    t = np.arange(0.0, t_end, 0.002)
     for s in _table("paper_flight_sets.csv"):
         v0, omega0 = rpm_to_throw(float(s["u_l_rpm"]), float(s["u_r_rpm"]))
         prm = EffectiveParameters(omega0=omega0, constants=constants or EffectiveConstants())
-        p = prm.vector()
-        sol = solve_ivp(lambda _t, y: np.array(rhs(y, p)).ravel(), (0.0, t_end), [0, 0, 0.98, v0, 0, 0, 0, 0],
-                        t_eval=t, rtol=1e-10, atol=1e-12, method="DOP853")
-        fit = fit_flight(FlightData(t, None, sol.y[1], None))
+        flight = effective_flights([(v0, omega0)], t_end=t_end, noise=0.0, constants=constants)[0]
+        fit = fit_flight(FlightData(flight.t, None, flight.y, None))
         out.append({"set": s["set"], "v0": v0, "omega0": omega0, "lambda_ode": eff.decay_rate(prm, v0),
                     "lambda_closed_form": fit.lam, "ratio": fit.lam / eff.decay_rate(prm, v0)})
     return out

@@ -34,6 +34,7 @@ from beermat_fmi.identify import fit_flight, y_start_values
 from beermat_fmi.model import EffectiveConstants, EffectiveParameters
 from beermat_fmi.model import effective as eff
 from beermat_fmi.model.effective import y_closed_form
+from beermat_fmi.synthetic import effective_flights
 from beermat_fmi.throws import rpm_to_throw
 from beermat_fmi import trajectory_fit as tf
 
@@ -44,19 +45,7 @@ FREE = {1: ("c_rot", "eps", "c_damp_x"), 5: ("c_pot", "c_rot", "eps", "c_damp_x"
 
 def flights(n: int, seed: int = 0, t_end: float = 0.5, throws=THROWS) -> list:
     """n synthetic flights of the effective ODE (2.5 mm noise, 500 fps); t_end one value or one per flight."""
-    rhs, _, _ = eff.effective_model()
-    rng = np.random.default_rng(seed)
-    out = []
-    ends = t_end if np.ndim(t_end) else [t_end] * n
-    for (ul, ur), end in zip(throws[:n], ends):
-        v0, w0 = rpm_to_throw(ul, ur)
-        p = EffectiveParameters(omega0=w0).vector()
-        t = np.arange(0, end, 0.002)
-        sol = solve_ivp(lambda _t, y: np.array(rhs(y, p)).ravel(), (0, t[-1]), [0, 0, 0.98, v0, 0, 0, 0, 0],
-                        t_eval=t, rtol=1e-11, atol=1e-12, method="DOP853")
-        X = sol.y[:3] + rng.normal(0, 0.0025, (3, t.size))
-        out.append(FlightData(t, X[0], X[1], X[2], {"omega0": w0}))
-    return out
+    return effective_flights([rpm_to_throw(ul, ur) for ul, ur in throws[:n]], t_end=t_end, seed=seed)
 
 
 def rhs_numpy(y, c, omega0):

@@ -112,23 +112,10 @@ def test_closed_form_lambda_is_biased_against_the_ode():
 
 def _effective_flights(seed, throws=((5000, 0), (10000, 5000), (15000, 0), (13000, 5000)), t_end=0.6,
                        sigma=0.0025):
-    """Noisy (t, x, y, z) flights of the effective ODE (DOP853 at 1e-11) with the default constants."""
-    from scipy.integrate import solve_ivp
-    from beermat_fmi.model import EffectiveParameters
-    from beermat_fmi.model import effective as eff
+    """Noisy (t, x, y, z) flights of the effective ODE with the default constants (throws in rpm)."""
+    from beermat_fmi.synthetic import effective_flights
     from beermat_fmi.throws import rpm_to_throw
-    rhs, _, _ = eff.effective_model()
-    rng = np.random.default_rng(seed)
-    flights = []
-    for ul, ur in throws:
-        v0, w0 = rpm_to_throw(ul, ur)
-        p = EffectiveParameters(omega0=w0).vector()
-        t = np.arange(0, t_end, 0.002)
-        sol = solve_ivp(lambda _t, y: np.array(rhs(y, p)).ravel(), (0, t[-1]), [0, 0, 0.98, v0, 0, 0, 0, 0],
-                        t_eval=t, rtol=1e-11, atol=1e-12, method="DOP853")
-        X = sol.y[:3] + rng.normal(0, sigma, (3, t.size))
-        flights.append(FlightData(t, X[0], X[1], X[2], {"omega0": w0}))
-    return flights
+    return effective_flights([rpm_to_throw(ul, ur) for ul, ur in throws], t_end=t_end, noise=sigma, seed=seed)
 
 
 @pytest.mark.slow
@@ -199,19 +186,9 @@ def test_z_fit_recovers_the_appendix_parameters(tmp_path):
 
 @pytest.mark.slow
 def test_cli_identify_effective(tmp_path):
-    from scipy.integrate import solve_ivp
-    from beermat_fmi.model import EffectiveParameters
-    from beermat_fmi.model import effective as eff
-    rhs, _, _ = eff.effective_model()
-    rng = np.random.default_rng(8)
-    names = []
-    for i, (v0, w0) in enumerate(((2.6, 49.4), (7.9, 148.2))):
-        p = EffectiveParameters(omega0=w0).vector()
-        t = np.arange(0, 0.4, 0.002)
-        sol = solve_ivp(lambda _t, y: np.array(rhs(y, p)).ravel(), (0, t[-1]), [0, 0, 0.98, v0, 0, 0, 0, 0],
-                        t_eval=t, rtol=1e-11, atol=1e-12, method="DOP853")
-        X = sol.y[:3] + rng.normal(0, 0.0025, (3, t.size))
-        names.append(str(write_flight(tmp_path / f"f{i}.csv", t, X[1], x=X[0], z=X[2], meta={"omega0": w0})))
+    from beermat_fmi.synthetic import effective_flights
+    names = [str(write_flight(tmp_path / f"f{i}.csv", f.t, f.y, x=f.x, z=f.z, meta=f.meta))
+             for i, f in enumerate(effective_flights(((2.6, 49.4), (7.9, 148.2)), t_end=0.4, seed=8))]
     proc = subprocess.run([sys.executable, "-m", "beermat_fmi", "identify", "effective", *names, "--json"],
                           capture_output=True, text=True, cwd=tmp_path, timeout=600)
     assert proc.returncode == 0, proc.stderr
@@ -367,3 +344,16 @@ def test_grid_positions_equal_the_trajectory_function():
         for k in range(2):
             one = shooting.rk4_trajectory(p.step, p.x0, C[k], p.args, p.dt, p.t.size, p.substeps)[:, :3]
             assert np.allclose(grid[k], one, rtol=1e-12, atol=1e-12)
+
+
+def test_synthetic_flights_start_at_the_launch_and_carry_the_stated_noise():
+    from beermat_fmi.synthetic import effective_flights
+    clean, = effective_flights([(2.6, 49.4)], t_end=0.3, noise=0.0)
+    noisy, = effective_flights([(2.6, 49.4)], t_end=0.3, noise=0.004, seed=3)
+    assert (clean.t[1], clean.meta) == (0.002, {"omega0": 49.4})
+    assert (clean.x[0], clean.y[0], clean.z[0]) == (0.0, 0.0, 0.98)
+    assert clean.x[1] == pytest.approx(2.6 * 0.002, rel=1e-3)                 # launched at v0 along x
+    deviation = np.concatenate([noisy.x - clean.x, noisy.y - clean.y, noisy.z - clean.z])
+    assert deviation.std() == pytest.approx(0.004, rel=0.08) and abs(deviation.mean()) < 5e-4
+    with pytest.raises(ValueError, match="fps must be > 0"):
+        effective_flights([(2.6, 49.4)], fps=0)
