@@ -80,7 +80,8 @@ class EffectiveFit:
 def rk4_step(m: float, r: float, rho: float, g: float) -> ca.Function:
     """Function (x, c, a = [omega0], h) -> x after one RK4 step of the effective ODE."""
     rhs, _, _ = eff.effective_model()
-    x, c, a, h = ca.SX.sym("x", 8), ca.SX.sym("c", 5), ca.SX.sym("a", 1), ca.SX.sym("h")
+    x, c = ca.SX.sym("x", len(eff.STATE_NAMES)), ca.SX.sym("c", len(EffectiveConstants.field_names()))
+    a, h = ca.SX.sym("a", 1), ca.SX.sym("h")
     p = ca.vertcat(m, r, rho, g, a, c)
     return ca.Function("rk4_effective", [x, c, a, h], [shooting.rk4(lambda y: rhs(y, p), x, h)])
 

@@ -16,8 +16,8 @@ import casadi as ca
 
 from beermat_fmi.model import charts, effective, full
 from beermat_fmi.model.parameters import (Aerodynamics, Disk, EffectiveConstants,
-                                          EffectiveInitialConditions, Environment, InitialConditions,
-                                          Torque)
+                                          EffectiveInitialConditions, EffectiveParameters, Environment,
+                                          InitialConditions, Torque)
 
 from .codegen import ModelSpec
 from .shared_lists import FMU_STATISTICS, SETTINGS, SOLVER_METHODS, SOLVER_STATS
@@ -204,7 +204,9 @@ def effective_interface() -> FmuInterface:
     src = {"m": Disk, "r": Disk, "rho": Environment, "g": Environment}
     for v in phys:
         if v.name == "omega0":
-            v.start, v.unit, v.description, v.low, v.low_open = 49.4, "rad/s", "spin omega0 (constant)", 0.0, True
+            m = EffectiveParameters.OMEGA0
+            v.start, v.unit, v.description = EffectiveParameters().omega0, m["unit"], m["description"]
+            v.low, v.low_open = m["low"], m["low_open"]
         else:
             m = src[v.name].field_info(v.name)
             v.start, v.unit, v.description = getattr(src[v.name](), v.name), m["unit"], m["description"]

@@ -12,7 +12,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
-from typing import Any, Iterator
+from typing import Any, ClassVar, Iterator
 
 
 class ParameterError(ValueError):
@@ -254,10 +254,11 @@ class EffectiveParameters:
     disk: Disk = field(default_factory=Disk)
     omega0: float = 49.4
     constants: EffectiveConstants = field(default_factory=EffectiveConstants)
+    #: unit, description and range of omega0
+    OMEGA0: ClassVar[dict] = {"unit": "rad/s", "description": "spin omega0 (constant)", "low": 0.0, "low_open": True}
 
     def __post_init__(self) -> None:
-        meta = {"unit": "rad/s", "low": 0.0, "low_open": True}
-        object.__setattr__(self, "omega0", _check_value("EffectiveParameters", "omega0", self.omega0, meta))
+        object.__setattr__(self, "omega0", _check_value("EffectiveParameters", "omega0", self.omega0, self.OMEGA0))
 
     @classmethod
     def names(cls) -> tuple[str, ...]:
