@@ -35,6 +35,17 @@ def _build(args: argparse.Namespace) -> int:
     return 0
 
 
+def _version() -> str:
+    """The installed distribution's version (the source tree's pyproject.toml when not installed)."""
+    from importlib.metadata import PackageNotFoundError, version
+    try:
+        return version("beermat-fmi")
+    except PackageNotFoundError:
+        import tomllib
+        from pathlib import Path
+        return tomllib.loads((Path(__file__).parent.parent / "pyproject.toml").read_text())["project"]["version"]
+
+
 def _model_choice(text: str) -> str:
     if text in ("full", "effective", "all") or ":" in text:
         return text
@@ -214,6 +225,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="beermat-fmi",
         description="Flying spinning thin disks: CasADi models, their checks and FMI units.")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     check = sub.add_parser("check", help="run the symbolic derivation checks of the models",
                            description="Run every derivation check (EOM from the Lagrangian, "
