@@ -42,10 +42,10 @@ def test_build_command_writes_valid_fmus(tmp_path):
     assert bad.returncode == 2 and "invalid choice: '4'" in bad.stderr
 
 
-def test_version_is_the_projects():
+def test_version_is_the_projects(tmp_path):
     import tomllib
     from pathlib import Path
     proc = subprocess.run([sys.executable, "-m", "beermat_fmi", "--version"], capture_output=True, text=True,
-                          timeout=120)
+                          cwd=tmp_path, timeout=120)        # not in the source tree: the installed package
     version = tomllib.loads((Path(__file__).parent.parent / "pyproject.toml").read_text())["project"]["version"]
     assert proc.returncode == 0 and proc.stdout.strip() == f"beermat-fmi {version}"
