@@ -62,7 +62,7 @@ class ModelSpec:
     extra: list = field(default_factory=list)   # further Functions to generate (FMI derivatives)
 
     def __post_init__(self):
-        bad = [i for i in self.resets if not 0 <= i < max(self.n_event, 0) or i in (self.stop_event, self.chart_event)]
+        bad = [i for i in self.resets if not 0 <= i < self.n_event or i in (self.stop_event, self.chart_event)]
         if bad:
             raise ValueError(f"{self.identifier}: reset events {bad} are not separate event indicators "
                              f"(0 .. {self.n_event - 1}, not the stop or chart event)")

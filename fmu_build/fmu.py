@@ -22,11 +22,9 @@ import fmpy
 
 from . import codegen, compiler
 from .interface import DEFAULT_RTOL, FmuInterface, Variable, effective_interface, full_interface
-from .shared_lists import CAUSALITIES, SETTINGS, VARIABLE_KINDS, VARIABLE_TYPES
+from .shared_lists import CAUSALITIES, SETTINGS, SOLVER_MAX_STATES, VARIABLE_KINDS, VARIABLE_TYPES
 
 MODELS = {"full": full_interface, "effective": effective_interface}
-#: the most states the embedded solvers take (SOLVER_MAX_N in c/solver.h)
-SOLVER_MAX_N = 16
 FMI_HEADERS = {2: ["fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"],
                3: ["fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h"]}
 SHARED_C = ["solver.c", "solver.h", "model.h", "model_problem.c", "model_problem.h", "fmu_common.c",
@@ -35,7 +33,7 @@ SHARED_C = ["solver.c", "solver.h", "model.h", "model_problem.c", "model_problem
 _SI_BASE = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
 _SI_DERIVED = {"N": {"kg": 1, "m": 1, "s": -2}, "J": {"kg": 1, "m": 2, "s": -2}, "W": {"kg": 1, "m": 2, "s": -3},
                "Pa": {"kg": 1, "m": -1, "s": -2}, "Hz": {"s": -1}, "V": {"kg": 1, "m": 2, "s": -3, "A": -1},
-               "C": {"s": 1, "A": 1}, "Ohm": {"kg": 1, "m": 2, "s": -3, "A": -2}, "1": {}}
+               "C": {"s": 1, "A": 1}, "Ohm": {"kg": 1, "m": 2, "s": -3, "A": -2}}
 _UNIT_FACTOR = re.compile(r"^([A-Za-z]+?)(-?\d+)?$")
 
 
@@ -47,9 +45,9 @@ def base_units(unit: str) -> dict:
         if i > 1:
             raise BuildError(f"unit {unit!r}: at most one '/'")
         for factor in part.split("."):
-            m = _UNIT_FACTOR.match(factor) if factor != "1" else None
-            if factor == "1":
+            if factor == "1":                 # '1/s': a dimensionless numerator
                 continue
+            m = _UNIT_FACTOR.match(factor)
             if not m or (m.group(1) not in _SI_BASE and m.group(1) not in _SI_DERIVED):
                 raise BuildError(f"unit {unit!r}: unknown factor {factor!r} (SI symbols: "
                                  f"{', '.join((*_SI_BASE, *_SI_DERIVED))}, joined by '.' and '/', powers as 'm2')")
@@ -81,8 +79,9 @@ def load_interface(model) -> FmuInterface:
     itf = model.interface() if isinstance(model, OdeModel) else model
     if not isinstance(itf, FmuInterface):
         raise ValueError(f"cannot build an FMU from {type(model).__name__}; give an OdeModel or an FmuInterface")
-    if itf.spec.n_x > SOLVER_MAX_N:
-        raise BuildError(f"{itf.identifier}: {itf.spec.n_x} states; the embedded solvers take at most {SOLVER_MAX_N}")
+    if itf.spec.n_x > SOLVER_MAX_STATES:
+        raise BuildError(f"{itf.identifier}: {itf.spec.n_x} states; the embedded solvers take at most "
+                         f"{SOLVER_MAX_STATES}")
     if itf.spec.n_y < 1:
         raise BuildError(f"{itf.identifier}: no outputs (give a state output=True or an output)")
     events = sorted(v.index for v in itf.by_kind("event"))

@@ -334,3 +334,18 @@ def test_model_exchange_changes_chart_at_state_events_alone(fmus):
     assert events == len(flight.switches) >= 2
     expected = [float(flight[n][-1]) for n in ("x", "y", "z", "Dx", "Dy", "Dz")]
     assert got == pytest.approx(expected, abs=1e-7)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("version", [2, 3])
+def test_model_exchange_terminates_at_the_landing_with_terminate_on_landing(fmus, version):
+    """newDiscreteStates/updateDiscreteStates ask the importer to terminate at the landing (SciPy's time)."""
+    from fmpy import simulate_fmu
+    from oracle import full_reference
+    _, landing = full_reference({}, 2.0)
+    kept = simulate_fmu(fmus[("full", version)], fmi_type="ModelExchange", stop_time=2.0, relative_tolerance=1e-9,
+                        output=["z", "landed"])
+    ended = simulate_fmu(fmus[("full", version)], fmi_type="ModelExchange", stop_time=2.0, relative_tolerance=1e-9,
+                         start_values={"terminate_on_landing": True}, output=["z", "landed"])
+    assert kept["time"][-1] == pytest.approx(2.0) and kept["landed"][-1]
+    assert ended["time"][-1] == pytest.approx(landing, abs=1e-5) and abs(ended["z"][-1]) < 1e-6   # at the floor

@@ -523,6 +523,13 @@ int fmu_set_string(Instance *inst, const unsigned *vr, size_t n, const char *con
 /* a Co-Simulation step handles at most this many events (then fails, never hangs) */
 #define MAX_EVENTS_PER_STEP 100000
 
+/* seconds since a reset indicator g (rate gdot) crossed 0, by its rate, if that was more than
+ * ZENO_INTERVAL (or 1e-12 |t|) ago -- a crossing found late, not one just located -- else 0 */
+static inline double crossed_late_by(const Instance *inst, double g, double gdot) {
+    double lag = fmax(ZENO_INTERVAL, 1e-12 * fabs(inst->time));
+    return (gdot < 0 && g < gdot * lag) ? g / gdot : 0.0;
+}
+
 /* The reset events due now (indicator at or beyond 0 and not moving back), in index order: the
  * state is replaced by the reset's; *changed says whether it was. A crossing found late (more than
  * ZENO_INTERVAL ago by the indicator's rate: an importer that stepped past it) is reset where it
@@ -533,13 +540,13 @@ int fmu_set_string(Instance *inst, const unsigned *vr, size_t n, const char *con
 static int apply_resets(Instance *inst, int *changed) {
     *changed = 0;
 #if MODEL_RESET_MASK
-    double g[MODEL_NEVENT], gdot[MODEL_NEVENT], lag = fmax(ZENO_INTERVAL, 1e-12 * fabs(inst->time));
+    double g[MODEL_NEVENT], gdot[MODEL_NEVENT];
     if (inst->stopped) return ST_OK;
     if (event_indicators(inst, g, gdot))
         return error(inst, "evaluating the event indicators failed at t = %.17g s", inst->time);
     for (int i = 0; i < MODEL_NEVENT && !inst->stopped; i++) {
         if (!((MODEL_RESET_MASK >> i) & 1u) || !(g[i] <= 0 && gdot[i] <= 0)) continue;
-        double late = (gdot[i] < 0 && g[i] < gdot[i] * lag) ? g[i] / gdot[i] : 0.0;   /* s since the crossing */
+        double late = crossed_late_by(inst, g[i], gdot[i]);
         double xc[MODEL_NX], xn[MODEL_NX], dx[MODEL_NX], stop = 0.0;
         memcpy(xc, inst->x, sizeof xc);
         if (late > 0) {
@@ -702,10 +709,9 @@ static int chart_event_due(Instance *inst) {
 static int missed_reset_due(Instance *inst) {
 #if MODEL_RESET_MASK
     double g[MODEL_NEVENT], gdot[MODEL_NEVENT];
-    double lag = fmax(ZENO_INTERVAL, 1e-12 * fabs(inst->time));
     if (inst->stopped || event_indicators(inst, g, gdot)) return 0;
     for (int i = 0; i < MODEL_NEVENT; i++)
-        if (((MODEL_RESET_MASK >> i) & 1u) && gdot[i] < 0 && g[i] < gdot[i] * lag) return 1;
+        if (((MODEL_RESET_MASK >> i) & 1u) && crossed_late_by(inst, g[i], gdot[i]) > 0) return 1;
 #else
     (void)inst;
 #endif
@@ -723,17 +729,19 @@ int fmu_update_discrete_states(Instance *inst, int *states_changed, int *termina
     if (fmu_check(inst, F_UPDATE_DISCRETE)) return ST_ERROR;
     *states_changed = 0;
     *terminate = 0;
-    if (!inst->stopped && stop_event_on(inst) && inst->time > inst->t_start &&
-        event_value(inst, MODEL_STOP_EVENT) <= 0) {
+    int was_stopped = inst->stopped;
+    if (inst->time > inst->t_start && stop_due(inst)) {
         stop_motion(inst, "reached");
         *states_changed = 1;
-        if (setting_int(inst, S_TERMINATE_ON_STOP, 0)) { *terminate = 1; inst->terminated = 1; }
     }
     if (!inst->stopped) {
         int reset;
         if (apply_resets(inst, &reset)) return ST_ERROR;
         if (reset) *states_changed = 1;
-        if (inst->stopped && setting_int(inst, S_TERMINATE_ON_STOP, 0)) { *terminate = 1; inst->terminated = 1; }
+    }
+    if (!was_stopped && inst->stopped && setting_int(inst, S_TERMINATE_ON_STOP, 0)) {
+        *terminate = 1;
+        inst->terminated = 1;
     }
     if (!inst->stopped) {
         int from = inst->chart, r = model_chart_update(&inst->chart, inst->x);

@@ -654,7 +654,6 @@ SolverStatus solver_advance(Solver *s, double t_target) {
             }
             if (s->g_prev <= 0 && g < s->g_prev) {   /* on the far side and going deeper: the event is now */
                 s->g_prev = g;
-                s->f0_valid = s->J_valid = s->W_valid = 0;
                 if (interpolating && t_target < s->t) {
                     solver_dense(s, t_target, s->x_out);
                     s->event_pending = 1;

@@ -17,8 +17,6 @@
 #include "shared_lists.h"
 #include "state_io.h"
 
-#define SOLVER_MAX_N 16
-
 typedef int SolverMethod;          /* SOLVER_AUTO, SOLVER_ROW23, SOLVER_DOPRI54, SOLVER_RODAS4 */
 
 typedef enum {
