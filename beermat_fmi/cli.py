@@ -36,14 +36,9 @@ def _build(args: argparse.Namespace) -> int:
 
 
 def _version() -> str:
-    """The installed distribution's version (the source tree's pyproject.toml when not installed)."""
-    from importlib.metadata import PackageNotFoundError, version
-    try:
-        return version("beermat-fmi")
-    except PackageNotFoundError:
-        import tomllib
-        from pathlib import Path
-        return tomllib.loads((Path(__file__).parent.parent / "pyproject.toml").read_text())["project"]["version"]
+    """The installed distribution's version."""
+    from importlib.metadata import version
+    return version("beermat-fmi")
 
 
 def _model_choice(text: str) -> str:
@@ -172,11 +167,18 @@ def _identify_flight(args: argparse.Namespace) -> int:
     return 0
 
 
+def _disk(args: argparse.Namespace):
+    """The disk of --mass and --radius (the beer mat's where not given; validated)."""
+    from beermat_fmi.model import Disk
+    return Disk(**{k: v for k, v in (("m", args.mass), ("r", args.radius)) if v is not None})
+
+
 def _identify_effective(args: argparse.Namespace) -> int:
     from beermat_fmi.flightdata import read_flight
     from beermat_fmi.trajectory_fit import fit_effective
     fixed = tuple(n.strip() for n in (args.fix or "").split(",") if n.strip())
-    fit = fit_effective([read_flight(f) for f in args.files], m=args.mass, r=args.radius,
+    disk = _disk(args)
+    fit = fit_effective([read_flight(f) for f in args.files], m=disk.m, r=disk.r,
                         fix_c_damp_theta=not args.free_c_damp, also_fixed=fixed)
     out = fit.as_dict()
     if args.json:
@@ -196,7 +198,8 @@ def _identify_full(args: argparse.Namespace) -> int:
     from beermat_fmi.model import FullParameters
     flights = [read_flight(f) for f in args.files]
     names = [n.strip() for n in args.coefficients.split(",") if n.strip()]
-    base = FullParameters().replace(m=args.mass, r=args.radius)
+    disk = _disk(args)
+    base = FullParameters().replace(m=disk.m, r=disk.r)
     fit = fit_full(flights, names, base=base)
     out = fit.as_dict()
     if args.check_fmu:
@@ -221,7 +224,6 @@ def _demo(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from beermat_fmi.model.parameters import Disk   # the defaults of --mass, --radius
     parser = argparse.ArgumentParser(
         prog="beermat-fmi",
         description="Flying spinning thin disks: CasADi models, their checks and FMI units.")
@@ -322,8 +324,8 @@ def build_parser() -> argparse.ArgumentParser:
                                             "to the t,x,y,z samples of several flights at once (multiple shooting, "
                                             "IPOPT); each file needs '# omega0: ...' (rad/s).")
     effective.add_argument("files", nargs="+")
-    effective.add_argument("--mass", type=float, default=Disk().m, help="kg (default: the beer mat)")
-    effective.add_argument("--radius", type=float, default=Disk().r, help="m")
+    effective.add_argument("--mass", type=float, help="kg (default: the beer mat)")
+    effective.add_argument("--radius", type=float, help="m (default: the beer mat)")
     effective.add_argument("--free-c-damp", action="store_true",
                            help="estimate c_damp_theta too (poorly determined by positions; its error then "
                                 "comes from the profile likelihood)")
@@ -338,8 +340,8 @@ def build_parser() -> argparse.ArgumentParser:
     full.add_argument("files", nargs="+")
     full.add_argument("--coefficients", default="c_magnus,c_drag0,c_dyn", metavar="NAME,...",
                       help="the coefficients to fit (any of the aerodynamic parameters)")
-    full.add_argument("--mass", type=float, default=Disk().m, help="kg (default: the beer mat)")
-    full.add_argument("--radius", type=float, default=Disk().r, help="m")
+    full.add_argument("--mass", type=float, help="kg (default: the beer mat)")
+    full.add_argument("--radius", type=float, help="m (default: the beer mat)")
     full.add_argument("--check-fmu", action="store_true",
                       help="fly the result through the full-model FMU as an independent check")
     full.add_argument("--json", action="store_true")

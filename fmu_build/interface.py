@@ -10,6 +10,7 @@ C variable table are written from this one list.
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 
 import casadi as ca
@@ -99,34 +100,61 @@ def _setting(name, type_, start, description, **kw) -> Variable:
                     description=description, initial="exact", **kw)
 
 
+def time_variable() -> Variable:
+    return Variable("time", "Float64", "independent", "continuous", "time", 0, None, "s", "simulation time")
+
+
+def solver_settings(rtol_note: str = "") -> list[Variable]:
+    """rtol, atol and solver: the settings of the embedded Co-Simulation solvers (rtol_note ends
+    rtol's description)."""
+    (r_lo, r_hi), (a_lo, a_hi) = RTOL_RANGE, ATOL_RANGE
+    return [
+        _setting("rtol", "Float64", DEFAULT_RTOL, f"relative tolerance of the Co-Simulation solver ({r_lo:g} .. "
+                 f"{r_hi:g}; an importer's tolerance sets it unless it is set explicitly){rtol_note}",
+                 low=r_lo, high=r_hi),
+        _setting("atol", "Float64", DEFAULT_ATOL, f"absolute tolerance of the Co-Simulation solver ({a_lo:g} .. "
+                 f"{a_hi:g}, in the units of each state)", low=a_lo, high=a_hi),
+        _setting("solver", "String", "auto", "Co-Simulation solver: auto (DOPRI54, switching to ROW23 when stiff, "
+                 "to RODAS4 when stiff and rtol < 1e-5), ROW23, DOPRI54 or RODAS4", options=SOLVER_METHODS)]
+
+
+def statistic_variables() -> list[Variable]:
+    """The solver statistics as Int32 outputs."""
+    return [Variable(name, "Int32", "output", "discrete", "statistic", SOLVER_STATS.index(stat), None, "",
+                     f"{text} (Co-Simulation; 0 in Model Exchange)", initial="calculated")
+            for name, stat, text in FMU_STATISTICS]
+
+
+def derivative_unit(unit: str) -> str:
+    """The unit of a time derivative: 'm' -> 'm/s', 'm/s' -> 'm/s2', 'm/s2' -> 'm/s3', '' -> '1/s'."""
+    if not unit or unit == "1":
+        return "1/s"
+    m = re.search(r"/s(\d*)$", unit)
+    if m:
+        return f"{unit[:m.start()]}/s{int(m.group(1) or 1) + 1}"
+    return f"{unit}/s"
+
+
 def _common_settings(event_names: dict) -> list[Variable]:
     """Solver settings, the floor as the terminal event, statistics and event indicators."""
-    r_lo, r_hi = RTOL_RANGE
-    a_lo, a_hi = ATOL_RANGE
+    rtol, atol, solver = solver_settings(
+        f"; the default {DEFAULT_RTOL:g} (atol {DEFAULT_ATOL:g}) lands the paper's throw within 1e-6 m of the "
+        "exact flight (measured: 3e-7 m)")
     settings = [
         Variable("t_landing", "Float64", "output", "discrete", "stop_time", 0, None, "s",
                  "time of the landing on the floor (0 while flying)", initial="calculated"),
         Variable("landed", "Boolean", "output", "discrete", "stopped", 0, None, "",
                  "the disk has landed on the floor", initial="calculated"),
-        _setting("rtol", "Float64", DEFAULT_RTOL, f"relative tolerance of the Co-Simulation solver ({r_lo:g} .. "
-                 f"{r_hi:g}; an importer's tolerance sets it unless it is set explicitly); the default "
-                 f"{DEFAULT_RTOL:g} (atol {DEFAULT_ATOL:g}) lands the paper's throw within 1e-6 m of the exact flight "
-                 "(measured: 3e-7 m)", low=r_lo, high=r_hi),
-        _setting("atol", "Float64", DEFAULT_ATOL, f"absolute tolerance of the Co-Simulation solver ({a_lo:g} .. "
-                 f"{a_hi:g}, in the units of each state)", low=a_lo, high=a_hi),
+        rtol, atol,
         _setting("floor", "Boolean", True, "the floor z = 0 ends the flight (false: fly through it); "
                  "a start below it is an error, one on it moving down lands at the start", code="stop_event"),
         _setting("terminate_on_landing", "Boolean", False, "on landing terminate the simulation (false: the disk "
                  "rests on the floor, outputs frozen)", code="terminate_on_stop"),
-        _setting("solver", "String", "auto", "Co-Simulation solver: auto (DOPRI54, switching to ROW23 when stiff, "
-                 "to RODAS4 when stiff and rtol < 1e-5), ROW23, DOPRI54 or RODAS4", options=SOLVER_METHODS),
+        solver,
     ]
-    stats = [Variable(name, "Int32", "output", "discrete", "statistic", SOLVER_STATS.index(stat), None, "",
-                      f"{text} (Co-Simulation; 0 in Model Exchange)", initial="calculated")
-             for name, stat, text in FMU_STATISTICS]
     events = [Variable(name, "Float64", "local", "continuous", "event", i, None, unit, text, initial="calculated")
               for i, (name, unit, text) in event_names.items()]
-    return settings + stats + events
+    return settings + statistic_variables() + events
 
 
 _FLOOR_NOTES = ("The floor z = 0 is a state event: afterwards the disk rests (outputs frozen) or, with "
@@ -154,9 +182,7 @@ def _states_and_derivatives(names, outputs_also) -> list[Variable]:
               for i, n in enumerate(names)]
     ders = []
     for i, n in enumerate(names):
-        unit = _UNITS[n]
-        du = {"m": "m/s", "rad": "rad/s", "m/s": "m/s2", "rad/s": "rad/s2"}[unit]
-        ders.append(Variable(f"der({n})", "Float64", "local", "continuous", "der", i, None, du,
+        ders.append(Variable(f"der({n})", "Float64", "local", "continuous", "der", i, None, derivative_unit(_UNITS[n]),
                              f"time derivative of {n}", initial="calculated", derivative_of=i))
     return states + ders
 
@@ -185,7 +211,7 @@ def full_interface() -> FmuInterface:
                  initial="exact", options=LAMINAR),
         Variable("chart", "Int32", "output", "discrete", "chart", 0, None, "",
                  "coordinate chart of the angles: 0 x, 1 y, 2 z", initial="calculated")]
-    time = [Variable("time", "Float64", "independent", "continuous", "time", 0, None, "s", "simulation time")]
+    time = [time_variable()]
     init = [_second_output(charts.initial_state_function(k)) for k in range(3)]
     return FmuInterface("BeerMat", "Flying spinning thin disk: the full 12-state rigid-body model of "
                         "Ostmeyer, Schuermann, Urbach, Eur. Phys. J. Plus 136, 769 (2021)",
@@ -219,7 +245,7 @@ def effective_interface() -> FmuInterface:
     outputs = [Variable("lambda", "Float64", "output", "continuous", "output", 7, None, "1/s",
                         "slow decay rate of the tilt linearised about backspin at the current speed (minus the largest real part of its eigenvalues; defined in every regime)",
                         initial="calculated")]
-    time = [Variable("time", "Float64", "independent", "continuous", "time", 0, None, "s", "simulation time")]
+    time = [time_variable()]
     settings = _common_settings(dict([_FLOOR_EVENT]))
     ic = ca.SX.sym("ic", len(ic_names))
     init = [ca.Function("initial_state_effective", [ic], [ic], ["ic"], ["x"])]

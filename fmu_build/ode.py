@@ -27,10 +27,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import casadi as ca
+import numpy as np
 
 from .codegen import ModelSpec
-from .interface import ATOL_RANGE, DEFAULT_ATOL, DEFAULT_RTOL, RTOL_RANGE, FmuInterface, Variable
-from .shared_lists import FMU_STATISTICS, SETTINGS, SOLVER_METHODS, SOLVER_STATS
+from .interface import (FmuInterface, Variable, derivative_unit, solver_settings, statistic_variables,
+                        time_variable)
+from .shared_lists import FMU_STATISTICS, SETTINGS
 
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 #: names the builder gives its own variables
@@ -193,10 +195,12 @@ class OdeModel:
     def _scalar(expression, what: str) -> ca.SX:
         try:
             expr = ca.SX(expression)
-        except (NotImplementedError, TypeError, RuntimeError):
+        except NotImplementedError:            # CasADi's answer to any other type (a string, an MX, None)
             raise ValueError(f"{what} must be a CasADi SX expression or a number, got {type(expression).__name__}") from None
         if expr.numel() != 1:
             raise ValueError(f"{what} must be a scalar, got shape {expr.shape}")
+        if expr.is_constant() and not np.isfinite(float(expr)):
+            raise ValueError(f"{what} must be finite, got {float(expr)}")
         return expr
 
     # ---- to the FMU interface ----
@@ -257,18 +261,18 @@ class OdeModel:
         """The FMU's variables and equations (what build_fmu builds)."""
         spec = self.spec()
         fixed = dict(causality="parameter", variability="fixed", initial="exact")
-        variables = [Variable("time", "Float64", "independent", "continuous", "time", 0, None, "s", "simulation time")]
+        variables = [time_variable()]
         variables += [Variable(e.name, "Float64", kind="param", index=i, start=e.value, unit=e.unit,
                                description=e.description, low=e.low, low_open=e.low_open, high=e.high, **fixed)
                       for i, e in enumerate(self.parameters)]
-        variables += _solver_settings()
+        variables += solver_settings()
         variables += [Variable(e.name, "Float64", "input", "continuous", "input", i, e.value, e.unit, e.description)
                       for i, e in enumerate(self.inputs)]
         variables += [Variable(e.name, "Float64", "output" if e.output else "local", "continuous", "state", i, e.value,
                                e.unit, e.description or f"state {e.name}", initial="exact", nominal=e.nominal,
                                start_ic=i)
                       for i, e in enumerate(self.states)]
-        variables += [Variable(f"der({e.name})", "Float64", "local", "continuous", "der", i, None, _per_second(e.unit),
+        variables += [Variable(f"der({e.name})", "Float64", "local", "continuous", "der", i, None, derivative_unit(e.unit),
                                f"time derivative of {e.name}", initial="calculated", derivative_of=i)
                       for i, e in enumerate(self.states)]
         n_state_out = sum(e.output for e in self.states)
@@ -288,9 +292,7 @@ class OdeModel:
                          SETTINGS.index("terminate_on_stop"), False,
                          description="when the motion stops, terminate the simulation (false: states frozen)",
                          initial="exact")]
-        variables += [Variable(name, "Int32", "output", "discrete", "statistic", SOLVER_STATS.index(stat), None, "",
-                               f"{text} (Co-Simulation; 0 in Model Exchange)", initial="calculated")
-                      for name, stat, text in FMU_STATISTICS]
+        variables += statistic_variables()
         variables = [v for v in variables if v.type == "Float64"] + [v for v in variables if v.type != "Float64"]
         ic = ca.SX.sym("ic", len(self.states))
         init = [ca.Function(f"{self.identifier}_initial_state", [ic], [ic], ["ic"], ["x"])]
@@ -302,30 +304,6 @@ class OdeModel:
 
 def _cat(entries) -> ca.SX:
     return ca.vertcat(*(e.symbol for e in entries)) if entries else ca.SX(0, 1)
-
-
-def _per_second(unit: str) -> str:
-    """The unit of a time derivative: 'm' -> 'm/s', 'm/s' -> 'm/s2', 'm/s2' -> 'm/s3', '' -> '1/s'."""
-    if not unit or unit == "1":
-        return "1/s"
-    m = re.search(r"/s(\d*)$", unit)
-    if m:
-        return f"{unit[:m.start()]}/s{int(m.group(1) or 1) + 1}"
-    return f"{unit}/s"
-
-
-def _solver_settings() -> list[Variable]:
-    (r_lo, r_hi), (a_lo, a_hi) = RTOL_RANGE, ATOL_RANGE
-
-    def setting(name, type_, start, text, **kw):
-        return Variable(name, type_, "parameter", "fixed", "setting", SETTINGS.index(name), start, description=text,
-                        initial="exact", **kw)
-    return [setting("rtol", "Float64", DEFAULT_RTOL, f"relative tolerance of the Co-Simulation solver ({r_lo:g} .. "
-                    f"{r_hi:g}; an importer's tolerance sets it unless it is set explicitly)", low=r_lo, high=r_hi),
-            setting("atol", "Float64", DEFAULT_ATOL, f"absolute tolerance of the Co-Simulation solver ({a_lo:g} .. "
-                    f"{a_hi:g}, in the units of each state)", low=a_lo, high=a_hi),
-            setting("solver", "String", "auto", "Co-Simulation solver: auto (DOPRI54, switching to ROW23 when stiff, "
-                    "to RODAS4 when stiff and rtol < 1e-5), ROW23, DOPRI54 or RODAS4", options=SOLVER_METHODS)]
 
 
 def _notes(events, step_events) -> str:

@@ -359,6 +359,11 @@ def test_mistakes_in_a_description_are_named():
         m.event("e", x)
     with pytest.raises(ValueError, match="must be finite"):
         m.state("y", math.nan)
+    nan_model = OdeModel("Nan")
+    with pytest.raises(ValueError, match="der\\(z\\) must be finite, got nan"):
+        nan_model.derivative(nan_model.state("z"), math.nan)
+    with pytest.raises(ValueError, match="output o must be a CasADi SX expression or a number, got str"):
+        m.output("o", "x + 1")
     with pytest.raises(ValueError, match="C identifier"):
         OdeModel("3d model")
     ok = OdeModel("Units")
