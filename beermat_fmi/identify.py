@@ -98,7 +98,7 @@ def fit_paper_lambda() -> LambdaFit:
 
 # ---- per-flight fit of the closed form y(t) ---------------------------------------
 
-G = 9.81
+G = Environment().g        # m/s^2
 
 
 @dataclass(frozen=True)

@@ -1,7 +1,7 @@
 """Full-model flights with the embedded solvers (DOPRI54, ROW23, auto) — the toolkit's fast path.
 
 The same compiled solver as the Co-Simulation FMUs, called in-process. For
-the independent SciPy reference see ``beermat_fmi.model.scipy_flight``.
+the independent SciPy reference see ``beermat_fmi.model.scipy_flight.fly_scipy``.
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ def fly(params: FullParameters, t_end: float, initial: InitialConditions | tuple
     t_eval = np.arange(int(round(t_end / 0.002)) + 1) * 0.002 if t_eval is None else np.asarray(t_eval, float)
     t_out = t_eval[t_eval > 0]
     lib = full_native(laminar)
-    res = lib.simulate(x0, params.vector(), t_out, u=wind, chart=chart, method=method, rtol=rtol,
+    res = lib.integrate(x0, params.vector(), t_out, u=wind, chart=chart, method=method, rtol=rtol,
                        atol=atol, stop_at_event=floor, log_steps=log_steps)
     t = np.concatenate([[0.0], res.t]) if t_eval.size and t_eval[0] == 0 else res.t
     X = np.vstack([x0, res.x]) if t.size > res.t.size else res.x

@@ -151,7 +151,7 @@ class NativeModel:
             raise SolverError(msg.value.decode())
         return y1, err
 
-    def simulate(self, x0, p, t_out, *, u=None, t0: float = 0.0, chart: int = 0,
+    def integrate(self, x0, p, t_out, *, u=None, t0: float = 0.0, chart: int = 0,
                  method: str = "auto", rtol: float = 1e-6, atol: float = 1e-9, h_fixed: float = 0.0,
                  stop_at_event: bool = False, log_steps: int = 0) -> NativeResult:
         """Integrate from x0 at t0 through every output time (reached exactly, in order)."""

@@ -28,7 +28,7 @@ from fmpy import extract, instantiate_fmu, read_model_description, simulate_fmu
 from beermat_fmi.fmu_build.interface import DEFAULT_RTOL
 from beermat_fmi.fmu_files import fmu_path
 from beermat_fmi.model import FullParameters, InitialConditions
-from beermat_fmi.model.scipy_flight import fly
+from beermat_fmi.model.scipy_flight import fly_scipy
 
 T_END, STEP = 0.5, 0.002
 N_POINTS = int(round(T_END / STEP))
@@ -78,7 +78,7 @@ def main():
     unzipdir = extract(str(path))
     try:
         t_out = np.arange(1, N_POINTS + 1) * STEP
-        ref = fly(FullParameters(), T_END, InitialConditions(), t_eval=t_out, method="DOP853", rtol=1e-13,
+        ref = fly_scipy(FullParameters(), T_END, InitialConditions(), t_eval=t_out, method="DOP853", rtol=1e-13,
                   atol=1e-15).position
         cs = CoSimulation(unzipdir, md)
 

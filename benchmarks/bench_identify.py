@@ -31,7 +31,8 @@ from scipy.optimize import least_squares
 
 from beermat_fmi.flightdata import FlightData
 from beermat_fmi.identify import fit_flight, y_start_values
-from beermat_fmi.model import EffectiveConstants, EffectiveParameters
+from beermat_fmi.model import Disk, EffectiveConstants, EffectiveParameters, Environment
+from beermat_fmi.model.parameters import in_plane_inertia
 from beermat_fmi.model import effective as eff
 from beermat_fmi.model.effective import y_closed_form
 from beermat_fmi.synthetic import effective_flights
@@ -39,7 +40,7 @@ from beermat_fmi.throws import rpm_to_throw
 from beermat_fmi import trajectory_fit as tf
 
 THROWS = ((5000, 0), (10000, 5000), (15000, 0), (13000, 5000), (8000, 2000))
-M, R, RHO, G = 0.0059, 0.053, 1.25, 9.81
+M, R, RHO, G = Disk().m, Disk().r, Environment().rho, Environment().g     # the beer mat in air
 FREE = {1: ("c_rot", "eps", "c_damp_x"), 5: ("c_pot", "c_rot", "eps", "c_damp_x")}   # one throw: one decay rate
 
 
@@ -52,7 +53,7 @@ def rhs_numpy(y, c, omega0):
     """The effective ODE in NumPy (checked against the CasADi model below)."""
     c_pot, c_rot, c_damp, eps, c_damp_x = c
     A = math.pi * R ** 2
-    K = RHO * R * A / (M * R ** 2 / 4)
+    K = RHO * R * A / in_plane_inertia(M, R)
     vel, vt, dvt = y[3:6], y[6], y[7]
     v2 = vel @ vel
     acc = -G * np.array([0.0, -eps * math.sin(vt) * math.cos(vt), 1 - eps * math.cos(vt) ** 2]) \

@@ -21,7 +21,7 @@ import numpy as np
 
 from beermat_fmi.model import FullParameters, InitialConditions, full_model, initial_state
 from beermat_fmi.model.charts import axis_of, change_chart, select_chart
-from beermat_fmi.model.scipy_flight import fly as scipy_fly
+from beermat_fmi.model.scipy_flight import fly_scipy
 from beermat_fmi.native import full_native
 
 TARGET = 1e-6        # m: position error at the end, against the reference (set per problem in main)
@@ -44,7 +44,7 @@ class Problem:
         self.name, self.params, self.t_end = name, params, t_end
         self.chart, self.x0 = initial_state(InitialConditions())
         self.p = params.vector()
-        ref = scipy_fly(params, t_end, t_eval=np.array([0.0, t_end]), rtol=1e-13, atol=1e-15)
+        ref = fly_scipy(params, t_end, t_eval=np.array([0.0, t_end]), rtol=1e-13, atol=1e-15)
         self.ref = ref.position[-1]
         self.target = TARGET
 
@@ -78,7 +78,7 @@ def toolkit(problem, method):
     lib, t_out = full_native(), np.array([problem.t_end])
     for rtol in RTOLS:
         def flight():
-            return lib.simulate(problem.x0, problem.p, t_out, chart=problem.chart, method=method, rtol=rtol,
+            return lib.integrate(problem.x0, problem.p, t_out, chart=problem.chart, method=method, rtol=rtol,
                                 atol=rtol * 1e-3)
         res = flight()
         if problem.reached(res.x[-1][0:3]):
@@ -92,12 +92,12 @@ def toolkit(problem, method):
 def scipy_method(problem, method):
     for rtol in RTOLS[:8]:
         t0 = time.perf_counter()
-        f = scipy_fly(problem.params, problem.t_end, t_eval=np.array([0.0, problem.t_end]), method=method,
+        f = fly_scipy(problem.params, problem.t_end, t_eval=np.array([0.0, problem.t_end]), method=method,
                       rtol=rtol, atol=rtol * 1e-3)
         if problem.reached(f.position[-1]):
             sec = time.perf_counter() - t0
             if sec < 2.0:
-                sec, f = timed(lambda: scipy_fly(problem.params, problem.t_end, t_eval=np.array([0.0, problem.t_end]),
+                sec, f = timed(lambda: fly_scipy(problem.params, problem.t_end, t_eval=np.array([0.0, problem.t_end]),
                                                  method=method, rtol=rtol, atol=rtol * 1e-3), min_time=1.0, max_repeats=5)
             return dict(rtol=rtol, sec=sec, err=problem.error(f.position[-1]), nfev=f.nfev, njev=None, nlu=None,
                         outside=None, note="")

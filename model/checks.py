@@ -23,7 +23,7 @@ from .lagrangian import euler_lagrange
 from .paper_reference import paper_eom, paper_rhs
 from .parameters import (EffectiveInitialConditions, EffectiveParameters, FullParameters,
                          InitialConditions)
-from .scipy_flight import fly
+from .scipy_flight import fly_scipy
 
 
 @dataclass(frozen=True)
@@ -164,7 +164,7 @@ def _tumbling_start() -> tuple[int, np.ndarray]:
 def check_conservation() -> list[CheckResult]:
     """Air off, g = 0: energy, spin and angular momentum conserved, through chart switches."""
     params = FullParameters().without_air().replace(g=0.0)
-    flight = fly(params, 3.0, _tumbling_start(), rtol=1e-12, atol=1e-13)
+    flight = fly_scipy(params, 3.0, _tumbling_start(), rtol=1e-12, atol=1e-13)
     n_switch = len(flight.switches)
     detail = f"3 s tumbling, DOP853 rtol 1e-12, {n_switch} chart switches"
     E, spin, L = flight.energy, flight["spin"], flight.angular_momentum
@@ -179,7 +179,7 @@ def check_conservation() -> list[CheckResult]:
     # a potential torque T: energy (with T.D) and L.T conserved
     T = np.array([0.0, 2e-4, 1e-4])
     params_T = params.replace(T_x=T[0], T_y=T[1], T_z=T[2])
-    fT = fly(params_T, 3.0, _tumbling_start(), rtol=1e-12, atol=1e-13)
+    fT = fly_scipy(params_T, 3.0, _tumbling_start(), rtol=1e-12, atol=1e-13)
     LT = fT.angular_momentum @ T
     out.append(CheckResult("vacuum with torque T: energy and L.T conserved",
                            max(_rel(fT.energy, np.full_like(fT.energy, fT.energy[0])),
@@ -192,7 +192,7 @@ def check_parabola() -> CheckResult:
     """Air off, g on: the centre of mass flies the exact parabola."""
     params = FullParameters().without_air()
     ic = InitialConditions(theta0=1.0, phi0=0.4, dtheta0=3.0, dphi0=-2.0)
-    flight = fly(params, 1.0, ic, rtol=1e-12, atol=1e-13)
+    flight = fly_scipy(params, 1.0, ic, rtol=1e-12, atol=1e-13)
     t = flight.t[:, None]
     v0 = np.array([ic.vx0, ic.vy0, ic.vz0])
     exact = np.array([ic.x0, ic.y0, ic.z0]) + v0 * t - 0.5 * params.environment.g * t ** 2 * np.array([0, 0, 1.0])
@@ -270,7 +270,7 @@ def check_chart_invariance(t_end: float = 6.0) -> list[CheckResult]:
     t_eval = np.linspace(0, t_end, 601)
     out = []
     for laminar in ("invariant", "paper"):
-        runs = [fly(params, t_end, laminar=laminar, t_eval=t_eval, switch_threshold=th,
+        runs = [fly_scipy(params, t_end, laminar=laminar, t_eval=t_eval, switch_threshold=th,
                     rtol=1e-11, atol=1e-13) for th in (0.6, 0.95)]
         axis = _axis_deviation(*runs)
         pos = float(np.max(np.linalg.norm(runs[0].position - runs[1].position, axis=1)))

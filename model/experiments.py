@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .parameters import FullParameters, InitialConditions
-from .scipy_flight import Flight, fly
+from .scipy_flight import Flight, fly_scipy
 
 EXPERIMENTS = {
     "all_forces": {},
@@ -73,7 +73,7 @@ def run_experiment(name: str, t_end: float = 6.0, report_times=(0.5, 1.0, 2.0, 6
         raise ValueError(f"unknown experiment {name!r}; valid: {', '.join(EXPERIMENTS)}")
     params = FullParameters().replace(**EXPERIMENTS[name])
     t_eval = np.union1d(np.linspace(0, t_end, 1201), report_times)
-    flight = fly(params, t_end, InitialConditions(), t_eval=t_eval, rtol=rtol, atol=atol)
+    flight = fly_scipy(params, t_end, InitialConditions(), t_eval=t_eval, rtol=rtol, atol=atol)
     idx = [int(np.argmin(abs(flight.t - t))) for t in report_times]
     backspin = np.degrees(flight["backspin_angle"][idx])
     azimuth, elevation = orientation_errors(flight)

@@ -66,7 +66,7 @@ def flight_from_states(t, states, charts, params: FullParameters, wind=(0.0, 0.0
     return Flight(t, outputs, omega, energy, L, charts, **extra)
 
 
-def fly(params: FullParameters, t_end: float, initial: InitialConditions | tuple | None = None,
+def fly_scipy(params: FullParameters, t_end: float, initial: InitialConditions | tuple | None = None,
         *, laminar: str = "invariant", wind=(0.0, 0.0, 0.0), t_eval=None,
         method: str = "DOP853", rtol: float = 1e-10, atol: float = 1e-12,
         switch_threshold: float = SWITCH_THRESHOLD, floor: bool = False,

@@ -34,3 +34,11 @@ def _close_fmu_instances():
     yield
     from fmi_helpers import Opened
     Opened.close_all()
+
+
+@pytest.fixture
+def build_dir(fmus, monkeypatch):
+    """The session's FMU folder as the toolkit's build folder (BEERMAT_FMI_BUILD)."""
+    folder = fmus[("full", 3)].parent
+    monkeypatch.setenv("BEERMAT_FMI_BUILD", str(folder))
+    return folder

@@ -14,7 +14,7 @@ from scipy.integrate import solve_ivp
 from beermat_fmi.model import FullParameters, InitialConditions
 from beermat_fmi.model.effective import effective_model
 from beermat_fmi.model.parameters import EffectiveInitialConditions, EffectiveParameters
-from beermat_fmi.model.scipy_flight import flight_from_states, fly
+from beermat_fmi.model.scipy_flight import flight_from_states, fly_scipy
 
 TIGHT = dict(method="DOP853", rtol=1e-12, atol=1e-13)
 FULL_OUTPUTS = ("x", "y", "z", "vx", "vy", "vz", "Dx", "Dy", "Dz")
@@ -30,7 +30,7 @@ def full_reference(values: dict, t_end: float, wind=(0.0, 0.0, 0.0), floor: bool
     params = FullParameters().replace(**{k: v for k, v in values.items() if k in FullParameters.names()})
     ic = InitialConditions(**{k: v for k, v in values.items() if k in InitialConditions.field_names()})
     laminar = values.get("laminar", "invariant")
-    flight = fly(params, t_end, ic, wind=wind, floor=floor, t_eval=np.linspace(0.0, t_end, 201),
+    flight = fly_scipy(params, t_end, ic, wind=wind, floor=floor, t_eval=np.linspace(0.0, t_end, 201),
                  laminar=laminar, **TIGHT)
     if flight.landing_time is not None:         # the state at the landing, as the last sample
         chart, x = flight.final_state
@@ -45,7 +45,7 @@ def full_reference_schedule(values: dict, schedule):
     state = InitialConditions(**{k: v for k, v in values.items() if k in InitialConditions.field_names()})
     ends = []
     for duration, wind in schedule:
-        flight = fly(params, duration, state, wind=wind, t_eval=np.array([duration]), **TIGHT)
+        flight = fly_scipy(params, duration, state, wind=wind, t_eval=np.array([duration]), **TIGHT)
         state = flight.final_state
         ends.append({n: float(flight[n][-1]) for n in FULL_OUTPUTS})
     return ends

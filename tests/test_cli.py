@@ -1,14 +1,32 @@
+"""The command line end to end, each command run as a user runs it (a new process, in a scratch folder)."""
+
 import json
+import os
 import subprocess
 import sys
+from pathlib import Path
 
+import numpy as np
 import pytest
+
+from beermat_fmi import cli
+from beermat_fmi.flightdata import write_flight
+from beermat_fmi.model import Disk, Environment
+
+from flights import FULL_TRUE, T, Y_TRUE, closed_form_y, full_model_flights, with_noise
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+
+
+def run(*args, cwd, env=None, timeout=600):
+    """beermat-fmi ARGS in a new process in cwd (outside the source tree: the installed package)."""
+    return subprocess.run([sys.executable, "-m", "beermat_fmi", *args], capture_output=True, text=True,
+                          cwd=cwd, timeout=timeout, env=None if env is None else {**os.environ, **env})
 
 
 @pytest.mark.slow
 def test_check_command_json(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "beermat_fmi", "check", "--json"],
-                          capture_output=True, text=True, timeout=600, cwd=tmp_path)
+    proc = run("check", "--json", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     report = json.loads(proc.stdout)
     assert report["passed"] is True
@@ -18,34 +36,138 @@ def test_check_command_json(tmp_path):
 
 
 def test_help_and_unknown_command(tmp_path):
-    def run(*args):
-        return subprocess.run([sys.executable, "-m", "beermat_fmi", *args], capture_output=True,
-                              text=True, cwd=tmp_path)
-    out = run("--help")
+    out = run("--help", cwd=tmp_path)
     assert out.returncode == 0 and "check" in out.stdout
-    bad = run("fly-away")
+    bad = run("fly-away", cwd=tmp_path)
     assert bad.returncode == 2 and "invalid choice" in bad.stderr
 
 
 @pytest.mark.slow
 def test_build_command_writes_valid_fmus(tmp_path):
     from fmpy.validation import validate_fmu
-    proc = subprocess.run([sys.executable, "-m", "beermat_fmi", "build", "--out", str(tmp_path / "out"),
-                           "--model", "effective", "--fmi-version", "3", "--json"],
-                          capture_output=True, text=True, cwd=tmp_path, timeout=600)
+    proc = run("build", "--out", str(tmp_path / "out"), "--model", "effective", "--fmi-version", "3", "--json",
+               cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     paths = json.loads(proc.stdout)["fmus"]
     assert [p.split("/")[-1] for p in paths] == ["BeerMatEffective-fmi3.fmu"]
     assert validate_fmu(paths[0]) == []
-    bad = subprocess.run([sys.executable, "-m", "beermat_fmi", "build", "--fmi-version", "4"],
-                         capture_output=True, text=True, cwd=tmp_path)
+    bad = run("build", "--fmi-version", "4", cwd=tmp_path)
     assert bad.returncode == 2 and "invalid choice: '4'" in bad.stderr
 
 
 def test_version_is_the_projects(tmp_path):
     import tomllib
-    from pathlib import Path
-    proc = subprocess.run([sys.executable, "-m", "beermat_fmi", "--version"], capture_output=True, text=True,
-                          cwd=tmp_path, timeout=120)        # not in the source tree: the installed package
+    proc = run("--version", cwd=tmp_path)
     version = tomllib.loads((Path(__file__).parent.parent / "pyproject.toml").read_text())["project"]["version"]
     assert proc.returncode == 0 and proc.stdout.strip() == f"beermat-fmi {version}"
+
+
+@pytest.mark.slow
+def test_cli_simulate_predict_identify_sweep(build_dir, tmp_path):
+    r = run("simulate", "--json", "--set", "c_magnus=2", "--rpm", "5000,0", "--plot", "p.png", "--csv", "f.csv",
+             cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    s = json.loads(r.stdout)
+    assert {"landing_time", "landing_x", "landing_y", "tau", "final_tilt"} <= set(s)
+    assert (tmp_path / "p.png").stat().st_size > 10_000 and (tmp_path / "f.csv").exists()
+    r = run("predict", "--json", "--preset", "cd", "--v0", "5", "--omega0", "60", cwd=tmp_path)
+    p = json.loads(r.stdout)
+    assert r.returncode == 0 and p["disk"] == "cd" and p["tau"] < p["tau_max"]
+    r = run("predict", "--all", "--json", cwd=tmp_path)
+    assert len(json.loads(r.stdout)["predictions"]) == 5
+    r = run("identify", "lambda", "--json", cwd=tmp_path)
+    lam = json.loads(r.stdout)
+    assert set(lam) >= {"lambda0", "lambda0_err", "lambda1", "lambda1_err"} and round(lam["lambda0"], 1) == 12.4
+    r = run("sweep", "--orientations", "20", "--scheduler", "serial", "--out", "s.csv", "--json", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["throws"] == 20 and (tmp_path / "s.csv").exists()
+    bad = run("simulate", "--set", "mass=1", cwd=tmp_path)
+    assert bad.returncode == 2 and "unknown parameter 'mass'" in bad.stderr
+    bad = run("predict", "--preset", "coaster", cwd=tmp_path)
+    assert bad.returncode == 2 and "unknown disk preset 'coaster'" in bad.stderr
+    bad = run("simulate", "--rpm", "fast", cwd=tmp_path)
+    assert bad.returncode == 2 and "--rpm takes UL,UR" in bad.stderr
+
+
+@pytest.mark.slow
+def test_cli_demo_writes_plots(fmus, tmp_path):
+    import shutil
+    build = tmp_path / "build"
+    build.mkdir()
+    for p in fmus.values():
+        shutil.copy(p, build / p.name)
+    r = run("demo", "--json", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    report = json.loads(r.stdout)
+    assert report["flights"]["CS"]["landing_time"] == pytest.approx(report["flights"]["ME"]["landing_time"], abs=1e-5)
+    assert round(report["lambda"]["lambda1"], 1) == 10.7
+    for plot in report["plots"]:
+        assert (tmp_path / plot).stat().st_size > 10_000
+
+
+def test_cli_identify_flight(tmp_path):
+    write_flight(tmp_path / "f.csv", T, closed_form_y(4))
+    proc = run("identify", "flight", "f.csv", "--json", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout)
+    assert {"tau", "tau_err", "t_i", "t_i_err", "c2eps", "lambda"} <= set(out)
+    assert abs(out["tau"] - Y_TRUE["tau"]) < 3 * out["tau_err"]
+    bad = run("identify", "flight", "missing.csv", cwd=tmp_path)
+    assert bad.returncode == 2 and "no flight file 'missing.csv'" in bad.stderr
+
+
+@pytest.mark.slow
+def test_cli_identify_effective(tmp_path):
+    from beermat_fmi.synthetic import effective_flights
+    names = [str(write_flight(tmp_path / f"f{i}.csv", f.t, f.y, x=f.x, z=f.z, meta=f.meta))
+             for i, f in enumerate(effective_flights(((2.6, 49.4), (7.9, 148.2)), t_end=0.4, seed=8))]
+    proc = run("identify", "effective", *names, "--json", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout)
+    for key in ("c_pot", "c_rot", "c_damp_theta", "eps", "c_damp_x", "lambda0", "lambda1"):
+        assert key in out and f"{key}_err" in out
+    assert out["fixed"] == ["c_damp_theta"] and abs(out["eps"] - 0.5) < 4 * out["eps_err"]
+    bad = run("identify", "effective", "nope.csv", cwd=tmp_path)
+    assert bad.returncode == 2 and "no flight file" in bad.stderr
+
+
+@pytest.mark.slow
+def test_predict_takes_lambda_from_a_fit(tmp_path):
+    """identify lambda --json > fit.json; predict --fit fit.json: tau_max = log 2 m / (rho pi r^3 lambda0)."""
+    fit = run("identify", "lambda", "--json", cwd=tmp_path)
+    (tmp_path / "fit.json").write_text(fit.stdout)
+    lambda0 = json.loads(fit.stdout)["lambda0"]
+    out = json.loads(run("predict", "--fit", "fit.json", "--json", cwd=tmp_path).stdout)
+    assert out["lambda0"] == lambda0
+    m, r, rho = Disk().m, Disk().r, Environment().rho          # predict's default disk: the beer mat
+    assert out["tau_max"] == pytest.approx(np.log(2) * m / (rho * np.pi * r ** 3 * lambda0), rel=1e-12)
+    (tmp_path / "bad.json").write_text('{"lambda0": "fast", "lambda1": 1}')
+    for args, words in ((("--fit", "bad.json"), "lambda0 must be a number > 0"),
+                        (("--fit", "none.json"), "no fit file 'none.json'"),
+                        (("--fit", "fit.json", "--lambda0", "3"), "either --fit or --lambda0")):
+        bad = run("predict", *args, cwd=tmp_path)
+        assert bad.returncode == 2 and words in bad.stderr, bad.stderr
+
+
+@pytest.mark.slow
+def test_cli_identify_full(fmus, tmp_path):
+    flights = with_noise(full_model_flights(fmus["full", 3], throws=((5000, 0), (10000, 5000))), 7)
+    files = [str(write_flight(tmp_path / f"f{i}.csv", f.t, f.y, x=f.x, z=f.z, meta=f.meta))
+             for i, f in enumerate(flights)]
+    proc = run("identify", "full", *files, "--coefficients", "c_magnus,c_drag0", "--check-fmu", "--json",
+               cwd=tmp_path, env={"BEERMAT_FMI_BUILD": str(fmus["full", 3].parent)})
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout)
+    for name in ("c_magnus", "c_drag0"):
+        assert abs(out[name] - FULL_TRUE[name]) < 4 * out[f"{name}_err"]
+    assert "c_dyn" not in out and len(out["fmu_check"]) == 2
+    bad = run("identify", "full", *files, "--coefficients", "mass", cwd=tmp_path)
+    assert bad.returncode == 2 and "coefficients to fit" in bad.stderr
+
+
+def test_the_cli_names_a_missing_model_file_or_function(tmp_path, capsys):
+    assert cli.main(["build", "--model", str(tmp_path / "none.py") + ":model", "--out", str(tmp_path)]) == 2
+    assert "no model file" in capsys.readouterr().err
+    assert cli.main(["build", "--model", f"{EXAMPLES / 'own_model_vdp.py'}:nothing", "--out", str(tmp_path)]) == 2
+    assert "has no function 'nothing'" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []

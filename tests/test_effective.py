@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy.integrate import quad, solve_ivp
 
-from beermat_fmi.model import EffectiveConstants, EffectiveParameters
+from beermat_fmi.model import Disk, EffectiveConstants, EffectiveParameters, Environment
 from beermat_fmi.model import effective as eff
 
 
@@ -12,9 +12,10 @@ def test_lambda_exact_vs_approx_and_the_papers_form():
     prm = EffectiveParameters(omega0=49.4)
     lam = eff.decay_rate(prm, 2.6)
     c = prm.constants
-    approx = eff.decay_rate_approx(c.lambda0, c.lambda1, 0.0059, 0.053, 1.25, 2.6, 49.4)
-    # paper: rho r / m (lambda1 v^2/w^2 + lambda0 A) with the paper's numbers
-    by_hand = 1.25 * 0.053 / 0.0059 * (10.7 * (2.6 / 49.4) ** 2 + 12.4 * math.pi * 0.053 ** 2)
+    m, r, rho = Disk().m, Disk().r, Environment().rho
+    approx = eff.decay_rate_approx(c.lambda0, c.lambda1, m, r, rho, 2.6, 49.4)
+    # paper: rho r / m (lambda1 v^2/w^2 + lambda0 A) with the paper's lambda0 = 12.4, lambda1 = 10.7
+    by_hand = rho * r / m * (10.7 * (2.6 / 49.4) ** 2 + 12.4 * math.pi * r ** 2)
     assert approx == pytest.approx(by_hand, rel=1e-12)
     assert lam == pytest.approx(approx, rel=0.05) and lam > approx   # sqrt(1-x) < 1 - x/2
     assert eff.stable_time(lam) == pytest.approx(math.log(2) / lam)

@@ -13,12 +13,16 @@ def all_forces():
 
 def test_all_forces_converge_to_backspin_and_stay(all_forces):
     t, angle = all_forces.flight.t, np.degrees(all_forces.flight["backspin_angle"])
-    at = dict(zip(all_forces.report_times, all_forces.backspin_deg))
-    # the paper: a time scale of about half a second; ours: 29° at 0.5 s, 15° at 1 s
-    assert 15 < at[0.5] < 45 and at[1.0] < 20 and at[2.0] < 10 and at[6.0] < 2
+    # the paper: it converges to backspin "on a time scale of about half a second": the angle from
+    # backspin falls from 90° to 90°/e within 0.5 s ± 20 % (ours: 0.46 s)
+    e_folding = t[np.argmax(angle < 90 / np.e)]
+    assert 0.4 < e_folding < 0.6
     late = angle[t >= 1.0]
-    assert np.all(np.diff(late) < 1e-6)           # monotone after 1 s: it stays in backspin
-    az, el = orientation_errors(all_forces.flight)
+    assert np.all(np.diff(late) < 1e-6) and late[-1] < 2   # monotone after 1 s: it stays in backspin
+    az, el = np.degrees(orientation_errors(all_forces.flight))
+    # the paper: phi reaches the vicinity of its target "much earlier" than theta (ours: within 10°
+    # at 0.21 s against 0.94 s)
+    assert 3 * t[np.argmax(np.abs(az) < 10)] < t[np.argmax(np.abs(el) < 10)]
     # the paper: phi overshoots its final value, then converges smoothly; theta is monotone
     assert 5 < all_forces.azimuth_overshoot_deg < 30
     # (after a first nutation wobble of 0.004° in the first 20 ms)

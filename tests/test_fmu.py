@@ -15,7 +15,7 @@ from fmpy.validation import validate_fmu
 
 from beermat_fmi.integrate import fly
 from beermat_fmi.model import FullParameters
-from beermat_fmi.model.scipy_flight import fly as scipy_fly
+from beermat_fmi.model.scipy_flight import fly_scipy
 from fmi_helpers import Opened, expect_error
 
 ALL = [("full", 2), ("full", 3), ("effective", 2), ("effective", 3)]
@@ -71,7 +71,7 @@ def test_me_cvode_euler_and_cs_agree_and_fmi_versions_match(fmus, model):
 @pytest.mark.slow
 def test_cs_me_and_toolkit_agree_on_the_papers_flight_with_landing(fmus):
     path = fmus[("full", 2)]
-    ref = scipy_fly(FullParameters(), 2.0, floor=True, rtol=1e-13, atol=1e-15)
+    ref = fly_scipy(FullParameters(), 2.0, floor=True, rtol=1e-13, atol=1e-15)
     tool = fly(FullParameters(), 2.0, floor=True, rtol=1e-11, atol=1e-13)
     cs = _sim(path, "CoSimulation", stop_time=2.0, output=POSITION, start_values={"rtol": 1e-11, "atol": 1e-13})
     me = _sim(path, "ModelExchange", stop_time=2.0, output=POSITION, relative_tolerance=1e-11)

@@ -1,24 +1,18 @@
 """Flight data input and the per-flight fit of the closed form y(t)."""
 
-import json
-import subprocess
-import sys
+
+import math
 
 import numpy as np
 import pytest
 from scipy.optimize import least_squares
 
 from beermat_fmi.flightdata import FlightData, FlightDataError, read_flight, write_flight
-from beermat_fmi.identify import fit_flight
+from beermat_fmi.identify import fit_flight, fit_lambda, fit_paper_lambda, paper_flights
+from beermat_fmi.model import Disk, Environment
 from beermat_fmi.model.effective import x_closed_form, y_closed_form
 
-TRUE = dict(tau=0.395, t_i=0.0733, c2eps=0.30)     # about the paper's set 1
-T = np.arange(0, 0.9, 0.002)                        # 500 fps
-
-
-def _noisy(seed, sigma=0.0025):
-    rng = np.random.default_rng(seed)
-    return y_closed_form(T, TRUE["tau"], TRUE["t_i"], TRUE["c2eps"]) + rng.normal(0, sigma, T.size)
+from flights import SIGMA, T, Y_TRUE as TRUE, closed_form_y as _noisy
 
 
 def test_fit_agrees_with_scipy_least_squares():
@@ -28,7 +22,7 @@ def test_fit_agrees_with_scipy_least_squares():
     cov = np.linalg.inv(ref.jac.T @ ref.jac) * (ref.fun @ ref.fun) / (T.size - 3)
     assert (fit.tau, fit.t_i, fit.c2eps) == pytest.approx(tuple(ref.x), rel=1e-7)
     assert (fit.tau_err, fit.t_i_err, fit.c2eps_err) == pytest.approx(tuple(np.sqrt(np.diag(cov))), rel=1e-4)
-    assert fit.rms == pytest.approx(0.0025, rel=0.1)
+    assert fit.rms == pytest.approx(SIGMA, rel=0.1)
     assert fit.lam == pytest.approx(np.log(2) / fit.tau)
 
 
@@ -86,19 +80,6 @@ def test_missing_file_and_too_few_samples_to_fit(tmp_path):
         read_flight(tmp_path / "nope.csv")
     with pytest.raises(ValueError, match="at least 6 are needed"):
         fit_flight(FlightData(T[:5], None, T[:5], None))
-
-
-def test_cli_identify_flight(tmp_path):
-    write_flight(tmp_path / "f.csv", T, _noisy(4))
-    proc = subprocess.run([sys.executable, "-m", "beermat_fmi", "identify", "flight", "f.csv", "--json"],
-                          capture_output=True, text=True, cwd=tmp_path)
-    assert proc.returncode == 0, proc.stderr
-    out = json.loads(proc.stdout)
-    assert {"tau", "tau_err", "t_i", "t_i_err", "c2eps", "lambda"} <= set(out)
-    assert abs(out["tau"] - TRUE["tau"]) < 3 * out["tau_err"]
-    bad = subprocess.run([sys.executable, "-m", "beermat_fmi", "identify", "flight", "missing.csv"],
-                         capture_output=True, text=True, cwd=tmp_path)
-    assert bad.returncode == 2 and "no flight file 'missing.csv'" in bad.stderr
 
 
 @pytest.mark.slow
@@ -185,43 +166,6 @@ def test_z_fit_recovers_the_appendix_parameters(tmp_path):
 
 
 @pytest.mark.slow
-def test_cli_identify_effective(tmp_path):
-    from beermat_fmi.synthetic import effective_flights
-    names = [str(write_flight(tmp_path / f"f{i}.csv", f.t, f.y, x=f.x, z=f.z, meta=f.meta))
-             for i, f in enumerate(effective_flights(((2.6, 49.4), (7.9, 148.2)), t_end=0.4, seed=8))]
-    proc = subprocess.run([sys.executable, "-m", "beermat_fmi", "identify", "effective", *names, "--json"],
-                          capture_output=True, text=True, cwd=tmp_path, timeout=600)
-    assert proc.returncode == 0, proc.stderr
-    out = json.loads(proc.stdout)
-    for key in ("c_pot", "c_rot", "c_damp_theta", "eps", "c_damp_x", "lambda0", "lambda1"):
-        assert key in out and f"{key}_err" in out
-    assert out["fixed"] == ["c_damp_theta"] and abs(out["eps"] - 0.5) < 4 * out["eps_err"]
-    bad = subprocess.run([sys.executable, "-m", "beermat_fmi", "identify", "effective", "nope.csv"],
-                         capture_output=True, text=True, cwd=tmp_path)
-    assert bad.returncode == 2 and "no flight file" in bad.stderr
-
-
-@pytest.mark.slow
-def test_predict_takes_lambda_from_a_fit(tmp_path):
-    """identify lambda --json > fit.json; predict --fit fit.json: tau_max = log 2 m / (rho pi r^3 lambda0)."""
-    def cli(*args):
-        return subprocess.run([sys.executable, "-m", "beermat_fmi", *args], capture_output=True, text=True,
-                              cwd=tmp_path)
-    fit = cli("identify", "lambda", "--json")
-    (tmp_path / "fit.json").write_text(fit.stdout)
-    lambda0 = json.loads(fit.stdout)["lambda0"]
-    out = json.loads(cli("predict", "--fit", "fit.json", "--json").stdout)
-    assert out["lambda0"] == lambda0
-    assert out["tau_max"] == pytest.approx(np.log(2) * 0.0059 / (1.25 * np.pi * 0.053 ** 3 * lambda0), rel=1e-12)
-    (tmp_path / "bad.json").write_text('{"lambda0": "fast", "lambda1": 1}')
-    for args, words in ((("--fit", "bad.json"), "lambda0 must be a number > 0"),
-                        (("--fit", "none.json"), "no fit file 'none.json'"),
-                        (("--fit", "fit.json", "--lambda0", "3"), "either --fit or --lambda0")):
-        bad = cli("predict", *args)
-        assert bad.returncode == 2 and words in bad.stderr, bad.stderr
-
-
-@pytest.mark.slow
 def test_one_flight_with_c_pot_held_gives_lambda0():
     """A single throw has one decay rate: with c_pot held at its default, c_rot (lambda0) is determined."""
     from beermat_fmi.model import EffectiveConstants
@@ -259,7 +203,7 @@ def test_multiple_shooting_covariance_equals_single_shooting():
     from beermat_fmi.trajectory_fit import fit_effective, rk4_step, shooting_flights
     flights = _effective_flights(3, throws=((5000, 0), (15000, 0)), t_end=0.3)
     fit = fit_effective(flights)
-    problems = shooting_flights(flights, rk4_step(0.0059, 0.053, 1.25, 9.81), 0.02)
+    problems = shooting_flights(flights, rk4_step(Disk().m, Disk().r, Environment().rho, Environment().g), 0.02)
     c = np.array(list(fit.constants.values()))
     best = shooting.fit(problems, c, c * 1e-3, c * 1e3, np.array([True, True, False, True, True]))
     single = shooting._single_shooting_statistics(problems, best.c, best.x0, [True, True, False, True, True], 0)
@@ -302,10 +246,10 @@ def test_z_by_projection_finds_the_global_minimum():
                                                                       [1, TAU_Z_RANGE[1], 1e3, 1e3]),
                                   xtol=1e-14, ftol=1e-14)
                     for tz0 in np.geomspace(2e-3, 50, 12) for e0 in (0.2, 0.8)), key=lambda r: r.cost)
-        q, feasible = z_by_projection(t, z, tau, t_i, 9.81)
+        q, feasible = z_by_projection(t, z, tau, t_i, Environment().g)
         assert feasible
         assert 0.5 * np.sum(res(q) ** 2) <= best.cost * (1 + 1e-9)
-        fz = _fit_z(t, z, tau, t_i, 9.81)
+        fz = _fit_z(t, z, tau, t_i, Environment().g)
         assert 0.5 * np.sum(res([fz["eps"], fz["tau_z"], fz["c_rel"], fz["h"]]) ** 2) <= best.cost * (1 + 1e-9)
 
 
@@ -336,7 +280,7 @@ def test_grid_positions_equal_the_trajectory_function():
     from beermat_fmi.model import EffectiveConstants
     from beermat_fmi.trajectory_fit import CONSTANTS, rk4_step, shooting_flights
     problems = shooting_flights(_effective_flights(5, throws=((5000, 0), (13000, 5000)), t_end=0.37),
-                                rk4_step(0.0059, 0.053, 1.25, 9.81), 0.02)
+                                rk4_step(Disk().m, Disk().r, Environment().rho, Environment().g), 0.02)
     base = np.array([getattr(EffectiveConstants(), n) for n in CONSTANTS])
     C = np.stack([base, base * [1.5, 0.7, 1.0, 0.9, 2.0]])
     for p in problems:
@@ -357,3 +301,18 @@ def test_synthetic_flights_start_at_the_launch_and_carry_the_stated_noise():
     assert deviation.std() == pytest.approx(0.004, rel=0.08) and abs(deviation.mean()) < 5e-4
     with pytest.raises(ValueError, match="fps must be > 0"):
         effective_flights([(2.6, 49.4)], fps=0)
+
+
+def test_lambda_fit_reproduces_the_paper_to_its_printed_digits():
+    fit = fit_paper_lambda()
+    assert (round(fit.lambda0, 1), round(fit.lambda0_err, 1)) == (12.4, 1.5)
+    assert (round(fit.lambda1, 1), round(fit.lambda1_err, 1)) == (10.7, 0.7)
+    ratio, lam, err = paper_flights("rpm")
+    # the same linear least squares by numpy
+    m, r, rho = Disk().m, Disk().r, Environment().rho
+    k, A = rho * r / m, math.pi * r ** 2
+    M = np.stack([k * ratio ** 2, k * A * np.ones_like(ratio)], 1)
+    sol = np.linalg.lstsq(M, lam, rcond=None)[0]
+    assert (fit.lambda1, fit.lambda0) == pytest.approx(tuple(sol), rel=1e-7)
+    with pytest.raises(ValueError, match="at least 3 flights"):
+        fit_lambda([0.1, 0.2], [1.0, 2.0])

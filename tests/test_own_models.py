@@ -214,7 +214,7 @@ def test_the_solver_finds_a_bounce_inside_one_step_that_starts_on_the_floor():
     drop = native_model("test-bounce-in-a-step", lambda: ode_spec("bounce", t, x, p, ca.vertcat(x[1], -p[0]),
                                                                   event_index=0))
     for method in ("DOPRI54", "ROW23"):
-        r = drop.simulate([0.0, 1.0], [G], [2.0], method=method, h_fixed=0.5, stop_at_event=True)
+        r = drop.integrate([0.0, 1.0], [G], [2.0], method=method, h_fixed=0.5, stop_at_event=True)
         assert r.event_time == pytest.approx(2 * 1.0 / G, abs=1e-10), method
 
 
@@ -371,14 +371,6 @@ def test_mistakes_in_a_description_are_named():
     ok.derivative(y, -y)
     with pytest.raises(BuildError, match="unknown factor 'furlong'"):
         build_fmus(ok, "unused")
-
-
-def test_the_cli_names_a_missing_model_file_or_function(tmp_path, capsys):
-    assert cli.main(["build", "--model", str(tmp_path / "none.py") + ":model", "--out", str(tmp_path)]) == 2
-    assert "no model file" in capsys.readouterr().err
-    assert cli.main(["build", "--model", f"{EXAMPLES / MODELS['VanDerPol']}:nothing", "--out", str(tmp_path)]) == 2
-    assert "has no function 'nothing'" in capsys.readouterr().err
-    assert list(tmp_path.iterdir()) == []
 
 
 def test_the_readme_shows_the_complete_van_der_pol_example():

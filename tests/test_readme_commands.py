@@ -25,3 +25,10 @@ def test_plain_pytest_is_the_fast_lane():
     options = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["pytest"]["ini_options"]
     assert "-m 'not slow'" in options["addopts"]
     assert any(m.startswith("slow:") for m in options["markers"])
+
+
+def test_readme_variables_table_is_current(fmus):
+    from beermat_fmi.docs import section, variables_markdown
+    readme = ROOT / "README.md"
+    assert section(readme) == variables_markdown([fmus[("full", 3)], fmus[("effective", 3)]]).strip(), \
+        "the README's FMU variables are stale: run python3 -m beermat_fmi.docs README.md"

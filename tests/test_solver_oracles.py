@@ -161,11 +161,11 @@ def test_rodas4_has_order_four_also_for_non_autonomous_problems():
     from solver_problems import limit_cycle, time_dependent
     exact = math.exp(math.sin(4.0))                      # y' = cos(t) y: the df/dt terms matter
     hs = [0.2, 0.1, 0.05, 0.025, 0.0125]
-    errs = [abs(time_dependent().simulate([1.0], [], [4.0], method="RODAS4", h_fixed=h).x[-1][0] - exact)
+    errs = [abs(time_dependent().integrate([1.0], [], [4.0], method="RODAS4", h_fixed=h).x[-1][0] - exact)
             for h in hs]
     assert _slope(hs, errs) >= 3.8                        # (5 here: this linear problem superconverges)
     r = lambda t: 1 / math.sqrt(1 + 3 * math.exp(-2 * t))    # the limit cycle from r0 = 0.5
-    errs = [np.linalg.norm(limit_cycle().simulate([0.5, 0], [], [2.0], method="RODAS4", h_fixed=h).x[-1]
+    errs = [np.linalg.norm(limit_cycle().integrate([0.5, 0], [], [2.0], method="RODAS4", h_fixed=h).x[-1]
                            - r(2.0) * np.array([math.cos(2.0), math.sin(2.0)])) for h in hs]
     assert _slope(hs, errs) == pytest.approx(4, abs=0.3)
 
@@ -191,7 +191,7 @@ def test_dense_output_between_steps_is_as_accurate_as_the_steps(method):
     t_out = np.linspace(0.013, 5.0, 397)
     exact = np.stack([r(t_out) * np.cos(t_out), r(t_out) * np.sin(t_out)], axis=1)
     rtols = [1e-5, 1e-6, 1e-7, 1e-8]
-    errs = [np.abs(limit_cycle().simulate([0.5, 0], [], t_out, method=method, rtol=q, atol=q * 1e-2).x - exact).max()
+    errs = [np.abs(limit_cycle().integrate([0.5, 0], [], t_out, method=method, rtol=q, atol=q * 1e-2).x - exact).max()
             for q in rtols]
     assert all(b < a for a, b in zip(errs, errs[1:]))
     assert 0.6 < _slope(rtols, errs) < 1.4
@@ -201,14 +201,14 @@ def test_rodas4_matches_radau_on_stiff_problems_with_fewer_steps_than_row23():
     from solver_problems import robertson, van_der_pol
     ref = solve_ivp(lambda t, y: [y[1], 1000 * (1 - y[0] ** 2) * y[1] - y[0]], (0, 3000), [2, 0],
                     method="Radau", rtol=1e-11, atol=1e-11).y[:, -1]
-    rodas = van_der_pol().simulate([2, 0], [1000.0], [3000.0], method="RODAS4", rtol=1e-8, atol=1e-8)
-    row = van_der_pol().simulate([2, 0], [1000.0], [3000.0], method="ROW23", rtol=1e-8, atol=1e-8)
+    rodas = van_der_pol().integrate([2, 0], [1000.0], [3000.0], method="RODAS4", rtol=1e-8, atol=1e-8)
+    row = van_der_pol().integrate([2, 0], [1000.0], [3000.0], method="ROW23", rtol=1e-8, atol=1e-8)
     assert rodas.x[-1][0] == pytest.approx(ref[0], rel=1e-5)
     assert rodas.stats["steps"] * 3 < row.stats["steps"]
     f = lambda t, y: [-0.04 * y[0] + 1e4 * y[1] * y[2], 0.04 * y[0] - 1e4 * y[1] * y[2] - 3e7 * y[1] ** 2,
                       3e7 * y[1] ** 2]
     ref = solve_ivp(f, (0, 40), [1, 0, 0], method="Radau", rtol=1e-11, atol=1e-15).y[:, -1]
-    rodas = robertson().simulate([1, 0, 0], [], [40.0], method="RODAS4", rtol=1e-8, atol=1e-13)
+    rodas = robertson().integrate([1, 0, 0], [], [40.0], method="RODAS4", rtol=1e-8, atol=1e-13)
     assert rodas.x[-1] == pytest.approx(ref, rel=1e-6, abs=1e-12)
 
 
@@ -229,8 +229,8 @@ def test_auto_takes_rodas4_when_stiff_and_tight_and_row23_when_loose():
 @pytest.mark.parametrize("solver", ["auto", "RODAS4"])
 def test_stiff_variant_co_simulation_matches_scipy_radau(fmus, solver):
     from beermat_fmi.model import FullParameters, InitialConditions
-    from beermat_fmi.model.scipy_flight import fly
-    ref = fly(FullParameters().replace(**STIFF), 0.5, InitialConditions(), method="Radau", rtol=1e-11, atol=1e-13,
+    from beermat_fmi.model.scipy_flight import fly_scipy
+    ref = fly_scipy(FullParameters().replace(**STIFF), 0.5, InitialConditions(), method="Radau", rtol=1e-11, atol=1e-13,
               t_eval=np.array([0.5]))
     with Opened(fmus[("full", 2)], 2, "cs") as o:
         o.init(rtol=1e-9, atol=1e-12, solver=solver, floor=False, **STIFF)
@@ -247,11 +247,11 @@ def test_stiff_variant_co_simulation_matches_scipy_radau(fmus, solver):
 @pytest.mark.parametrize("throw", ["paper", "tumbling"])
 def test_many_communication_steps_cost_no_more_and_stay_accurate(fmus, solver, throw):
     from beermat_fmi.model import FullParameters, InitialConditions
-    from beermat_fmi.model.scipy_flight import fly
+    from beermat_fmi.model.scipy_flight import fly_scipy
     values = {} if throw == "paper" else dict(TUMBLING)
     n_points, t_end = 250, 0.5
     t_out = np.arange(1, n_points + 1) * (t_end / n_points)
-    ref = fly(FullParameters(), t_end, InitialConditions(**values), t_eval=t_out, **{"method": "DOP853",
+    ref = fly_scipy(FullParameters(), t_end, InitialConditions(**values), t_eval=t_out, **{"method": "DOP853",
                                                                                     "rtol": 1e-12, "atol": 1e-13})
     counts, errors = {}, {}
     for n in (1, n_points):

@@ -8,7 +8,7 @@ from scipy.integrate import solve_ivp
 
 from beermat_fmi.integrate import fly
 from beermat_fmi.model import FullParameters, InitialConditions
-from beermat_fmi.model.scipy_flight import fly as scipy_fly
+from beermat_fmi.model.scipy_flight import fly_scipy
 from beermat_fmi.native import SolverError, full_native
 from solver_problems import blow_up, limit_cycle, robertson, time_dependent, van_der_pol
 
@@ -28,11 +28,11 @@ def test_convergence_order_fixed_step():
     expsin, cycle = time_dependent(), limit_cycle()
     exact = math.exp(math.sin(4.0))
     for method, order, hs in (("ROW23", 2, [0.04, 0.02, 0.01, 0.005]), ("DOPRI54", 5, [0.1, 0.05, 0.025])):
-        errs = [abs(expsin.simulate([1.0], [], [4.0], method=method, h_fixed=h).x[-1][0] - exact) for h in hs]
+        errs = [abs(expsin.integrate([1.0], [], [4.0], method=method, h_fixed=h).x[-1][0] - exact) for h in hs]
         assert _slope(hs, errs) == pytest.approx(order, abs=0.2), method
     # the limit cycle: ROW23 order 2; (DOPRI5's small 5th-order error constants make it look like 6 here)
     hs = [0.04, 0.02, 0.01, 0.005]
-    errs = [np.linalg.norm(cycle.simulate([0.5, 0], [], [2.0], method="ROW23", h_fixed=h).x[-1]
+    errs = [np.linalg.norm(cycle.integrate([0.5, 0], [], [2.0], method="ROW23", h_fixed=h).x[-1]
                            - _cycle_exact(2.0)) for h in hs]
     assert _slope(hs, errs) == pytest.approx(2, abs=0.2)
 
@@ -41,7 +41,7 @@ def test_convergence_order_fixed_step():
 def test_tolerance_proportionality(method):
     lib = limit_cycle()
     rtols = [1e-4, 1e-5, 1e-6, 1e-7, 1e-8]
-    errs = [np.linalg.norm(lib.simulate([0.5, 0], [], [5.0], method=method, rtol=r, atol=r * 1e-2).x[-1]
+    errs = [np.linalg.norm(lib.integrate([0.5, 0], [], [5.0], method=method, rtol=r, atol=r * 1e-2).x[-1]
                            - _cycle_exact(5.0)) for r in rtols]
     assert all(b < a for a, b in zip(errs, errs[1:]))
     assert 0.6 < _slope(rtols, errs) < 1.3
@@ -52,7 +52,7 @@ def test_van_der_pol_stiff():
     lib = van_der_pol()
     ref = solve_ivp(lambda t, y: [y[1], 1000 * (1 - y[0] ** 2) * y[1] - y[0]], (0, 3000), [2, 0],
                     method="Radau", rtol=1e-10, atol=1e-10, dense_output=True)
-    runs = {m: lib.simulate([2, 0], [1000.0], [3000.0], method=m, rtol=1e-8, atol=1e-8, log_steps=10 ** 6)
+    runs = {m: lib.integrate([2, 0], [1000.0], [3000.0], method=m, rtol=1e-8, atol=1e-8, log_steps=10 ** 6)
             for m in ("ROW23", "DOPRI54", "auto")}
     assert runs["ROW23"].stats["steps"] * 50 < runs["DOPRI54"].stats["steps"]
     for m, r in runs.items():
@@ -75,9 +75,9 @@ def test_robertson_stiff():
     lib = robertson()
     f = lambda t, y: [-0.04 * y[0] + 1e4 * y[1] * y[2], 0.04 * y[0] - 1e4 * y[1] * y[2] - 3e7 * y[1] ** 2, 3e7 * y[1] ** 2]
     ref = solve_ivp(f, (0, 40), [1, 0, 0], method="Radau", rtol=1e-10, atol=1e-14).y[:, -1]
-    row = lib.simulate([1, 0, 0], [], [40.0], method="ROW23", rtol=1e-7, atol=1e-12)
-    dop = lib.simulate([1, 0, 0], [], [40.0], method="DOPRI54", rtol=1e-7, atol=1e-12)
-    auto = lib.simulate([1, 0, 0], [], [40.0], method="auto", rtol=1e-7, atol=1e-12)
+    row = lib.integrate([1, 0, 0], [], [40.0], method="ROW23", rtol=1e-7, atol=1e-12)
+    dop = lib.integrate([1, 0, 0], [], [40.0], method="DOPRI54", rtol=1e-7, atol=1e-12)
+    auto = lib.integrate([1, 0, 0], [], [40.0], method="auto", rtol=1e-7, atol=1e-12)
     assert row.stats["steps"] * 10 < dop.stats["steps"] and auto.stats["nswitch"] >= 1
     for r in (row, dop, auto):
         assert r.x[-1] == pytest.approx(ref, rel=1e-5, abs=1e-11)
@@ -90,7 +90,7 @@ def _stiff_beer_mat():
 def test_stiff_beer_mat_switches_to_row23_and_matches_radau():
     params = _stiff_beer_mat()
     t_eval = np.array([0.0, 0.25, 0.5])
-    ref = scipy_fly(params, 0.5, t_eval=t_eval, method="Radau", rtol=1e-10, atol=1e-12)
+    ref = fly_scipy(params, 0.5, t_eval=t_eval, method="Radau", rtol=1e-10, atol=1e-12)
     runs = {m: fly(params, 0.5, t_eval=t_eval, method=m, rtol=1e-8, atol=1e-10) for m in ("ROW23", "DOPRI54", "auto")}
     loose = {m: fly(params, 0.5, t_eval=t_eval, method=m, rtol=1e-5, atol=1e-8) for m in ("ROW23", "DOPRI54")}
     assert loose["ROW23"].native.stats["steps"] * 10 < loose["DOPRI54"].native.stats["steps"]
@@ -107,7 +107,7 @@ def test_auto_stays_on_dopri_for_the_papers_throw():
 @pytest.mark.slow
 def test_floor_event_time_matches_tight_reference():
     params = FullParameters()
-    ref = scipy_fly(params, 2.0, floor=True, rtol=1e-13, atol=1e-15)
+    ref = fly_scipy(params, 2.0, floor=True, rtol=1e-13, atol=1e-15)
     for method in ("DOPRI54", "auto", "ROW23"):
         r = fly(params, 2.0, floor=True, method=method, rtol=1e-11 if method != "ROW23" else 1e-12, atol=1e-13)
         assert abs(r.landing_time - ref.landing_time) < 1e-9, method
@@ -117,7 +117,7 @@ def test_floor_event_time_matches_tight_reference():
 @pytest.mark.slow
 def test_embedded_solvers_agree_with_dop853_through_chart_switches():
     params, t_eval = FullParameters(), np.linspace(0, 6, 61)
-    ref = scipy_fly(params, 6.0, t_eval=t_eval, rtol=1e-12, atol=1e-13)
+    ref = fly_scipy(params, 6.0, t_eval=t_eval, rtol=1e-12, atol=1e-13)
     for method in ("auto", "DOPRI54"):
         r = fly(params, 6.0, t_eval=t_eval, method=method, rtol=1e-11, atol=1e-13)
         assert set(r.chart) == {0, 2}                      # the switch happened
@@ -137,17 +137,17 @@ def test_chart_invariance_on_the_embedded_solver():
 
 
 def test_targets_are_reached_exactly_and_stats_are_counted():
-    r = limit_cycle().simulate([0.5, 0], [], [0.1, 0.3, 0.7], method="DOPRI54")
+    r = limit_cycle().integrate([0.5, 0], [], [0.1, 0.3, 0.7], method="DOPRI54")
     assert list(r.t) == [0.1, 0.3, 0.7]
     assert r.stats["nfev"] >= 6 * r.stats["steps"] and r.stats["njev"] == 0
-    r = limit_cycle().simulate([0.5, 0], [], [1.0], method="ROW23")
+    r = limit_cycle().integrate([0.5, 0], [], [1.0], method="ROW23")
     assert r.stats["njev"] == r.stats["steps"] and r.stats["nlu"] >= r.stats["steps"]
 
 
 @pytest.mark.slow
 def test_blow_up_fails_with_the_time():
     with pytest.raises(SolverError, match=r"(underflow|non-finite).* at t = (0\.99|1\.0)"):
-        blow_up().simulate([1.0], [], [2.0], method="DOPRI54")
+        blow_up().integrate([1.0], [], [2.0], method="DOPRI54")
 
 
 @pytest.mark.parametrize("kwargs, words", [
@@ -156,18 +156,18 @@ def test_blow_up_fails_with_the_time():
 ])
 def test_bad_solver_settings(kwargs, words):
     with pytest.raises((SolverError, ValueError), match=words):
-        limit_cycle().simulate([0.5, 0], [], [1.0], **kwargs)
+        limit_cycle().integrate([0.5, 0], [], [1.0], **kwargs)
 
 
 def test_bad_state_and_times():
     lib = full_native()
     p = FullParameters().vector()
     with pytest.raises(SolverError, match="initial state is not finite"):
-        lib.simulate([np.nan] + [0.0] * 11, p, [1.0])
+        lib.integrate([np.nan] + [0.0] * 11, p, [1.0])
     with pytest.raises(ValueError, match="x0 must have 12 entries"):
-        lib.simulate([0.0] * 3, p, [1.0])
+        lib.integrate([0.0] * 3, p, [1.0])
     with pytest.raises(ValueError, match="ascending"):
-        lib.simulate([0.0] * 12, p, [1.0, 0.5])
+        lib.integrate([0.0] * 12, p, [1.0, 0.5])
 
 
 def test_native_library_compiles_warning_free():

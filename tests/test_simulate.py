@@ -1,0 +1,67 @@
+"""simulate(): the FMU through FMPy with presets, rpm, wind, start values and bad input."""
+
+import pytest
+
+from beermat_fmi.fmu_build.interface import DEFAULT_ATOL, DEFAULT_RTOL
+from beermat_fmi.integrate import fly
+from beermat_fmi.model import FullParameters, ParameterError
+from beermat_fmi.simulate import simulate
+from beermat_fmi.throws import rpm_to_throw
+
+
+def test_simulate_matches_the_toolkit_and_reports_the_landing(build_dir):
+    r = simulate("full", values={"floor": True}, stop_time=1.2)
+    ref = fly(FullParameters(), 1.2, floor=True, rtol=DEFAULT_RTOL, atol=DEFAULT_ATOL)
+    assert r.landing_time == pytest.approx(ref.landing_time, abs=1e-8)
+    assert r.landing_point == pytest.approx(tuple(ref.position[-1, :2]), abs=1e-8)
+    s = r.summary()
+    assert 0.2 < s["tau"] < 0.6 and s["final_tilt"] == pytest.approx(r["backspin_angle"][-1])
+    assert r["time"][1] == pytest.approx(0.002)            # the paper's 500 fps by default
+
+
+@pytest.mark.slow
+def test_simulate_with_preset_rpm_wind_and_me(build_dir, tmp_path):
+    r = simulate("full", interface="me", preset="cd", rpm=(10000, 5000), wind=(1.0, 0.0, 0.0), stop_time=1.0)
+    v0, w0 = rpm_to_throw(10000, 5000, disk_radius=0.06)
+    assert r.start_values["vx0"] == pytest.approx(v0) and r.start_values["dpsi0"] == pytest.approx(w0)
+    assert r.start_values["m"] == 0.016 and r["z"][0] == pytest.approx(0.98)
+    calm = simulate("full", interface="me", preset="cd", rpm=(10000, 5000), stop_time=1.0)
+    assert r["x"][-1] > calm["x"][-1]                      # a tail wind carries it further
+    csv_path = r.to_csv(tmp_path / "f.csv")
+    head = csv_path.read_text().splitlines()[0].split(",")
+    assert head[0] == "time" and "backspin_angle" in head
+    png = r.plot(tmp_path / "f.png")
+    assert png.stat().st_size > 10_000
+
+
+@pytest.mark.parametrize("kwargs, words", [
+    (dict(values={"mass": 1.0}), "unknown parameter 'mass'; valid: "),
+    (dict(preset="coaster"), "unknown disk preset 'coaster'; valid: beer_mat"),
+    (dict(values={"m": "heavy"}), "m takes a number, got 'heavy'"),
+    (dict(interface="xx"), "unknown interface 'xx'; valid: cs, me"),
+    (dict(stop_time=-1.0), "stop_time must be a positive time"),
+    (dict(wind=(1.0, float("nan"), 0.0)), "wind must be"),
+])
+def test_simulate_bad_input(build_dir, kwargs, words):
+    with pytest.raises((ValueError, ParameterError), match=words.replace("(", r"\(")):
+        simulate("full", **kwargs)
+
+
+def test_simulate_unknown_file_and_fmu_error():
+    with pytest.raises(FileNotFoundError, match="no FMU file 'nope.fmu'; give a .fmu path or a model: full, effective"):
+        simulate("nope.fmu")
+
+
+def test_start_values_are_coerced_to_the_variables_type():
+    from types import SimpleNamespace
+    from beermat_fmi.simulate import coerce
+    for kind in ("Integer", "Int32"):
+        var = SimpleNamespace(name="n", type=kind)
+        assert coerce(var, "3") == 3 and isinstance(coerce(var, 4.0), int)
+        with pytest.raises(ValueError, match="n takes an integer, got 1.5"):
+            coerce(var, 1.5)
+    assert coerce(SimpleNamespace(name="b", type="Boolean"), "False") is False
+    with pytest.raises(ValueError, match="b is Boolean"):
+        coerce(SimpleNamespace(name="b", type="Boolean"), "maybe")
+    with pytest.raises(ValueError, match="r takes a number"):
+        coerce(SimpleNamespace(name="r", type="Float64"), "fast")

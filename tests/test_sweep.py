@@ -1,0 +1,71 @@
+"""Sweeps of many throws: serial, on a Dask cluster, equal to single flights, the summary."""
+
+import csv
+
+import numpy as np
+import pytest
+
+from beermat_fmi.simulate import simulate
+from beermat_fmi.sweep import orientation_throws, sweep, write_table
+
+
+@pytest.mark.slow
+def test_sweep_serial_vs_local_cluster_two_workers(build_dir, tmp_path):
+    throws = orientation_throws(60, seed=3) + [{"m": -1.0}] + orientation_throws(20, seed=4)
+    serial = sweep(throws, stop_time=1.0, scheduler="serial", batch_size=7)
+    dask2 = sweep(throws, stop_time=1.0, n_workers=2, batch_size=7)
+    dask1 = sweep(throws, stop_time=1.0, n_workers=1, batch_size=13)
+    assert serial == dask2 == dask1                        # independent of workers and batches
+    bad = serial[60]
+    assert bad["error"] and "m must be > 0" in bad["error"] and bad["landing_time"] is None
+    assert all(r["error"] is None for i, r in enumerate(serial) if i != 60)   # the sweep went on
+    out = write_table(serial, tmp_path / "sweep.csv")
+    rows = list(csv.DictReader(open(out)))
+    assert len(rows) == len(throws) and rows[0]["throw"] == "0"
+    with pytest.raises(ValueError, match="unknown table format"):
+        write_table(serial, tmp_path / "sweep.xlsx")
+
+
+@pytest.mark.slow
+def test_sweep_rows_equal_single_simulations(build_dir):
+    throws = orientation_throws(3, seed=5)
+    rows = sweep(throws, stop_time=1.5, scheduler="serial")
+    for t, row in zip(throws, rows):
+        r = simulate("full", values=t, stop_time=1.5)
+        # one communication step against 2 ms steps: equal to the solver's tolerance
+        assert row["landing_time"] == pytest.approx(r.landing_time, abs=1e-7)
+        assert row["landing_x"] == pytest.approx(r.landing_point[0], abs=1e-6)
+
+
+@pytest.mark.slow
+def test_thousand_random_orientations_end_in_backspin(build_dir):
+    throws = orientation_throws(1000, seed=2)
+    rows = sweep(throws, stop_time=6.0, common={"floor": False}, n_workers=2)
+    tilt = np.degrees([r["final_tilt"] for r in rows])
+    vh = np.array([r["final_vh"] for r in rows])
+    converged = tilt < 10
+    assert converged.mean() > 0.9
+    # the exceptions: the disk lost its forward speed (falls nearly vertically, the backspin
+    # axis -e_z x v_h is undefined), or it converges more slowly (near topspin): by 12 s
+    slow = [t for t, c, v in zip(throws, converged, vh) if not c and v >= 1.0]
+    assert all(v < 1.0 for c, v in zip(converged, vh) if not c and v < 1.0)
+    later = sweep(slow, stop_time=12.0, common={"floor": False}, scheduler="serial") if slow else []
+    assert all(np.degrees(r["final_tilt"]) < 10 for r in later)
+
+
+@pytest.mark.slow
+def test_sweep_on_an_existing_scheduler(build_dir):
+    from dask.distributed import LocalCluster
+    throws = orientation_throws(12, seed=7)
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        remote = sweep(throws, stop_time=1.0, scheduler=cluster.scheduler_address, batch_size=5)
+    assert cluster.scheduler_address.startswith("tcp://")
+    assert remote == sweep(throws, stop_time=1.0, scheduler="serial")
+
+
+def test_sweep_summary_counts_backspin_within_ten_degrees_of_the_flown_throws():
+    from beermat_fmi.sweep import summary
+    rows = [{"error": "", "final_tilt": np.radians(9.9)}, {"error": "", "final_tilt": np.radians(10.1)},
+            {"error": "m must be > 0", "final_tilt": float("nan")}, {"error": "m must be > 0", "final_tilt": 0.0}]
+    assert summary(rows) == {"throws": 4, "failed": 2, "backspin_fraction": 0.5, "errors": ["m must be > 0"]}
+    assert summary([])["backspin_fraction"] == 0.0
