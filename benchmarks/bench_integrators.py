@@ -73,7 +73,7 @@ def compiled(problem, method):
 
 
 def toolkit(problem, method):
-    """The embedded solver called from Python once per flight (NativeModel.simulate through ctypes),
+    """The embedded solver called from Python once per flight (NativeModel.integrate through ctypes),
     given x0 and p as CVODES's integrator is: the like-with-like peer of the CVODES rows."""
     lib, t_out = full_native(), np.array([problem.t_end])
     for rtol in RTOLS:
