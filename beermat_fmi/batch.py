@@ -57,7 +57,7 @@ def supports_batch(path: str | Path) -> bool:
         with zipfile.ZipFile(path) as z:
             if "sources/fmu_common.c" not in z.namelist():
                 return False
-        return read_model_description(str(path), validate=False).generationTool == "beermat-fmi"
+        return (read_model_description(str(path), validate=False).generationTool or "").split(" ")[0] == "beermat-fmi"
     except Exception:         # not a zip, no or a broken modelDescription.xml: not ours
         return False
 

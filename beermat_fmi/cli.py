@@ -24,11 +24,18 @@ def _check(args: argparse.Namespace) -> int:
 
 def _build(args: argparse.Namespace) -> int:
     from beermat_fmi.fmu_build.fmu import build_fmus
+    from beermat_fmi.fmu_build.platforms import resolve
     models = ("full", "effective") if args.model == "all" else (args.model,)
     versions = (2, 3) if args.fmi_version == "all" else (int(args.fmi_version),)
-    paths = [path for model in models for path in build_fmus(model, args.out, versions)]
+    names = None if args.platforms is None else [n.strip() for n in args.platforms.split(",") if n.strip()]
+    targets, skipped = resolve(names)          # before any work: a missing compiler is an error here
+    for p in skipped:
+        print(f"beermat-fmi build: skipped {p.name}: {p.missing()}", file=sys.stderr)
+    chosen = [p.name for p in targets]
+    paths = [path for model in models for path in build_fmus(model, args.out, versions, platforms=chosen)]
     if args.json:
-        print(json.dumps({"fmus": [str(p) for p in paths]}))
+        print(json.dumps({"fmus": [str(p) for p in paths], "platforms": chosen,
+                          "skipped": [p.name for p in skipped]}))
     else:
         for path in paths:
             print(path)
@@ -121,7 +128,7 @@ def _predict(args: argparse.Namespace) -> int:
 
 def _sweep(args: argparse.Namespace) -> int:
     import numpy as np
-    from beermat_fmi.sweep import grid_throws, orientation_throws, summary, sweep, write_table
+    from beermat_fmi.sweep import check_table_path, grid_throws, orientation_throws, summary, sweep, write_table
     if args.grid:
         try:
             (v_lo, v_hi, nv), (w_lo, w_hi, nw) = ([float(x) for x in part.split(":")] for part in args.grid.split(","))
@@ -133,12 +140,20 @@ def _sweep(args: argparse.Namespace) -> int:
     common = _parse_set(args.set)
     if args.no_floor:
         common["floor"] = "false"
+    if args.out:
+        check_table_path(args.out)                 # before the work: a table that cannot be written
     rows = sweep(throws, args.fmu, fmi_version=int(args.fmi_version), stop_time=args.stop_time,
                  output_interval=args.output_interval, common=common, scheduler=args.scheduler,
                  n_workers=args.workers, progress=not args.json, backend=args.backend)
     if args.out:
         write_table(rows, args.out)
-    return _report(args, {**summary(rows), "out": args.out})
+    report = {**summary(rows), "out": args.out}
+    _report(args, report)
+    if report["failed"]:
+        print(f"beermat-fmi sweep: {report['failed']} of {report['throws']} throws failed: "
+              f"{'; '.join(report['errors'])}", file=sys.stderr)
+        return 1
+    return 0
 
 
 def _identify_lambda(args: argparse.Namespace) -> int:
@@ -228,6 +243,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="beermat-fmi",
         description="Flying spinning thin disks: CasADi models, their checks and FMI units.")
     parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
+    parser.add_argument("--debug", action="store_true", help="show the full traceback of an error")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     check = sub.add_parser("check", help="run the symbolic derivation checks of the models",
                            description="Run every derivation check (EOM from the Lagrangian, "
@@ -246,6 +262,9 @@ def build_parser() -> argparse.ArgumentParser:
     build.add_argument("--model", default="all", type=_model_choice,
                        help="full, effective, all (default) or path/to/file.py:function (your own OdeModel)")
     build.add_argument("--fmi-version", choices=("2", "3", "all"), default="all")
+    build.add_argument("--platforms", metavar="LIST",
+                       help="comma-separated: linux64, win64, aarch64-linux, native (default: every platform "
+                            "whose C compiler is on this machine, the native one always)")
     build.add_argument("--json", action="store_true", help="print the paths as one JSON object")
     build.set_defaults(func=_build)
 
@@ -362,6 +381,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return args.func(args)
     except (ValueError, RuntimeError, OSError, KeyError) as err:   # bad input or a failed build: a clear message
+        if args.debug:
+            raise
         print(f"beermat-fmi {args.command}: error: {err}", file=sys.stderr)
         return 2
 

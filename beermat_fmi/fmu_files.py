@@ -27,7 +27,7 @@ def fmu_path(fmu: str | Path = "full", fmi_version: int = 3, build_dir: Path | N
         path = folder / f"{MODELS[str(fmu)]}-fmi{fmi_version}.fmu"
         if not path.exists():
             from beermat_fmi.fmu_build.fmu import build_fmu
-            build_fmu(str(fmu), fmi_version, folder)
+            build_fmu(str(fmu), fmi_version, folder, platforms=["native"])   # for this machine's use
         return path
     path = Path(fmu)
     if not path.is_file():

@@ -17,14 +17,17 @@ LOAD_LOCK = threading.Lock()
 
 @contextlib.contextmanager
 def open_instance(path, model_description, fmi_type: str):
-    """(unzip folder, instantiated FMPy FMU) for path; freed and the extraction removed on exit."""
-    from fmpy import extract, instantiate_fmu
+    """(unzip folder, instantiated FMPy FMU, its log as a list of (status, message)) for path; freed and the
+    extraction removed on exit."""
+    from fmpy import extract
     unzipdir = extract(str(path))
-    fmu = None
+    fmu, log = None, []
     try:
-        with LOAD_LOCK:
-            fmu = instantiate_fmu(unzipdir, model_description, fmi_type)
-        yield unzipdir, fmu
+        version = 2 if model_description.fmiVersion == "2.0" else 3
+        fmu = load_fmu(unzipdir, model_description, version, "cs" if fmi_type == "CoSimulation" else "me")
+        callbacks = instantiate_logging(fmu, version, lambda status, category, message: log.append((status, message)))
+        yield unzipdir, fmu, log
+        del callbacks                           # kept alive (ctypes) as long as the instance
     finally:
         if fmu is not None:
             fmu.freeInstance()                  # FMPy unloads the library with it

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 from fmpy import read_model_description, simulate_fmu
+from fmpy.fmi1 import FMICallException
 
 from beermat_fmi.fmu_files import fmu_path
 from beermat_fmi.instances import open_instance
@@ -40,6 +41,10 @@ def tilt_variable(names) -> str:
 def tilt_from_backspin(name: str, value):
     """The angle from backspin (rad) from the FMU's backspin_angle, or |vartheta + pi/2|."""
     return value if name == "backspin_angle" else np.abs(np.asarray(value, dtype=float) + math.pi / 2)
+
+
+class SimulationError(RuntimeError):
+    """The FMU refused a value or failed during the flight; the message is the FMU's own."""
 
 
 @dataclass
@@ -219,10 +224,14 @@ def simulate(fmu: str | Path = "full", *, interface: str = "cs", fmi_version: in
     fmi_type = INTERFACES[interface.lower()]
     if output_times is not None:
         return _simulate_at(path, fmi_type, sv, names, output_times, wind, {n: variables[n] for n in names})
-    with open_instance(path, md, fmi_type) as (unzipdir, instance):
-        result = simulate_fmu(unzipdir, model_description=md, fmu_instance=instance, fmi_type=fmi_type,
-                              start_values=sv, stop_time=stop_time, output_interval=output_interval,
-                              input=wind_input(wind, stop_time), output=names)
+    with open_instance(path, md, fmi_type) as (unzipdir, instance, log):
+        try:
+            result = simulate_fmu(unzipdir, model_description=md, fmu_instance=instance, fmi_type=fmi_type,
+                                  start_values=sv, stop_time=stop_time, output_interval=output_interval,
+                                  input=wind_input(wind, stop_time), output=names)
+        except FMICallException as err:
+            errors = [message for status, message in log if status >= 3] or [str(err)]
+            raise SimulationError(f"{path.name}: {'; '.join(errors)}") from None
     columns = {n: np.asarray(result[n]) for n in result.dtype.names}
     return SimulationResult(columns, path, INTERFACES[interface.lower()], sv)
 

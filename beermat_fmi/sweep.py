@@ -282,19 +282,31 @@ def summary(rows: list[dict], backspin_within: float = BACKSPIN_WITHIN) -> dict:
             "errors": sorted({r["error"] for r in failed})[:5]}
 
 
+def check_table_path(path: str | Path) -> Path:
+    """The table path if it can be written (.csv, or .parquet with pandas and pyarrow installed), before any
+    work is done; ValueError naming the problem otherwise."""
+    path = Path(path)
+    if path.suffix not in (".csv", ".parquet"):
+        raise ValueError(f"unknown table format {path.suffix!r}; valid: .csv, .parquet")
+    if path.suffix == ".parquet":
+        from importlib.util import find_spec
+        missing = [name for name in ("pandas", "pyarrow") if find_spec(name) is None]
+        if missing:
+            raise ValueError(f"Parquet output needs {' and '.join(missing)}, not installed: "
+                             "pip install 'beermat-fmi[parquet]', or write a .csv")
+    if not path.parent.is_dir():
+        raise ValueError(f"no folder {str(path.parent)!r} for {path.name}")
+    return path
+
+
 def write_table(rows: list[dict], path: str | Path) -> Path:
     """Rows as CSV (.csv) or Parquet (.parquet, needs pandas and pyarrow)."""
-    path = Path(path)
+    path = check_table_path(path)
     names = list(dict.fromkeys(k for row in rows for k in row))
     if path.suffix == ".parquet":
-        try:
-            import pandas as pd
-            pd.DataFrame(rows, columns=names).to_parquet(path)
-        except ImportError as err:
-            raise RuntimeError(f"Parquet output needs pandas and pyarrow ({err}); write a .csv instead") from None
+        import pandas as pd
+        pd.DataFrame(rows, columns=names).to_parquet(path)
         return path
-    if path.suffix != ".csv":
-        raise ValueError(f"unknown table format {path.suffix!r}; valid: .csv, .parquet")
     with open(path, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=names)
         w.writeheader()
@@ -304,7 +316,10 @@ def write_table(rows: list[dict], path: str | Path) -> Path:
 
 
 def orientation_throws(n: int, seed: int = 0) -> list[dict]:
+    """n throws with the axis D uniform on the sphere (n >= 1)."""
     from beermat_fmi.throws import random_orientations
+    if not (isinstance(n, int) and n >= 1):
+        raise ValueError(f"the number of orientations must be a whole number >= 1, got {n!r}")
     return random_orientations(n, seed)
 
 

@@ -9,8 +9,9 @@ import subprocess
 import sys
 from pathlib import Path
 
-#: flags every FMU and native library is built with (warnings on, only chosen symbols exported)
-CFLAGS = ["-O2", "-std=c99", "-Wall", "-Wextra", "-fPIC", "-fvisibility=hidden"]
+#: flags every FMU and native library is built with, on every platform (warnings on); each platform adds
+#: its own (position-independent code and hidden symbols on Linux, a static C runtime on Windows)
+CFLAGS = ["-O2", "-std=c99", "-Wall", "-Wextra"]
 
 
 class CompileError(RuntimeError):
@@ -30,10 +31,16 @@ def shared_library_suffix() -> str:
 
 
 def compile_shared(sources: list[Path], output: Path, include_dirs: list[Path],
-                   extra_flags: list[str] | None = None) -> str:
-    """Compile sources into a shared library; return the compiler's warnings (empty if none)."""
-    cmd = [compiler(), *CFLAGS, *(extra_flags or []), "-shared",
-           *(f"-I{d}" for d in include_dirs), *map(str, sources), "-o", str(output), "-lm"]
+                   extra_flags: list[str] | None = None, platform=None) -> str:
+    """Compile sources into a shared library for ``platform`` (a platforms.Platform; default: this
+    machine); return the compiler's warnings (empty if none)."""
+    from .platforms import native
+    target = platform or native()
+    cc = target.compiler()
+    if cc is None:
+        raise CompileError(target.missing())
+    cmd = [cc, *CFLAGS, *target.flags, *(extra_flags or []), "-shared",
+           *(f"-I{d}" for d in include_dirs), *map(str, sources), "-o", str(output), *target.link]
     proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode != 0:
         raise CompileError(f"{' '.join(cmd)}\n{proc.stderr}")

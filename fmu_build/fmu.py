@@ -1,9 +1,10 @@
 """Building FMUs: generated C + the shared FMI layer, compiled and packed with modelDescription.xml.
 
 ``build_fmu(model, fmi_version, out_dir)`` writes ``<Id>-fmi<v>.fmu`` holding
-Model Exchange and Co-Simulation, ``binaries/`` for this platform,
-``sources/`` (everything needed to rebuild, plus ``buildDescription.xml`` for
-FMI 3) and ``documentation/index.html``.
+Model Exchange and Co-Simulation, ``binaries/`` for each platform built
+(fmu_build.platforms), ``sources/`` (everything needed to rebuild, plus
+``buildDescription.xml`` for FMI 3), ``documentation/index.html`` and, for the
+disk models, the icon; the archive is reproducible (fmu_build.archive).
 """
 
 from __future__ import annotations
@@ -13,18 +14,30 @@ import html
 import re
 import shutil
 import tempfile
-import zipfile
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
 import casadi as ca
 import fmpy
 
-from . import codegen, compiler
+from . import archive, codegen, compiler, icon
+from .platforms import native as native_platform, resolve as resolve_platforms
 from .interface import DEFAULT_RTOL, FmuInterface, Variable, effective_interface, full_interface
 from .shared_lists import CAUSALITIES, SETTINGS, SOLVER_MAX_STATES, VARIABLE_KINDS, VARIABLE_TYPES
 
 MODELS = {"full": full_interface, "effective": effective_interface}
+
+
+def _tool() -> str:
+    try:
+        from importlib.metadata import version
+        return f"beermat-fmi {version('beermat-fmi')}"
+    except Exception:          # not installed (run from a source tree): the name alone
+        return "beermat-fmi"
+
+
+GENERATION_TOOL = _tool()       # modelDescription's generationTool: the builder and its version
 FMI_HEADERS = {2: ["fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"],
                3: ["fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h"]}
 SHARED_C = ["solver.c", "solver.h", "model.h", "model_problem.c", "model_problem.h", "fmu_common.c",
@@ -370,7 +383,8 @@ def _float_attrs(itf: FmuInterface, v: Variable, reference_offset: int) -> dict:
     return a
 
 
-def model_description(itf: FmuInterface, fmi_version: int, sources: list[str]) -> str:
+def model_description(itf: FmuInterface, fmi_version: int, sources: list[str], generated: int = 0) -> str:
+    """modelDescription.xml; ``generated``: generationDateAndTime (s since 1970, UTC)."""
     ident = itf.identifier
     outputs, derivatives, initial = _structure(itf)
     common = dict(canGetAndSetFMUstate="true", canSerializeFMUstate="true")
@@ -383,7 +397,7 @@ def model_description(itf: FmuInterface, fmi_version: int, sources: list[str]) -
     n_event = itf.spec.n_event
     if fmi_version == 2:
         head = (f'<?xml version="1.0" encoding="UTF-8"?>\n<fmiModelDescription fmiVersion="2.0"'
-                f'{_attrs(modelName=ident, guid=token(itf), description=itf.description, generationTool="beermat-fmi", variableNamingConvention="flat", numberOfEventIndicators=n_event)}>\n'
+                f'{_attrs(modelName=ident, guid=token(itf), description=itf.description, generationTool=GENERATION_TOOL, generationDateAndTime=archive.iso_time(generated), variableNamingConvention="flat", numberOfEventIndicators=n_event)}>\n'
                 f'  <ModelExchange{_attrs(modelIdentifier=ident, completedIntegratorStepNotNeeded="false", canNotUseMemoryManagementFunctions="true", providesDirectionalDerivative="true", **common)}>\n'
                 f'    <SourceFiles>\n{src}    </SourceFiles>\n  </ModelExchange>\n'
                 f'  <CoSimulation{_attrs(modelIdentifier=ident, canHandleVariableCommunicationStepSize="true", canInterpolateInputs="false", maxOutputDerivativeOrder="0", canNotUseMemoryManagementFunctions="true", providesDirectionalDerivative="true", **common)}>\n'
@@ -411,7 +425,7 @@ def model_description(itf: FmuInterface, fmi_version: int, sources: list[str]) -
     common3 = dict(canGetAndSetFMUState="true", canSerializeFMUState="true", providesDirectionalDerivatives="true",
                    providesAdjointDerivatives="true")
     head = (f'<?xml version="1.0" encoding="UTF-8"?>\n<fmiModelDescription fmiVersion="3.0"'
-            f'{_attrs(modelName=ident, instantiationToken=token(itf), description=itf.description, generationTool="beermat-fmi", variableNamingConvention="flat")}>\n'
+            f'{_attrs(modelName=ident, instantiationToken=token(itf), description=itf.description, generationTool=GENERATION_TOOL, generationDateAndTime=archive.iso_time(generated), variableNamingConvention="flat")}>\n'
             f'  <ModelExchange{_attrs(modelIdentifier=ident, needsCompletedIntegratorStep="true", **common3)}/>\n'
             f'  <CoSimulation{_attrs(modelIdentifier=ident, canHandleVariableCommunicationStepSize="true", mightReturnEarlyFromDoStep="true", canReturnEarlyAfterIntermediateUpdate="false", hasEventMode="false", **common3)}/>\n')
     body = [head, _units_xml(itf), cats, default, "  <ModelVariables>\n"]
@@ -491,51 +505,67 @@ def write_sources(itf: FmuInterface, fmi_version: int, dest: Path) -> list[str]:
 
 
 def platform_dir(fmi_version: int) -> str:
-    return fmpy.platform if fmi_version == 2 else fmpy.platform_tuple
+    """binaries/<folder> of this machine's binary in an FMI 2 or 3 FMU."""
+    return native_platform().folder(fmi_version)
 
 
-def build_fmu(model, fmi_version: int, out_dir: Path | str = "build", extra_cflags=None) -> Path:
-    """Build one FMU of `model` (see load_interface) into out_dir; returns its path. Compiler warnings fail
-    the build."""
+def build_fmu(model, fmi_version: int, out_dir: Path | str = "build", extra_cflags=None, platforms=None) -> Path:
+    """Build one FMU of `model` (see load_interface) into out_dir; returns its path.
+
+    ``platforms``: names of the platforms to carry binaries for (see fmu_build.platforms; default:
+    every platform whose compiler is on this machine, the native one always). Compiler warnings fail
+    the build, on every platform."""
     if fmi_version not in (2, 3):
         raise ValueError(f"unknown FMI version {fmi_version!r}; valid: 2, 3")
+    targets, _ = resolve_platforms(platforms)
     itf = load_interface(model)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
+    epoch = archive.generation_time()
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp) / "fmu"
         src = root / "sources"
         src.mkdir(parents=True)
         names = write_sources(itf, fmi_version, src)
-        bindir = root / "binaries" / platform_dir(fmi_version)
-        bindir.mkdir(parents=True)
-        binary = bindir / f"{itf.identifier}{compiler.shared_library_suffix()}"
-        warnings = compiler.compile_shared([src / n for n in names if n.endswith(".c")], binary, [src],
-                                           extra_cflags)
-        if warnings.strip():
-            raise BuildError(f"compiler warnings building {itf.identifier} (FMI {fmi_version}):\n{warnings}")
-        (root / "modelDescription.xml").write_text(model_description(itf, fmi_version, names))
+        c_files = [src / n for n in names if n.endswith(".c")]
+
+        def compile_for(target):
+            bindir = root / "binaries" / target.folder(fmi_version)
+            bindir.mkdir(parents=True)
+            warnings = compiler.compile_shared(c_files, bindir / f"{itf.identifier}{target.suffix}", [src],
+                                               extra_cflags, platform=target)
+            if warnings.strip():
+                raise BuildError(f"compiler warnings building {itf.identifier} (FMI {fmi_version}) for "
+                                 f"{target.name}:\n{warnings}")
+        with ThreadPoolExecutor(max_workers=len(targets)) as pool:     # the compilers run in parallel
+            list(pool.map(compile_for, targets))
+        (root / "modelDescription.xml").write_text(model_description(itf, fmi_version, names, epoch))
         if fmi_version == 3:
             (src / "buildDescription.xml").write_text(build_description(itf, names))
         (root / "documentation").mkdir()
         (root / "documentation" / "index.html").write_text(documentation(itf, fmi_version))
+        if itf.disk_icon and fmi_version == 2:
+            (root / "model.png").write_bytes(icon.icon_png())
+        elif itf.disk_icon:
+            (root / "terminalsAndIcons").mkdir()
+            (root / "terminalsAndIcons" / "icon.png").write_bytes(icon.icon_png())
+            (root / "terminalsAndIcons" / "terminalsAndIcons.xml").write_text(icon.terminals_and_icons_xml())
         target = out_dir / fmu_filename(itf, fmi_version)
         tmp_zip = Path(tmp) / target.name
-        with zipfile.ZipFile(tmp_zip, "w", zipfile.ZIP_DEFLATED) as z:
-            for path in sorted(root.rglob("*")):
-                if path.is_file():
-                    z.write(path, path.relative_to(root).as_posix())
+        archive.write_archive(root, tmp_zip, epoch)
         shutil.move(str(tmp_zip), target)
     return target
 
 
-def build_fmus(model, out_dir: Path | str = "build", versions=(2, 3)) -> list[Path]:
+def build_fmus(model, out_dir: Path | str = "build", versions=(2, 3), platforms=None) -> list[Path]:
     """The FMI 2.0 and 3.0 FMUs (each with Model Exchange and Co-Simulation) of one model: an OdeModel,
-    an FmuInterface, 'full', 'effective' or 'path/to/file.py:function'. Returns their paths."""
+    an FmuInterface, 'full', 'effective' or 'path/to/file.py:function'. Returns their paths.
+    ``platforms`` as in build_fmu."""
     itf = load_interface(model)
-    return [build_fmu(itf, v, out_dir) for v in versions]
+    return [build_fmu(itf, v, out_dir, platforms=platforms) for v in versions]
 
 
-def build_all(out_dir: Path | str = "build", models=("full", "effective"), versions=(2, 3)) -> list[Path]:
+def build_all(out_dir: Path | str = "build", models=("full", "effective"), versions=(2, 3),
+              platforms=None) -> list[Path]:
     """Build every requested FMU (default: all four) into out_dir."""
-    return [build_fmu(m, v, out_dir) for m in models for v in versions]
+    return [build_fmu(m, v, out_dir, platforms=platforms) for m in models for v in versions]

@@ -66,6 +66,7 @@ class FmuInterface:
     initial_chart: ca.Function | None = None    # ic -> the chart to start in (charted models)
     notes: str = ""             # for the FMU's documentation: what the events do
     experiment: dict = field(default_factory=lambda: dict(stopTime=2.0, stepSize=0.002))   # DefaultExperiment (s)
+    disk_icon: bool = False     # the FMU carries the disk icon (fmu_build.icon)
 
     def __post_init__(self):
         for vr, v in enumerate(self.variables):
@@ -219,7 +220,7 @@ def full_interface() -> FmuInterface:
                         + states + outputs + [v for v in settings if v.type != "Float64"],
                         charts.IC_NAMES, init, charts.initial_chart_function(),
                         _FLOOR_NOTES + " The angles use one of three charts, changed where chart_indicator falls "
-                        "through 0 (a state event) and after integrator steps (a step event).")
+                        "through 0 (a state event) and after integrator steps (a step event).", disk_icon=True)
 
 
 def effective_interface() -> FmuInterface:
@@ -253,7 +254,7 @@ def effective_interface() -> FmuInterface:
                         "(Ostmeyer, Schuermann, Urbach, Eur. Phys. J. Plus 136, 769 (2021))",
                         spec, time + phys + consts + ics + [v for v in settings if v.type == "Float64"]
                         + states + outputs + [v for v in settings if v.type != "Float64"],
-                        tuple(f"{n}0" for n in ic_names), init, notes=_FLOOR_NOTES)
+                        tuple(f"{n}0" for n in ic_names), init, notes=_FLOOR_NOTES, disk_icon=True)
 
 
 def _second_output(fn: ca.Function) -> ca.Function:

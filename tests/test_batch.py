@@ -141,7 +141,7 @@ def test_batch_api_errors(fmus, tmp_path):
     with pytest.raises(ValueError, match="lambda is not a start value"):
         lib.fly([{"lambda": 1.0}], [1.0], ["x"])
     foreign = tmp_path / "foreign.fmu"
-    _rewrite(fmus[("effective", 2)], foreign, b'generationTool="beermat-fmi"', b'generationTool="other"')
+    _rewrite(fmus[("effective", 2)], foreign, b'generationTool="beermat-fmi', b'generationTool="other')
     assert not supports_batch(foreign) and not supports_batch(tmp_path / "missing.fmu")
     assert supports_batch(fmus[("effective", 2)])
     with pytest.raises(BatchError, match="not an FMU made by beermat-fmi"):
@@ -202,7 +202,7 @@ def test_sweep_backends_give_the_same_rows(fmus, tmp_path):
         if interval:
             assert sum(r["tau"] is not None for r in a[:-1]) >= 5
     foreign = tmp_path / "foreign.fmu"
-    _rewrite(path, foreign, b'generationTool="beermat-fmi"', b'generationTool="other"')
+    _rewrite(path, foreign, b'generationTool="beermat-fmi', b'generationTool="other')
     assert choose_backend(path) == "batch" and choose_backend(foreign) == "fmpy"
     with pytest.raises(BatchError):
         choose_backend(foreign, "batch")
@@ -236,7 +236,7 @@ def test_simulate_at_output_times_equals_simulate_fmu(fmus, tmp_path):
     r = simulate(path, output_times=irregular, outputs=["x", "landed"])
     assert list(r["time"]) == irregular and bool(r["landed"][-1]) and r["x"][-1] == r["x"][-2]
     foreign = tmp_path / "foreign.fmu"
-    _rewrite(path, foreign, b'generationTool="beermat-fmi"', b'generationTool="other"')
+    _rewrite(path, foreign, b'generationTool="beermat-fmi', b'generationTool="other')
     for kwargs, words in (({"interface": "me"}, "needs interface cs"), ({"fmu": foreign}, "made by beermat-fmi"),
                           ({"wind": [[0, 1, 2, 3], [1, 1, 2, 3]]}, "constant"),
                           ({"output_times": [0.5, 0.2]}, "strictly ascending"),

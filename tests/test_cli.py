@@ -171,3 +171,32 @@ def test_the_cli_names_a_missing_model_file_or_function(tmp_path, capsys):
     assert cli.main(["build", "--model", f"{EXAMPLES / 'own_model_vdp.py'}:nothing", "--out", str(tmp_path)]) == 2
     assert "has no function 'nothing'" in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.slow
+def test_values_the_fmu_refuses_exit_2_with_its_message_and_no_traceback(build_dir, tmp_path):
+    for version, args, words in (("3", ("--set", "m=-1"), "fmi3SetFloat64: m must be > 0, got -1"),
+                                 ("2", ("--set", "m=-1"), "fmi2SetReal: m must be > 0, got -1"),
+                                 ("3", ("--set", "solver=bogus"), "unknown solver 'bogus'; valid: auto, ROW23"),
+                                 ("3", ("--set", "rtol=0"), "rtol must be >= 1e-12, got 0")):
+        bad = run("simulate", "--fmi-version", version, *args, cwd=tmp_path)
+        assert bad.returncode == 2 and words in bad.stderr, bad.stderr
+        assert "Traceback" not in bad.stderr and len(bad.stderr.strip().splitlines()) == 1
+    debug = run("--debug", "simulate", "--set", "m=-1", cwd=tmp_path)
+    assert debug.returncode != 0 and "Traceback" in debug.stderr and "SimulationError" in debug.stderr
+
+
+@pytest.mark.slow
+def test_sweep_fails_early_on_its_table_and_late_on_failed_throws(build_dir, tmp_path):
+    import importlib.util
+    if importlib.util.find_spec("pandas") is None:
+        bad = run("sweep", "--orientations", "2", "--out", "s.parquet", cwd=tmp_path, timeout=60)
+        assert bad.returncode == 2 and "pip install 'beermat-fmi[parquet]'" in bad.stderr
+    bad = run("sweep", "--orientations", "2", "--out", "s.xlsx", cwd=tmp_path, timeout=60)
+    assert bad.returncode == 2 and "unknown table format '.xlsx'" in bad.stderr
+    bad = run("sweep", "--orientations", "-5", cwd=tmp_path, timeout=60)
+    assert bad.returncode == 2 and "orientations must be a whole number >= 1, got -5" in bad.stderr
+    failed = run("sweep", "--orientations", "3", "--set", "m=-1", "--scheduler", "serial", "--out", "s.csv",
+                 "--json", cwd=tmp_path)
+    assert failed.returncode == 1 and "3 of 3 throws failed: fmi3SetFloat64: m must be > 0" in failed.stderr
+    assert json.loads(failed.stdout)["failed"] == 3 and len((tmp_path / "s.csv").read_text().splitlines()) == 4
