@@ -32,3 +32,18 @@ def test_readme_variables_table_is_current(fmus):
     readme = ROOT / "README.md"
     assert section(readme) == variables_markdown([fmus[("full", 3)], fmus[("effective", 3)]]).strip(), \
         "the README's FMU variables are stale: run python3 -m beermat_fmi.docs README.md"
+
+
+def test_the_readmes_python_api_runs_as_shown(build_dir, tmp_path, monkeypatch):
+    """Every import of the README's Python API section, and its flights (the sweep with 4 instead of 1000
+    throws, serially), run as written."""
+    block = (ROOT / "README.md").read_text().split("## Python API", 1)[1].split("\n## ", 1)[0]
+    code = "\n".join(line[4:] for line in block.splitlines() if line.startswith("    "))
+    code = code.replace("orientation_throws(1000), stop_time=6.0", "orientation_throws(4), stop_time=1.0")
+    code = code.replace("n_workers=2", 'scheduler="serial"')
+    assert code.count("import") >= 10 and "orientation_throws(4)" in code and 'scheduler="serial"' in code
+    monkeypatch.chdir(tmp_path)
+    scope = {"path_to_fmu": str(build_dir / "BeerMat-fmi3.fmu")}
+    exec(compile(code, "README.md", "exec"), scope)
+    assert scope["r"].landing_time > 0 and (tmp_path / "f.csv").exists() and (tmp_path / "f.png").exists()
+    assert len(scope["rows"]) == 4 and scope["result"].values.shape == (2, 3, 2)
