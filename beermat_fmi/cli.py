@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 
 
@@ -88,34 +89,55 @@ def _triple(text: str, what: str) -> tuple:
 def _simulate(args: argparse.Namespace) -> int:
     from beermat_fmi.simulate import simulate
     from beermat_fmi.throws import parse_rpm
+    interval = args.output_interval
+    if args.fps is not None:
+        if not (math.isfinite(args.fps) and args.fps > 0):
+            raise ValueError(f"--fps must be a frame rate > 0 in 1/s, got {args.fps!r}")
+        interval = 1.0 / args.fps
+    if not (math.isfinite(args.noise) and args.noise >= 0):
+        raise ValueError(f"--noise must be a standard deviation >= 0 in m, got {args.noise!r}")
     result = simulate(args.fmu, interface=args.interface, fmi_version=int(args.fmi_version), preset=args.preset,
-                      values=_parse_set(args.set), stop_time=args.stop_time, output_interval=args.output_interval,
+                      values=_parse_set(args.set), stop_time=args.stop_time, output_interval=interval,
                       wind=_triple(args.wind, "--wind") if args.wind else None,
-                      rpm=parse_rpm(args.rpm) if args.rpm else None)
+                      rpm=parse_rpm(args.rpm) if args.rpm else None, until_landing=not args.after_landing)
     if args.csv:
-        result.to_csv(args.csv)
+        result.to_flight_csv(args.csv, noise=args.noise, seed=args.seed, after_landing=args.after_landing)
+    if args.outputs_csv:
+        result.to_csv(args.outputs_csv)
     if args.plot:
         result.plot(args.plot)
     return _report(args, result.summary())
 
 
+def _interval(values) -> str:
+    lo, hi = values
+    return f"{lo:.3g}-{'inf' if hi is None else f'{hi:.3g}'}"
+
+
 def _predict(args: argparse.Namespace) -> int:
     from beermat_fmi.model import Disk, preset
-    from beermat_fmi.predict import PAPER_LAMBDA0, PAPER_LAMBDA1, fitted_lambdas, prediction, prediction_table
+    from beermat_fmi.predict import PAPER_LAMBDA0, PAPER_LAMBDA1, Lambdas, fitted_lambdas, prediction, prediction_table
+    if (args.v0 is None) != (args.omega0 is None):
+        raise ValueError("give --v0 and --omega0 together (a throw), or neither (tau_max only)")
     if args.fit:
         if args.lambda0 is not None or args.lambda1 is not None:
             raise ValueError("give either --fit or --lambda0/--lambda1, not both")
-        args.lambda0, args.lambda1 = fitted_lambdas(args.fit)
-    args.lambda0 = PAPER_LAMBDA0 if args.lambda0 is None else args.lambda0
-    args.lambda1 = PAPER_LAMBDA1 if args.lambda1 is None else args.lambda1
+        lambdas = fitted_lambdas(args.fit)
+    elif args.lambda0 is None and args.lambda1 is None:
+        lambdas = Lambdas.paper()
+    else:
+        lambdas = Lambdas(PAPER_LAMBDA0 if args.lambda0 is None else args.lambda0,
+                          PAPER_LAMBDA1 if args.lambda1 is None else args.lambda1, source="given (no errors)")
     if args.all:
-        rows = prediction_table(args.lambda0, args.rho)
+        rows = prediction_table(lambdas, args.rho)
         if args.json:
             print(json.dumps({"predictions": rows}))
         else:
-            print(f"{'disk':<14}{'m / kg':>10}{'r / m':>9}{'tau_max / s':>13}")
+            print(f"lambda0 = {lambdas.lambda0:.3g} +- {lambdas.lambda0_err:.2g} 1/s ({lambdas.source})")
+            print(f"{'disk':<14}{'m / kg':>10}{'r / m':>9}{'tau_max / s':>13}{'1-sigma / s':>14}")
             for row in rows:
-                print(f"{row['disk']:<14}{row['m']:>10.4g}{row['r']:>9.4g}{row['tau_max']:>13.3f}")
+                print(f"{row['disk']:<14}{row['m']:>10.4g}{row['r']:>9.4g}{row['tau_max']:>13.3f}"
+                      f"{_interval(row['tau_max_interval']):>14}")
         return 0
     if args.mass is not None or args.radius is not None:
         if args.mass is None or args.radius is None:
@@ -123,7 +145,18 @@ def _predict(args: argparse.Namespace) -> int:
         disk, name = Disk(m=args.mass, r=args.radius), "custom"
     else:
         disk, name = preset(args.preset).disk, args.preset
-    return _report(args, prediction(disk, name, args.v0, args.omega0, args.lambda0, args.lambda1, args.rho))
+    out = prediction(disk, name, args.v0, args.omega0, lambdas, args.rho)
+    if args.json:
+        print(json.dumps(out))
+        return 0
+    print(f"{name}: m = {disk.m:.4g} kg, r = {disk.r:.4g} m; lambda0 = {lambdas.lambda0:.3g} +- "
+          f"{lambdas.lambda0_err:.2g}, lambda1 = {lambdas.lambda1:.3g} +- {lambdas.lambda1_err:.2g} 1/s "
+          f"({lambdas.source})")
+    print(f"longest stable flight tau_max = {out['tau_max']:.3f} s (1 sigma: {_interval(out['tau_max_interval'])} s)")
+    if args.v0 is not None:
+        print(f"throw v0 = {args.v0:g} m/s, omega0 = {args.omega0:g} rad/s: lambda = {out['lambda']:.3g} +- "
+              f"{out['lambda_err']:.2g} 1/s, tau = {out['tau']:.3f} s (1 sigma: {_interval(out['tau_interval'])} s)")
+    return 0
 
 
 def _sweep(args: argparse.Namespace) -> int:
@@ -164,21 +197,47 @@ def _identify_lambda(args: argparse.Namespace) -> int:
         print(json.dumps(fit.as_dict()))
     else:
         print(f"lambda0 = {fit.lambda0:.3f} +- {fit.lambda0_err:.3f} 1/s")
-        print(f"lambda1 = {fit.lambda1:.3f} +- {fit.lambda1_err:.3f} 1/s  ({fit.n} flights, rms {fit.rms:.3f} 1/s)")
+        spread = f"chi2/dof {fit.rms ** 2:.2f}" if fit.weighted else f"rms {fit.rms:.3f} 1/s"
+        print(f"lambda1 = {fit.lambda1:.3f} +- {fit.lambda1_err:.3f} 1/s  ({fit.n} flights, {spread}, "
+              f"correlation {fit.correlation:+.2f})")
     return 0
 
 
+def _read_flights(command: str, files: list[str]) -> tuple[list, dict]:
+    """The flight files, each without its frames after the landing (said on stderr): (flights, report)."""
+    from beermat_fmi.flightdata import read_flight, until_landing
+    flights, dropped = [], {}
+    for name in files:
+        flight, n, landing = until_landing(read_flight(name))
+        if n:
+            print(f"beermat-fmi {command}: {name}: dropped {n} frame{'s' * (n != 1)} after the landing at "
+                  f"t = {landing:.4g} s", file=sys.stderr)
+            dropped[name] = n
+        flights.append(flight)
+    return flights, dropped
+
+
+def _warn(command: str, warnings: list[str]) -> None:
+    for w in warnings:
+        print(f"beermat-fmi {command}: warning: {w}", file=sys.stderr)
+
+
 def _identify_flight(args: argparse.Namespace) -> int:
-    from beermat_fmi.flightdata import read_flight
+    from beermat_fmi.flightdata import noise_estimate
     from beermat_fmi.identify import fit_flight
-    fit = fit_flight(read_flight(args.file))
-    out = fit.as_dict()
+    (flight,), dropped = _read_flights("identify flight", [args.file])
+    fit = fit_flight(flight)
+    declared = flight.meta.get("noise")
+    noise = float(declared) if isinstance(declared, float) else noise_estimate(flight.y)
+    warnings = fit.warnings(noise)
+    _warn("identify flight", warnings)
+    out = {**fit.as_dict(), "dropped_frames": dropped.get(args.file, 0), "noise": noise, "warnings": warnings}
     if args.json:
         print(json.dumps(out))
     else:
         print(f"tau = {fit.tau:.4f} +- {fit.tau_err:.4f} s, lambda = {fit.lam:.3f} +- {fit.lam_err:.3f} /s")
         print(f"t_i = {fit.t_i:.4f} +- {fit.t_i_err:.4f} s, c2 eps = {fit.c2eps:.4f} +- {fit.c2eps_err:.4f}, "
-              f"sqrt(RSS/dof) = {1e3 * fit.rms:.2f} mm")
+              f"sqrt(RSS/dof) = {1e3 * fit.rms:.2f} mm (noise {1e3 * noise:.2f} mm)")
     return 0
 
 
@@ -189,18 +248,19 @@ def _disk(args: argparse.Namespace):
 
 
 def _identify_effective(args: argparse.Namespace) -> int:
-    from beermat_fmi.flightdata import read_flight
     from beermat_fmi.trajectory_fit import fit_effective
     fixed = tuple(n.strip() for n in (args.fix or "").split(",") if n.strip())
     disk = _disk(args)
-    fit = fit_effective([read_flight(f) for f in args.files], m=disk.m, r=disk.r,
-                        fix_c_damp_theta=not args.free_c_damp, also_fixed=fixed)
-    out = fit.as_dict()
+    flights, dropped = _read_flights("identify effective", args.files)
+    fit = fit_effective(flights, m=disk.m, r=disk.r, fix_c_damp_theta=not args.free_c_damp, also_fixed=fixed)
+    out = {**fit.as_dict(), "dropped_frames": dropped}
+    _warn("identify effective", out["warnings"])
     if args.json:
         print(json.dumps(out))
     else:
         for name, value in fit.constants.items():
-            print(f"{name:>13} = {value:.5g} +- {fit.errors[name]:.2g}")
+            held = name in fit.fixed or name in fixed
+            print(f"{name:>13} = {value:.5g} " + ("(held fixed)" if held else f"+- {fit.errors[name]:.2g}"))
         print(f"      lambda0 = {fit.lambda0:.3f} +- {fit.lambda0_err:.3f} 1/s")
         print(f"      lambda1 = {fit.lambda1:.3f} +- {fit.lambda1_err:.3f} 1/s   (rms {1e3 * fit.rms:.2f} mm)")
         print(f"         note: {fit.note}")
@@ -208,10 +268,9 @@ def _identify_effective(args: argparse.Namespace) -> int:
 
 
 def _identify_full(args: argparse.Namespace) -> int:
-    from beermat_fmi.flightdata import read_flight
     from beermat_fmi.full_fit import fit_full, fmu_forward_check
     from beermat_fmi.model import FullParameters
-    flights = [read_flight(f) for f in args.files]
+    flights, dropped = _read_flights("identify full", args.files)
     names = [n.strip() for n in args.coefficients.split(",") if n.strip()]
     disk = _disk(args)
     base = FullParameters().replace(m=disk.m, r=disk.r)
@@ -261,7 +320,7 @@ def build_parser() -> argparse.ArgumentParser:
     build.add_argument("--out", default="build", help="output folder (default: build)")
     build.add_argument("--model", default="all", type=_model_choice,
                        help="full, effective, all (default) or path/to/file.py:function (your own OdeModel)")
-    build.add_argument("--fmi-version", choices=("2", "3", "all"), default="all")
+    build.add_argument("--fmi-version", choices=("2", "3", "all"), default="all", help="FMI version (default: both)")
     build.add_argument("--platforms", metavar="LIST",
                        help="comma-separated: linux64, win64, aarch64-linux, native (default: every platform "
                             "whose C compiler is on this machine, the native one always)")
@@ -272,22 +331,31 @@ def build_parser() -> argparse.ArgumentParser:
                          description="Simulate an FMU (a .fmu path, or 'full' / 'effective', built on demand) "
                                      "with a preset, start values and wind; print the landing and tau.")
     sim.add_argument("fmu", nargs="?", default="full", help="a .fmu file, or full / effective (default: full)")
-    sim.add_argument("--interface", choices=("cs", "me"), default="cs")
-    sim.add_argument("--fmi-version", choices=("2", "3"), default="3")
+    sim.add_argument("--interface", choices=("cs", "me"), default="cs",
+                     help="cs: Co-Simulation, the FMU's embedded solvers (default); me: Model Exchange, FMPy's solver")
+    sim.add_argument("--fmi-version", choices=("2", "3"), default="3", help="FMI version of the FMU (default 3)")
     sim.add_argument("--preset", help="disk preset: beer_mat, playing_card, cd, frisbee, discus")
     sim.add_argument("--set", action="append", metavar="NAME=VALUE", help="a parameter or start value (repeatable)")
     sim.add_argument("--stop-time", type=float, default=2.0, help="s (default 2)")
     sim.add_argument("--output-interval", type=float, default=0.002, help="s (default 0.002: 500 fps)")
+    sim.add_argument("--fps", type=float, help="sample at a camera's frame rate, 1/s (sets --output-interval)")
     sim.add_argument("--wind", metavar="WX,WY,WZ", help="constant wind, m/s")
     sim.add_argument("--rpm", metavar="UL,UR", help="treadmill settings of the shooting apparatus, rpm")
-    sim.add_argument("--csv", metavar="FILE", help="write the samples")
+    sim.add_argument("--csv", metavar="FILE", help="write a flight file: t, x, y, z and the launch (# omega0, "
+                     "# v0, # h) up to the landing, the format `identify` reads")
+    sim.add_argument("--noise", type=float, default=0.0, metavar="METRES",
+                     help="Gaussian noise on each coordinate of the --csv flight file, m (a filmed track)")
+    sim.add_argument("--seed", type=int, default=0, help="seed of the --noise (default 0)")
+    sim.add_argument("--after-landing", action="store_true",
+                     help="keep flying and recording after the landing (the disk rests on the floor)")
+    sim.add_argument("--outputs-csv", metavar="FILE", help="write every output at every sample (column time)")
     sim.add_argument("--plot", metavar="FILE.png", help="plot x, y, z and the backspin angle")
     sim.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     sim.set_defaults(func=_simulate)
 
     pred = sub.add_parser("predict", help="maximal stable flight time of a disk (effective theory)",
                           description="tau_max = log 2 / lambda(v0/omega0 -> 0) from lambda0, and tau of a throw.")
-    pred.add_argument("--preset", default="beer_mat")
+    pred.add_argument("--preset", default="beer_mat", help="disk preset: beer_mat (default), playing_card, cd, frisbee, discus")
     pred.add_argument("--mass", type=float, help="kg (with --radius, instead of a preset)")
     pred.add_argument("--radius", type=float, help="m")
     pred.add_argument("--v0", type=float, help="m/s: also lambda and tau of this throw (with --omega0)")
@@ -298,20 +366,20 @@ def build_parser() -> argparse.ArgumentParser:
     pred.add_argument("--fit", metavar="FIT.json",
                       help="lambda0, lambda1 from the JSON of 'identify lambda|effective --json'")
     pred.add_argument("--all", action="store_true", help="table of every preset")
-    pred.add_argument("--json", action="store_true")
+    pred.add_argument("--json", action="store_true", help="print the result as one JSON object (the last line of stdout)")
     pred.set_defaults(func=_predict)
 
     sw = sub.add_parser("sweep", help="many throws in parallel (Dask), one row per throw",
                         description="Random orientations (D uniform on the sphere) or a (v0, omega0) grid, "
                                     "flown by the CS FMU on a local Dask cluster or --scheduler.")
-    sw.add_argument("--fmu", default="full")
-    sw.add_argument("--fmi-version", choices=("2", "3"), default="3")
+    sw.add_argument("--fmu", default="full", help="a .fmu file, or full / effective (default: full)")
+    sw.add_argument("--fmi-version", choices=("2", "3"), default="3", help="FMI version of the FMU (default 3)")
     sw.add_argument("--orientations", type=int, default=1000, help="number of random orientations")
-    sw.add_argument("--seed", type=int, default=0)
+    sw.add_argument("--seed", type=int, default=0, help="seed of the random orientations (default 0)")
     sw.add_argument("--grid", metavar="V0MIN:V0MAX:N,W0MIN:W0MAX:N", help="a grid over (v0, omega0) instead")
     sw.add_argument("--set", action="append", metavar="NAME=VALUE", help="common start value (repeatable)")
     sw.add_argument("--no-floor", action="store_true", help="fly through z = 0")
-    sw.add_argument("--stop-time", type=float, default=2.0)
+    sw.add_argument("--stop-time", type=float, default=2.0, help="s: each throw's end (default 2)")
     sw.add_argument("--output-interval", type=float, default=None, help="s: sample to find tau (slower)")
     sw.add_argument("--workers", type=int, default=None, help="local workers (default: all cores)")
     sw.add_argument("--scheduler", help="tcp://HOST:PORT of a running Dask scheduler, or serial")
@@ -319,30 +387,34 @@ def build_parser() -> argparse.ArgumentParser:
                     help="batch: the FMU's own core, one C call per task (FMUs made by beermat-fmi); "
                          "fmpy: through FMPy (any FMU); auto: batch where possible")
     sw.add_argument("--out", metavar="FILE", help="results table, .csv or .parquet")
-    sw.add_argument("--json", action="store_true")
+    sw.add_argument("--json", action="store_true", help="print the result as one JSON object (the last line of stdout)")
     sw.set_defaults(func=_sweep)
 
     ident = sub.add_parser("identify", help="identify constants from flight data",
-                           description="identify lambda: lambda0, lambda1 from the paper's tables.")
+                           description="identify lambda: lambda0, lambda1 from the paper's tables; identify flight: "
+                                       "tau, t_i, c2 eps of one filmed flight (closed form); identify effective: the "
+                                       "effective ODE's constants from several flights; identify full: chosen "
+                                       "coefficients of the full model from several flights. Frames after the "
+                                       "landing are dropped (and counted); warnings go to stderr.")
     isub = ident.add_subparsers(dest="what", required=True, metavar="WHAT")
     lam = isub.add_parser("lambda", help="lambda0, lambda1 from the per-flight lambda of the paper's tables")
     lam.add_argument("--v0-source", choices=("rpm", "table"), default="rpm",
                      help="v0, omega0 from the treadmill rpm (default; reproduces the paper) or the rounded table")
     lam.add_argument("--weighted", action="store_true", help="weight by the per-flight errors")
-    lam.add_argument("--json", action="store_true")
+    lam.add_argument("--json", action="store_true", help="print the result as one JSON object (the last line of stdout)")
     lam.set_defaults(func=_identify_lambda)
     flight = isub.add_parser("flight", help="tau, t_i, c2 eps of one filmed flight (closed-form y(t))",
                              description="Fit y(t) = -c2 g eps tau t_i log(1 + exp((t - tau)/t_i)) to a flight "
                                          "file (CSV t,x,y[,z] with '# key: value' metadata, or Tracker's text "
                                          "export) by least squares (CasADi/IPOPT); errors scaled by RSS/dof.")
-    flight.add_argument("file")
-    flight.add_argument("--json", action="store_true")
+    flight.add_argument("file", help="the flight file")
+    flight.add_argument("--json", action="store_true", help="print the result as one JSON object (the last line of stdout)")
     flight.set_defaults(func=_identify_flight)
     effective = isub.add_parser("effective", help="the effective ODE's constants from several flights",
                                 description="Fit c_pot, c_rot, c_damp_theta, eps, c_damp_x of the effective ODE "
                                             "to the t,x,y,z samples of several flights at once (multiple shooting, "
                                             "IPOPT); each file needs '# omega0: ...' (rad/s).")
-    effective.add_argument("files", nargs="+")
+    effective.add_argument("files", nargs="+", help="flight files (each with # omega0)")
     effective.add_argument("--mass", type=float, help="kg (default: the beer mat)")
     effective.add_argument("--radius", type=float, help="m (default: the beer mat)")
     effective.add_argument("--free-c-damp", action="store_true",
@@ -350,20 +422,20 @@ def build_parser() -> argparse.ArgumentParser:
                                 "comes from the profile likelihood)")
     effective.add_argument("--fix", metavar="NAME,...",
                            help="also hold these constants at their defaults (e.g. c_pot for a single flight)")
-    effective.add_argument("--json", action="store_true")
+    effective.add_argument("--json", action="store_true", help="print the result as one JSON object (the last line of stdout)")
     effective.set_defaults(func=_identify_effective)
     full = isub.add_parser("full", help="chosen coefficients of the full model from several flights",
                            description="Fit aerodynamic coefficients of the full 12-state model (default "
                                        "c_magnus, c_drag0, c_dyn) to the t,x,y,z samples of several flights "
                                        "(multiple shooting, IPOPT); each file needs '# omega0: ...' (rad/s).")
-    full.add_argument("files", nargs="+")
+    full.add_argument("files", nargs="+", help="flight files (each with # omega0)")
     full.add_argument("--coefficients", default="c_magnus,c_drag0,c_dyn", metavar="NAME,...",
                       help="the coefficients to fit (any of the aerodynamic parameters)")
     full.add_argument("--mass", type=float, help="kg (default: the beer mat)")
     full.add_argument("--radius", type=float, help="m (default: the beer mat)")
     full.add_argument("--check-fmu", action="store_true",
                       help="fly the result through the full-model FMU as an independent check")
-    full.add_argument("--json", action="store_true")
+    full.add_argument("--json", action="store_true", help="print the result as one JSON object (the last line of stdout)")
     full.set_defaults(func=_identify_full)
 
     demo = sub.add_parser("demo", help="the main job: build, fly the paper's beer mat (ME and CS), fit, plot",
@@ -371,7 +443,7 @@ def build_parser() -> argparse.ArgumentParser:
                                       "lambda0 and lambda1 from the paper's tables, write plots into --out.")
     demo.add_argument("--out", default="out", help="folder for the plots (default: out)")
     demo.add_argument("--build", default="build", help="folder of the FMUs (default: build)")
-    demo.add_argument("--json", action="store_true")
+    demo.add_argument("--json", action="store_true", help="print the result as one JSON object (the last line of stdout)")
     demo.set_defaults(func=_demo)
     return parser
 

@@ -9,7 +9,7 @@ import numpy as np
 from beermat_fmi.identify import fit_paper_lambda, paper_flights
 from beermat_fmi.model.effective import decay_rate_approx
 from beermat_fmi.model.parameters import Disk, Environment
-from beermat_fmi.predict import prediction_table
+from beermat_fmi.predict import Lambdas, prediction_table
 from beermat_fmi.simulate import simulate
 
 #: the paper's set 1 (Tab. "sets"): v0 = 2.6 m/s, omega0 = 49.4 rad/s from h = 0.98 m
@@ -59,6 +59,11 @@ def _plot_lambda(fit, path: Path) -> Path:
     return path
 
 
+def _span(interval) -> str:
+    lo, hi = interval
+    return f"{lo:.2f}-{'inf' if hi is None else f'{hi:.2f}'} s"
+
+
 def run_demo(out: str | Path = "out", build_dir: str | Path = "build") -> dict:
     """Run the main job; returns the numbers and a printable summary."""
     from beermat_fmi.fmu_build.fmu import build_all, fmu_filename, load_interface
@@ -73,7 +78,8 @@ def run_demo(out: str | Path = "out", build_dir: str | Path = "build") -> dict:
     plots = [str(_plot_flights(flights, out / "beer_mat_set1.png")), str(_plot_lambda(fit, out / "lambda_fit.png"))]
     for name, r in flights.items():
         plots.append(str(r.plot(out / f"beer_mat_set1_{name.lower()}.png")))
-    table = prediction_table(fit.lambda0)
+    table = prediction_table(Lambdas(fit.lambda0, fit.lambda1, fit.lambda0_err, fit.lambda1_err, fit.correlation,
+                                     "the paper's fit"))
     summary = {name: r.summary() for name, r in flights.items()}
     lines = ["beermat-fmi demo: the paper's beer mat, set 1 (v0 = 2.6 m/s, omega0 = 49.4 rad/s, h = 0.98 m)",
              f"  FMUs: {', '.join(p.name for p in wanted)} in {build_dir}/"]
@@ -82,7 +88,8 @@ def run_demo(out: str | Path = "out", build_dir: str | Path = "build") -> dict:
                      f"{s['landing_y']:.3f}) m; backspin angle halved at {s['tau']:.3f} s")
     lines.append(f"  lambda0 = {fit.lambda0:.1f} +- {fit.lambda0_err:.1f} /s, lambda1 = {fit.lambda1:.1f} +- "
                  f"{fit.lambda1_err:.1f} /s from the paper's 13 flights (paper: 12.4 +- 1.5, 10.7 +- 0.7)")
-    lines.append("  longest stable flights tau_max: " + ", ".join(f"{r['disk']} {r['tau_max']:.2f} s" for r in table))
+    lines.append("  longest stable flights tau_max (1 sigma): " + ", ".join(
+        f"{r['disk']} {r['tau_max']:.2f} s ({_span(r['tau_max_interval'])})" for r in table))
     lines.append(f"  plots: {', '.join(plots)}")
     return {"flights": summary, "lambda": fit.as_dict(), "predictions": table, "plots": plots,
             "text": "\n".join(lines)}

@@ -63,7 +63,7 @@ def read_flight(path: str | Path, min_samples: int = 8) -> FlightData:
             continue
         if header is None:
             following = next((l.strip() for l in lines[number:] if l.strip() and not l.strip().startswith("#")), "")
-            if not re.search(r"\d", following):
+            if following and not re.search(r"\d", following):
                 continue                       # Tracker's track name: the header comes next
             delimiter = next((d for d in ("\t", ",", ";") if d in line), None)
             cells = [c.strip() for c in (line.split(delimiter) if delimiter else line.split())]
@@ -124,3 +124,48 @@ def write_flight(path: str | Path, t, y, x=None, z=None, meta: dict | None = Non
         for row in zip(*(c for _, c in cols)):
             f.write(",".join(repr(float(v)) for v in row) + "\n")
     return path
+
+
+def noise_estimate(values: np.ndarray) -> float:
+    """The white noise of a smooth track (m): second differences of white noise of sigma have variance
+    6 sigma^2, those of a flight sampled at >= 100 fps far less (g dt^2 ~ 1 mm at 100 fps)."""
+    values = np.asarray(values, dtype=float)
+    if values.size < 4:
+        return 0.0
+    d2 = np.diff(values, 2)
+    return float(1.4826 * np.median(np.abs(d2 - np.median(d2))) / math.sqrt(6))   # robust (MAD) standard deviation
+
+
+def until_landing(data: FlightData) -> tuple[FlightData, int, float | None]:
+    """The flight without its frames after the landing: (flight, frames dropped, landing time or None).
+
+    With z: the landing is the first frame at most 3 noise standard deviations (the file's `# noise`, else
+    estimated from the track; at least 1 mm) above the floor. Without z: the start of the longest tail in
+    which x and y stay within 6 noise standard deviations (the disk at rest), if it has 3 frames or more.
+    The landing frame itself is kept."""
+    n = data.n
+    declared = data.meta.get("noise")
+    coords = [c for c in (data.x, data.y, data.z) if c is not None]
+    sigma = float(declared) if isinstance(declared, float) else max(noise_estimate(c) for c in coords)
+    land = None
+    if data.z is not None:
+        low = np.nonzero(np.asarray(data.z) <= max(3 * sigma, 1e-3))[0]
+        land = int(low[0]) if low.size else None
+    else:
+        tol = max(6 * sigma, 1e-9)
+        start = n
+        lo = {id(c): math.inf for c in coords}
+        hi = {id(c): -math.inf for c in coords}
+        for k in range(n - 1, -1, -1):
+            for c in coords:
+                lo[id(c)], hi[id(c)] = min(lo[id(c)], c[k]), max(hi[id(c)], c[k])
+            if any(hi[id(c)] - lo[id(c)] > tol for c in coords):
+                break
+            start = k
+        land = start if n - start >= 3 else None
+    if land is None or land >= n - 1:
+        return data, 0, None
+    keep = slice(0, land + 1)
+    cut = FlightData(data.t[keep], None if data.x is None else data.x[keep], data.y[keep],
+                     None if data.z is None else data.z[keep], dict(data.meta), data.source)
+    return cut, n - land - 1, float(data.t[land])

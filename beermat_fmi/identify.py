@@ -33,12 +33,15 @@ class LambdaFit:
     lambda0_err: float
     lambda1: float
     lambda1_err: float
-    rms: float          # 1/s, sqrt(RSS/dof)
+    rms: float          # sqrt(RSS/dof): 1/s unweighted, dimensionless (chi/dof) weighted
     n: int
+    correlation: float = 0.0     # of lambda0 and lambda1
+    weighted: bool = False
 
     def as_dict(self) -> dict:
-        return {"lambda0": self.lambda0, "lambda0_err": self.lambda0_err,
-                "lambda1": self.lambda1, "lambda1_err": self.lambda1_err, "rms": self.rms, "n": self.n}
+        return {"lambda0": self.lambda0, "lambda0_err": self.lambda0_err, "lambda1": self.lambda1,
+                "lambda1_err": self.lambda1_err, "correlation": self.correlation,
+                ("chi2_dof" if self.weighted else "rms"): self.rms ** 2 if self.weighted else self.rms, "n": self.n}
 
 
 def _table(name: str) -> list[dict]:
@@ -87,7 +90,8 @@ def fit_lambda(ratio, lam, err=None, *, m: float = _DISK.m, r: float = _DISK.r, 
     dof = lam.size - 2
     cov = np.linalg.inv(J.T @ J) * (r_ @ r_) / dof
     return LambdaFit(float(qhat[1]), float(math.sqrt(cov[1, 1])), float(qhat[0]), float(math.sqrt(cov[0, 0])),
-                     float(math.sqrt(r_ @ r_ / dof)), int(lam.size))
+                     float(math.sqrt(r_ @ r_ / dof)), int(lam.size), float(cov[0, 1] / math.sqrt(cov[0, 0] * cov[1, 1])),
+                     bool(weighted))
 
 
 def fit_paper_lambda() -> LambdaFit:
@@ -114,6 +118,7 @@ class FlightFit:
     tau_x: float | None = None
     tau_x_err: float | None = None
     z_fit: dict | None = None      # eps, tau_z, c_rel, h (and _err) from z(t), tau and t_i from y(t)
+    at_bounds: tuple = ()          # names of fitted values on a bound of their search range
 
     @property
     def lam(self) -> float:
@@ -127,7 +132,19 @@ class FlightFit:
         return {"tau": self.tau, "tau_err": self.tau_err, "t_i": self.t_i, "t_i_err": self.t_i_err,
                 "c2eps": self.c2eps, "c2eps_err": self.c2eps_err, "lambda": self.lam, "lambda_err": self.lam_err,
                 "rms": self.rms, "dof": self.dof, "tau_x": self.tau_x, "tau_x_err": self.tau_x_err,
-                **(self.z_fit or {})}
+                **(self.z_fit or {}), "at_bounds": list(self.at_bounds)}
+
+    def warnings(self, noise: float | None = None) -> list[str]:
+        """What a reader of this fit must know: values on a bound of their range, a residual far above
+        the noise (m: the file's declared noise, else the track's own estimate), an undetermined eps."""
+        out = [f"{name} sits at a bound of its search range: the data do not determine it"
+               + (" (nor eps, the share of free fall in z(t), which comes with it)" if name == "tau_z" else "")
+               for name in self.at_bounds]
+        if noise is not None and noise > 0 and self.rms > 2 * noise:
+            out.append(f"the residual ({1e3 * self.rms:.2f} mm rms) is {self.rms / noise:.1f} times the noise "
+                       f"({1e3 * noise:.2f} mm): the closed form y(t) does not describe this flight well, so tau "
+                       "and its error are not to be trusted")
+        return out
 
 
 def _softplus(s):
@@ -241,8 +258,11 @@ def fit_flight(data, g: float = G) -> FlightFit:
     t, y = np.asarray(data.t, float), np.asarray(data.y, float)
     if t.size < 6:
         raise ValueError(f"{t.size} samples: at least 6 are needed to fit 3 parameters")
+    lower, upper = [1e-4, 1e-5, -100.0], [10 * t[-1], 2 * t[-1], 100.0]
     qhat, cov, rss = _least_squares("y", t, y, [g], [y_by_projection(t, y, g), list(y_start_values(t, y))],
-                                    [1e-4, 1e-5, -100.0], [10 * t[-1], 2 * t[-1], 100.0])
+                                    lower, upper)
+    at_bounds = tuple(name for name, q, lo, hi in zip(("tau", "t_i", "c2eps"), qhat, lower, upper)
+                      if min(abs(q - lo), abs(hi - q)) <= 1e-6 * max(abs(lo), abs(hi), 1.0))
     dof = t.size - 3
     err = np.sqrt(np.maximum(np.diag(cov), 0))
     tau_x = tau_x_err = None
@@ -252,8 +272,10 @@ def fit_flight(data, g: float = G) -> FlightFit:
                                    [1e-3, -1e3], [1e3, 1e3])
         tau_x, tau_x_err = float(ph[0]), float(math.sqrt(max(pc[0, 0], 0)))
     z_fit = _fit_z(t, np.asarray(data.z, float), float(qhat[0]), float(qhat[1]), g) if data.z is not None else None
+    if z_fit is not None and z_fit["tau_z"] >= TAU_Z_RANGE[1] * (1 - 1e-6):
+        at_bounds += ("tau_z",)
     return FlightFit(float(qhat[0]), float(err[0]), float(qhat[1]), float(err[1]), float(qhat[2]), float(err[2]),
-                     float(math.sqrt(rss / dof)), dof, tau_x, tau_x_err, z_fit)
+                     float(math.sqrt(rss / dof)), dof, tau_x, tau_x_err, z_fit, at_bounds)
 
 
 #: the z fit's range of tau_z (s) and the grid its start is chosen on

@@ -47,6 +47,10 @@ class SimulationError(RuntimeError):
     """The FMU refused a value or failed during the flight; the message is the FMU's own."""
 
 
+#: the most samples one flight records (each a row of every output): more would need GBs of memory
+MAX_SAMPLES = 1_000_000
+
+
 @dataclass
 class SimulationResult:
     """Samples of one flight (named columns, SI units) and its landing."""
@@ -54,6 +58,7 @@ class SimulationResult:
     fmu: Path
     interface: str
     start_values: dict = field(default_factory=dict)
+    stop_time: float | None = None          # the requested end (s); the samples end earlier at a landing
 
     def __getitem__(self, name: str) -> np.ndarray:
         try:
@@ -65,6 +70,10 @@ class SimulationResult:
     def landing_time(self) -> float | None:
         if "landed" in self.columns and bool(self.columns["landed"][-1]):
             return float(self.columns["t_landing"][-1])
+        t = self.columns.get("time")
+        if (t is not None and t.size and self.stop_time is not None and t[-1] < self.stop_time - 1e-9
+                and "z" in self.columns and abs(float(self.columns["z"][-1])) < 1e-6):
+            return float(t[-1])      # Model Exchange ended at the landing (FMPy keeps no sample after it)
         return None
 
     @property
@@ -82,9 +91,43 @@ class SimulationResult:
 
     def summary(self) -> dict:
         point = self.landing_point
-        return {"fmu": self.fmu.name, "interface": self.interface, "landing_time": self.landing_time,
+        return {"fmu": str(self.fmu), "interface": self.interface, "landing_time": self.landing_time,
                 "landing_x": None if point is None else point[0], "landing_y": None if point is None else point[1],
-                "tau": self.stable_time(), "final_tilt": float(self.tilt()[-1]), "stop_time": float(self["time"][-1])}
+                "tau": self.stable_time(), "final_tilt": float(self.tilt()[-1]), "stop_time": float(self["time"][-1]),
+                "samples": int(self["time"].size),
+                "ended": "landing" if self.landing_time is not None and self["time"][-1] < (self.stop_time or 0)
+                else "stop_time"}
+
+    def throw(self) -> dict:
+        """The launch in the flight file's metadata: v0 (horizontal speed, m/s), omega0 (spin, rad/s),
+        h (height, m), all from the first sample (omega0: the spin output, or the effective FMU's
+        parameter)."""
+        out = {"v0": float(np.hypot(self["vx"][0], self["vy"][0])), "h": float(self["z"][0])}
+        if "spin" in self.columns:
+            out["omega0"] = float(abs(self["spin"][0]))
+        elif "omega0" in self.start_values:
+            out["omega0"] = float(self.start_values["omega0"])
+        return out
+
+    def to_flight_csv(self, path: str | Path, noise: float = 0.0, seed: int = 0, after_landing: bool = False) -> Path:
+        """The flight as a flight file (`beermat-fmi identify` reads it): t, x, y, z with the launch in
+        `# omega0`, `# v0`, `# h` (and `# noise`), samples up to the landing unless after_landing,
+        Gaussian noise of `noise` m on each coordinate (a filmed track)."""
+        from beermat_fmi.flightdata import write_flight
+        if not (math.isfinite(noise) and noise >= 0):
+            raise ValueError(f"noise must be a standard deviation >= 0 in m, got {noise!r}")
+        t = self["time"]
+        keep = np.ones(t.size, dtype=bool)
+        if not after_landing and self.landing_time is not None:
+            keep = t <= self.landing_time + 1e-12
+        rng = np.random.default_rng(seed)
+        xyz = [np.asarray(self[n], dtype=float)[keep] for n in ("x", "y", "z")]
+        if noise > 0:
+            xyz = [c + rng.normal(0.0, noise, c.size) for c in xyz]
+        meta = {**self.throw(), "fmu": self.fmu.name}
+        if noise > 0:
+            meta["noise"] = noise
+        return write_flight(path, t[keep], xyz[1], x=xyz[0], z=xyz[2], meta=meta)
 
     def to_csv(self, path: str | Path) -> Path:
         path = Path(path)
@@ -199,8 +242,11 @@ def wind_input(wind, stop_time: float):
 
 def simulate(fmu: str | Path = "full", *, interface: str = "cs", fmi_version: int = 3, preset: str | None = None,
              values: dict | None = None, stop_time: float = 2.0, output_interval: float = 0.002, wind=None,
-             rpm=None, outputs=None, output_times=None) -> SimulationResult:
+             rpm=None, outputs=None, output_times=None, until_landing: bool = True) -> SimulationResult:
     """Fly an FMU (a path, or 'full' / 'effective', built on demand) through FMPy.
+
+    until_landing: the recording ends at the landing (the FMU's terminate_on_landing, unless values set
+    it); at most MAX_SAMPLES samples are recorded (SimulationError beyond).
 
     output_times: the times (s, ascending, from 0) to sample instead of every output_interval up
     to stop_time; Co-Simulation of an FMU made by beermat-fmi only, flown by its own core in one
@@ -224,16 +270,29 @@ def simulate(fmu: str | Path = "full", *, interface: str = "cs", fmi_version: in
     fmi_type = INTERFACES[interface.lower()]
     if output_times is not None:
         return _simulate_at(path, fmi_type, sv, names, output_times, wind, {n: variables[n] for n in names})
+    run_values = dict(sv)
+    if until_landing and "terminate_on_landing" in variables and "terminate_on_landing" not in sv:
+        run_values["terminate_on_landing"] = True
+    samples = [0]
+
+    def bounded(_time, _recorder):
+        samples[0] += 1
+        return samples[0] < MAX_SAMPLES
     with open_instance(path, md, fmi_type) as (unzipdir, instance, log):
         try:
             result = simulate_fmu(unzipdir, model_description=md, fmu_instance=instance, fmi_type=fmi_type,
-                                  start_values=sv, stop_time=stop_time, output_interval=output_interval,
-                                  input=wind_input(wind, stop_time), output=names)
+                                  start_values=run_values, stop_time=stop_time, output_interval=output_interval,
+                                  input=wind_input(wind, stop_time), output=names, step_finished=bounded)
         except FMICallException as err:
             errors = [message for status, message in log if status >= 3] or [str(err)]
             raise SimulationError(f"{path.name}: {'; '.join(errors)}") from None
+    if samples[0] >= MAX_SAMPLES:
+        raise SimulationError(f"{path.name}: stopped after {MAX_SAMPLES} samples at t = {result['time'][-1]:.6g} s "
+                              f"without landing: give a larger output_interval or a shorter stop_time "
+                              f"({stop_time:g} s every {output_interval:g} s asks for "
+                              f"{stop_time / output_interval:.3g} samples)")
     columns = {n: np.asarray(result[n]) for n in result.dtype.names}
-    return SimulationResult(columns, path, INTERFACES[interface.lower()], sv)
+    return SimulationResult(columns, path, INTERFACES[interface.lower()], sv, stop_time)
 
 
 _DTYPES = {"Boolean": bool, "Integer": np.int32, "Int32": np.int32}
@@ -266,4 +325,4 @@ def _simulate_at(path: Path, fmi_type: str, sv: dict, names: list, output_times,
         if kind == "String":
             raise ValueError(f"output {n} is a String; give numeric outputs with output_times")
         columns[n] = values.astype(_DTYPES[kind]) if kind in _DTYPES else values
-    return SimulationResult(columns, path, fmi_type, sv)
+    return SimulationResult(columns, path, fmi_type, sv, float(times[-1]))

@@ -10,12 +10,14 @@ the throws, so results do not depend on the number of workers.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import hashlib
 import math
 import os
 import pickle
 import shutil
+import sys
 import tempfile
 import weakref
 import zipfile
@@ -259,8 +261,9 @@ def sweep(throws: list[dict], fmu: str | Path = "full", *, fmi_version: int = 3,
         futures = [client.submit(run_batch_packed, shared, stop_time, output_interval, start, _Throws(b), backend,
                                  pure=False)
                    for start, b in _batches(merged, batch_size, max(workers, 1), backend)]
-        if progress:
-            show_progress(futures)
+        if progress and sys.stderr.isatty():          # Dask's bar, on the terminal's stderr (stdout stays data)
+            with contextlib.redirect_stdout(sys.stderr):
+                show_progress(futures)
         return [row for packed in client.gather(futures) for row in pickle.loads(packed)]
     finally:
         client.close()

@@ -73,6 +73,18 @@ class EffectiveFit:
                    correlation=self.correlation.tolist(), iterations=self.iterations)
         if self.c_damp_theta_interval is not None:
             out.update(c_damp_theta_interval=list(self.c_damp_theta_interval), profile=self.profile)
+        out["warnings"] = self.warnings()
+        return out
+
+    def warnings(self) -> list[str]:
+        """The constants (and lambda0, lambda1) the flights do not determine: an error larger than the value."""
+        values = {**self.constants, "lambda0": self.lambda0, "lambda1": self.lambda1}
+        errors = {**self.errors, "lambda0": self.lambda0_err, "lambda1": self.lambda1_err}
+        out = [f"{name} is not determined by these flights ({values[name]:.3g} +- {errors[name]:.2g})"
+               for name in values if name not in self.fixed and errors[name] > abs(values[name])]
+        if any(name in w for w in out for name in ("lambda1", "c_pot")):
+            out.append("one throw (or throws with one v0/omega0) has one decay rate: hold c_pot (--fix c_pot) "
+                       "or add throws with other v0/omega0")
         return out
 
 

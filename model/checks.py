@@ -393,7 +393,8 @@ def format_table(results: list[CheckResult]) -> str:
     rows = [("check", "measured", "tolerance", "result", "detail")]
     for r in results:
         tol = ("≥ " if r.at_least else "≤ ") + f"{r.tolerance:.1e}" + (f" {r.unit}" if r.unit else "")
-        rows.append((r.name, f"{r.error:.2e}", tol, "pass" if r.passed else "FAIL", r.detail))
+        measured = f"{r.error:.0f}" if r.at_least and float(r.error).is_integer() else f"{r.error:.2e}"   # a count
+        rows.append((r.name, measured, tol, "pass" if r.passed else "FAIL", r.detail))
     widths = [max(len(row[i]) for row in rows) for i in range(4)]
     lines = ["  ".join(c.ljust(w) for c, w in zip(row[:4], widths)) + "  " + row[4] for row in rows]
     lines.insert(1, "-" * len(lines[0]))

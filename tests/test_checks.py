@@ -40,3 +40,9 @@ def test_failing_and_non_finite_results_do_not_pass():
     assert not checks.CheckResult("x", 2.0, 1.0).passed
     assert not checks.CheckResult("x", 0.5, 1.0, at_least=True).passed
     assert "FAIL" in checks.format_table([checks.CheckResult("x", 2.0, 1.0)])
+
+
+def test_a_count_prints_as_a_count():
+    table = checks.format_table([checks.CheckResult("switches", 21.0, 1.0, at_least=True),
+                                 checks.CheckResult("error", 2.5e-13, 1e-12)])
+    assert "  21  " in table and "2.50e-13" in table and "2.10e+01" not in table

@@ -200,3 +200,63 @@ def test_sweep_fails_early_on_its_table_and_late_on_failed_throws(build_dir, tmp
                  "--json", cwd=tmp_path)
     assert failed.returncode == 1 and "3 of 3 throws failed: fmi3SetFloat64: m must be > 0" in failed.stderr
     assert json.loads(failed.stdout)["failed"] == 3 and len((tmp_path / "s.csv").read_text().splitlines()) == 4
+
+
+@pytest.mark.slow
+def test_the_readmes_quick_start_round_trip(build_dir, tmp_path):
+    """The README's quick start, command by command: two noisy filmed flights of the full-model FMU as
+    flight files, the coefficients identified back within their errors; then a file with the frames
+    after the landing kept, which identify drops."""
+    from beermat_fmi.flightdata import read_flight
+    from beermat_fmi.model import FullParameters
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    section = readme.split("## Quick start", 1)[1].split("\n## ", 1)[0]
+    commands = [line.split()[1:] for line in section.splitlines() if line.startswith("    beermat-fmi ")]
+    assert [c[0] for c in commands] == ["simulate", "simulate", "identify"]
+    for args in commands[:2]:
+        proc = run(*args, cwd=tmp_path)
+        assert proc.returncode == 0, proc.stderr
+    a = read_flight(tmp_path / "a.csv")
+    from beermat_fmi.throws import LAUNCH_HEIGHT, rpm_to_throw
+    v0, omega0 = rpm_to_throw(5000, 0)
+    assert a.meta["noise"] == 0.0025 and a.meta["h"] == pytest.approx(LAUNCH_HEIGHT)
+    assert (a.meta["v0"], a.meta["omega0"]) == pytest.approx((v0, abs(omega0)), rel=1e-12)
+    assert np.allclose(np.diff(a.t), 0.002) and a.z[-1] < 0.01 and a.z.min() > -0.01     # ends at the floor
+    clean = run("simulate", "--rpm", "5000,0", "--csv", "clean.csv", cwd=tmp_path)
+    assert clean.returncode == 0
+    noise = a.y - read_flight(tmp_path / "clean.csv").y
+    assert np.std(noise) == pytest.approx(0.0025, rel=0.15) and abs(np.mean(noise)) < 0.0005
+    proc = run(*commands[2], "--json", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    out, true = json.loads(proc.stdout), FullParameters().flat()
+    for name in ("c_magnus", "c_drag0"):
+        assert abs(out[name] - true[name]) < 4 * out[f"{name}_err"], (name, out[name], out[f"{name}_err"])
+    assert out["rms"] == pytest.approx(0.0025, rel=0.1) and len(out["fmu_check"]) == 2
+    # frames after the landing (the mat resting 0.4 s) are dropped: the same fit as without them
+    kept = run("simulate", "--rpm", "10000,5000", "--noise", "0.0025", "--seed", "2", "--csv", "rest.csv",
+               "--after-landing", "--stop-time", "1.6", cwd=tmp_path)
+    assert kept.returncode == 0 and read_flight(tmp_path / "rest.csv").t[-1] == pytest.approx(1.6)
+    with_rest = run("identify", "flight", "rest.csv", "--json", cwd=tmp_path)
+    without = run("identify", "flight", "b.csv", "--json", cwd=tmp_path)
+    assert with_rest.returncode == 0 and without.returncode == 0, with_rest.stderr
+    r, b = json.loads(with_rest.stdout), json.loads(without.stdout)
+    assert r["dropped_frames"] >= 300 and "frames after the landing" in with_rest.stderr
+    assert r["tau"] == pytest.approx(b["tau"], abs=2 * b["tau_err"])
+    assert "times the noise" in without.stderr and any("times the noise" in w for w in b["warnings"])
+
+
+def test_every_option_of_every_command_says_what_it_does():
+    import argparse
+    missing = []
+
+    def walk(parser, path):
+        for action in parser._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                for name, sub in action.choices.items():
+                    walk(sub, [*path, name])
+            elif not action.help:
+                missing.append(" ".join([*path, *(action.option_strings or [action.dest])]))
+    walk(cli.build_parser(), ["beermat-fmi"])
+    assert missing == []
+    text = cli.build_parser()._subparsers._group_actions[0].choices["identify"].format_help()
+    assert all(word in text for word in ("identify flight", "identify effective", "identify full"))

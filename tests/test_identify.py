@@ -316,3 +316,38 @@ def test_lambda_fit_reproduces_the_paper_to_its_printed_digits():
     assert (fit.lambda1, fit.lambda0) == pytest.approx(tuple(sol), rel=1e-7)
     with pytest.raises(ValueError, match="at least 3 flights"):
         fit_lambda([0.1, 0.2], [1.0, 2.0])
+
+
+def test_frames_after_the_landing_are_found_with_and_without_z():
+    from beermat_fmi.flightdata import noise_estimate, until_landing
+    rng = np.random.default_rng(5)
+    t = np.arange(0, 1.2, 0.002)
+    landing = 0.8
+    fly = t < landing
+    z = np.where(fly, 0.98 - 0.98 * (t / landing) ** 2, 0.0)              # reaches the floor at 0.8 s
+    x = np.where(fly, 2.6 * t, 2.6 * landing)                           # then rests
+    y = np.where(fly, -0.5 * t ** 2, -0.5 * landing ** 2)
+    noisy = [c + rng.normal(0, SIGMA, t.size) for c in (x, y, z)]
+    assert noise_estimate(noisy[1]) == pytest.approx(SIGMA, rel=0.15)
+    cut, dropped, at = until_landing(FlightData(t, *noisy, {"noise": SIGMA}))
+    # 3 sigma above the floor is reached a few frames (~2 ms each) before the touch-down
+    assert 0.79 < at <= landing and dropped == t.size - cut.n and cut.t[-1] == at
+    cut2, dropped2, at2 = until_landing(FlightData(t, noisy[0], noisy[1], None))     # no z: x, y at rest
+    assert landing - 0.01 < at2 < landing + 0.01 and dropped2 > 180
+    clean, n0, none = until_landing(FlightData(t[fly], x[fly], y[fly], z[fly]))     # ends at the landing
+    assert n0 == 0 and none is None and clean.n == fly.sum()
+
+
+def test_a_fit_says_what_the_data_do_not_determine():
+    y = _noisy(7)
+    fit = fit_flight(FlightData(T, None, y, None))
+    assert fit.at_bounds == () and fit.warnings(SIGMA) == []
+    assert any("times the noise" in w for w in fit.warnings(SIGMA / 4))
+    flat = fit_flight(FlightData(T, None, np.random.default_rng(8).normal(0, SIGMA, T.size), None))
+    assert flat.at_bounds and any("sits at a bound" in w for w in flat.warnings(SIGMA))
+
+
+def test_a_header_without_rows_is_named_as_such(tmp_path):
+    (tmp_path / "f.csv").write_text("# omega0: 49.4\nt,x,y,z\n")
+    with pytest.raises(FlightDataError, match="f.csv: 0 samples, at least 8 needed"):
+        read_flight(tmp_path / "f.csv")
