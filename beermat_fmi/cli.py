@@ -238,6 +238,11 @@ def _identify_flight(args: argparse.Namespace) -> int:
         print(f"tau = {fit.tau:.4f} +- {fit.tau_err:.4f} s, lambda = {fit.lam:.3f} +- {fit.lam_err:.3f} /s")
         print(f"t_i = {fit.t_i:.4f} +- {fit.t_i_err:.4f} s, c2 eps = {fit.c2eps:.4f} +- {fit.c2eps_err:.4f}, "
               f"sqrt(RSS/dof) = {1e3 * fit.rms:.2f} mm (noise {1e3 * noise:.2f} mm)")
+        if fit.z_fit is not None:
+            lo, hi = fit.z_fit["eps_interval"]
+            print(f"eps = {fit.z_fit['eps']:.3f} (68 % profile interval {'0' if lo is None else f'{lo:.3f}'} to "
+                  f"{'1' if hi is None else f'{hi:.3f}'}), tau_z = {fit.z_fit['tau_z']:.3g} s, "
+                  f"c_rel = {fit.z_fit['c_rel']:.3g}, h = {fit.z_fit['h']:.3f} m")
     return 0
 
 

@@ -137,9 +137,16 @@ class FlightFit:
     def warnings(self, noise: float | None = None) -> list[str]:
         """What a reader of this fit must know: values on a bound of their range, a residual far above
         the noise (m: the file's declared noise, else the track's own estimate), an undetermined eps."""
-        out = [f"{name} sits at a bound of its search range: the data do not determine it"
-               + (" (nor eps, the share of free fall in z(t), which comes with it)" if name == "tau_z" else "")
-               for name in self.at_bounds]
+        out = [f"{name} sits at a bound of its search range: the data do not determine it" for name in self.at_bounds
+               if name != "tau_z"]
+        if "tau_z" in self.at_bounds:
+            out.append(f"tau_z sits at the upper bound of its range ({TAU_Z_RANGE[1]:g} s): z(t) shows no finite "
+                       "vertical damping time, and eps, c_rel are those of that limit (z quadratic in t before tau)")
+        if self.z_fit is not None and None in self.z_fit.get("eps_interval", [0, 0]):
+            lo, hi = self.z_fit["eps_interval"]
+            out.append(f"z(t) pins eps only from {'one side' if (lo, hi) != (None, None) else 'neither side'}: its "
+                       f"68 % profile interval is [{'0' if lo is None else f'{lo:.2f}'}, "
+                       f"{'1' if hi is None else f'{hi:.2f}'}] (the Gauss-Newton eps_err does not apply)")
         if noise is not None and noise > 0 and self.rms > 2 * noise:
             out.append(f"the residual ({1e3 * self.rms:.2f} mm rms) is {self.rms / noise:.1f} times the noise "
                        f"({1e3 * noise:.2f} mm): the closed form y(t) does not describe this flight well, so tau "
@@ -251,7 +258,7 @@ def y_by_projection(t: np.ndarray, y: np.ndarray, g: float = G) -> list[float]:
     return [float(tau[i, 0, 0]), float(t_i[0, j, 0]), float(c2eps[i, j])]
 
 
-def fit_flight(data, g: float = G) -> FlightFit:
+def fit_flight(data, g: float = G, eps_interval: bool = True) -> FlightFit:
     """Fit y(t) = -c2 g eps tau t_i log(1 + exp((t - tau)/t_i)) (and x(t) if present) by least squares:
     IPOPT from the best point of a grid over (tau, t_i) (y_by_projection) and from the data's late
     straight line (y_start_values)."""
@@ -271,7 +278,8 @@ def fit_flight(data, g: float = G) -> FlightFit:
         ph, pc, _ = _least_squares("x", t, np.asarray(data.x, float), [v0, t[0]], [[1.0, float(data.x[0])]],
                                    [1e-3, -1e3], [1e3, 1e3])
         tau_x, tau_x_err = float(ph[0]), float(math.sqrt(max(pc[0, 0], 0)))
-    z_fit = _fit_z(t, np.asarray(data.z, float), float(qhat[0]), float(qhat[1]), g) if data.z is not None else None
+    z_fit = (_fit_z(t, np.asarray(data.z, float), float(qhat[0]), float(qhat[1]), g, eps_interval, cov[:2, :2])
+             if data.z is not None else None)
     if z_fit is not None and z_fit["tau_z"] >= TAU_Z_RANGE[1] * (1 - 1e-6):
         at_bounds += ("tau_z",)
     return FlightFit(float(qhat[0]), float(err[0]), float(qhat[1]), float(err[1]), float(qhat[2]), float(err[2]),
@@ -320,9 +328,54 @@ def z_by_projection(t: np.ndarray, z: np.ndarray, tau: float, t_i: float, g: flo
     return q, bool(ok(coef))
 
 
-def _fit_z(t: np.ndarray, z: np.ndarray, tau: float, t_i: float, g: float) -> dict:
+def eps_profile_interval(t: np.ndarray, z: np.ndarray, tau: float, t_i: float, g: float) -> list:
+    """The 68 % profile-likelihood interval of eps in the z(t) fit, [lo, hi] (None where it reaches 0 or 1
+    without closing): the profile P(eps) is the RSS minimised over tau_z (a grid over TAU_Z_RANGE refined by
+    Brent's method) and h, c_rel (linear at fixed eps, tau_z; c_rel >= 0); the interval is where
+    P(eps) - min P <= min P / dof (Delta chi^2 = 1, the noise from the residuals)."""
+    from scipy.optimize import brentq, minimize_scalar
+    tt = t - t[0]
+    soft = -g * t_i * np.logaddexp(0.0, (tt - tau) / t_i)
+
+    bases = {float(tz): _z_basis(tt, tz, soft, g) for tz in _TAU_Z_GRID}
+
+    def rss(eps, tau_z):
+        A = bases.get(float(tau_z))
+        A = _z_basis(tt, tau_z, soft, g) if A is None else A     # columns: h, 1 - eps, c_rel - 1 + eps
+        rhs = z - A[:, 1] * (1.0 - eps)
+        coef = np.linalg.lstsq(A[:, [0, 2]], rhs, rcond=None)[0]
+        if coef[1] + 1.0 - eps < 0.0:                    # c_rel < 0: refit at the bound c_rel = 0
+            rhs = rhs - A[:, 2] * (eps - 1.0)
+            coef0 = np.sum(rhs) / rhs.size
+            return float(np.sum((rhs - coef0) ** 2))
+        return float(np.sum((A[:, [0, 2]] @ coef - rhs) ** 2))
+
+    def profile(eps):
+        values = [rss(eps, tz) for tz in _TAU_Z_GRID]
+        i = int(np.argmin(values))
+        lo, hi = np.log(_TAU_Z_GRID[max(i - 1, 0)]), np.log(_TAU_Z_GRID[min(i + 1, len(values) - 1)])
+        refined = minimize_scalar(lambda s_: rss(eps, math.exp(s_)), bounds=(lo, hi), method="bounded",
+                                  options={"xatol": 1e-8})
+        return min(values[i], float(refined.fun))
+
+    coarse = np.linspace(0.0, 1.0, 41)
+    k = int(np.argmin([profile(e) for e in coarse]))
+    best = minimize_scalar(profile, bounds=(coarse[max(k - 1, 0)], coarse[min(k + 1, 40)]), method="bounded",
+                           options={"xatol": 1e-7})
+    eps_hat, floor = float(best.x), float(best.fun)
+    level = floor * (1.0 + 1.0 / max(t.size - 4, 1))
+    lo = None if profile(0.0) <= level else float(brentq(lambda e: profile(e) - level, 0.0, eps_hat, xtol=1e-6))
+    hi = None if profile(1.0) <= level else float(brentq(lambda e: profile(e) - level, eps_hat, 1.0, xtol=1e-6))
+    return [lo, hi]
+
+
+def _fit_z(t: np.ndarray, z: np.ndarray, tau: float, t_i: float, g: float, interval: bool = True,
+           y_cov: np.ndarray | None = None) -> dict:
     """The appendix's z(t) (eps, tau_z, c_rel, h) with tau, t_i of the y fit: by variable projection,
-    and where that optimum violates a bound, by IPOPT with the bounds from it."""
+    and where that optimum violates a bound, by IPOPT with the bounds from it; with ``interval`` also
+    eps's profile-likelihood interval (eps_profile_interval). ``y_cov``: the 2 x 2 covariance of (tau, t_i)
+    from the y fit, whose spread eps_err and the interval then include (eps moves with them: its
+    derivatives by finite differences of the projection)."""
     extra = [tau, t_i, g, t[0]]
     q, feasible = z_by_projection(t, z, tau, t_i, g)
     if feasible:
@@ -332,7 +385,23 @@ def _fit_z(t: np.ndarray, z: np.ndarray, tau: float, t_i: float, g: float) -> di
                                       [1.0, TAU_Z_RANGE[1], 1e3, 1e3])
     err = np.sqrt(np.maximum(np.diag(cov), 0))
     names = ("eps", "tau_z", "c_rel", "h")
-    return {**dict(zip(names, map(float, qhat))), **{f"{n}_err": float(e) for n, e in zip(names, err)}}
+    out = {**dict(zip(names, map(float, qhat))), **{f"{n}_err": float(e) for n, e in zip(names, err)}}
+    spread = 0.0
+    if y_cov is not None:
+        steps = (1e-4 * tau, 1e-4 * t_i)
+        grad = [(z_by_projection(t, z, tau + steps[0], t_i, g)[0][0] - z_by_projection(t, z, tau - steps[0], t_i, g)[0][0])
+                / (2 * steps[0]),
+                (z_by_projection(t, z, tau, t_i + steps[1], g)[0][0] - z_by_projection(t, z, tau, t_i - steps[1], g)[0][0])
+                / (2 * steps[1])]
+        spread = float(math.sqrt(max(np.asarray(grad) @ np.asarray(y_cov) @ np.asarray(grad), 0.0)))
+        out["eps_err"] = float(math.hypot(out["eps_err"], spread))
+    if interval:
+        lo, hi = eps_profile_interval(t, z, tau, t_i, g)
+        e = out["eps"]
+        lo = None if lo is None or e - math.hypot(e - lo, spread) <= 0.0 else e - math.hypot(e - lo, spread)
+        hi = None if hi is None or e + math.hypot(hi - e, spread) >= 1.0 else e + math.hypot(hi - e, spread)
+        out["eps_interval"] = [lo, hi]
+    return out
 
 
 def closed_form_bias(t_end: float = 1.0, constants=None) -> list[dict]:

@@ -131,7 +131,7 @@ def start_from_closed_forms(flights, problems, *, m: float, r: float, rho: float
     for fl, problem in zip(flights, problems):
         v0 = float(np.linalg.norm(problem.x0[3:6]))
         try:
-            fit = fit_flight(FlightData(fl.t - fl.t[0], fl.x, fl.y, fl.z, {"v0": v0}))
+            fit = fit_flight(FlightData(fl.t - fl.t[0], fl.x, fl.y, fl.z, {"v0": v0}), eps_interval=False)
         except RuntimeError:
             continue                        # this flight does not inform the start
         ratio.append(v0 / problem.args[0])

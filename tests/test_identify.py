@@ -351,3 +351,27 @@ def test_a_header_without_rows_is_named_as_such(tmp_path):
     (tmp_path / "f.csv").write_text("# omega0: 49.4\nt,x,y,z\n")
     with pytest.raises(FlightDataError, match="f.csv: 0 samples, at least 8 needed"):
         read_flight(tmp_path / "f.csv")
+
+
+@pytest.mark.slow
+def test_eps_comes_with_an_honest_profile_interval():
+    """z(t) of the closed form with eps = 0.25 and noise: the 68 % profile interval of eps covers the truth in
+    about 68 % of the draws, and where eps is well pinned its width is twice the Gauss-Newton error; at the
+    true eps = 0 (free fall) the interval stays open towards 0 and the fit says so."""
+    from beermat_fmi.model.effective import z_closed_form
+    covered, widths = [], []
+    for seed in range(24):
+        rng = np.random.default_rng(100 + seed)
+        z = z_closed_form(T, 0.98, 0.25, 0.08, 4.0, TRUE["tau"], TRUE["t_i"]) + rng.normal(0, SIGMA, T.size)
+        fit = fit_flight(FlightData(T, None, _noisy(200 + seed), z)).z_fit
+        lo, hi = fit["eps_interval"]
+        covered.append(lo <= 0.25 <= hi)
+        widths.append((hi - lo) / (2 * fit["eps_err"]))
+    assert 0.45 <= np.mean(covered) <= 0.9                     # binomial: 0.68 +- 0.1
+    assert np.median(widths) == pytest.approx(1.0, rel=0.3)
+    rng = np.random.default_rng(9)
+    z = z_closed_form(T, 0.98, 0.0, 0.08, 4.0, TRUE["tau"], TRUE["t_i"]) + rng.normal(0, SIGMA, T.size)
+    fit = fit_flight(FlightData(T, None, _noisy(9), z))
+    lo, hi = fit.z_fit["eps_interval"]
+    assert lo is None and hi is not None and hi < 0.2
+    assert any("pins eps only from one side" in w for w in fit.warnings(SIGMA))
