@@ -100,13 +100,31 @@ def _simulate(args: argparse.Namespace) -> int:
                       values=_parse_set(args.set), stop_time=args.stop_time, output_interval=interval,
                       wind=_triple(args.wind, "--wind") if args.wind else None,
                       rpm=parse_rpm(args.rpm) if args.rpm else None, until_landing=not args.after_landing)
+    if args.preset:
+        from beermat_fmi.model import preset
+        _warn("simulate", [f"preset {args.preset}: {w}" for w in preset(args.preset).validity()])
     if args.csv:
         result.to_flight_csv(args.csv, noise=args.noise, seed=args.seed, after_landing=args.after_landing)
     if args.outputs_csv:
         result.to_csv(args.outputs_csv)
     if args.plot:
         result.plot(args.plot)
-    return _report(args, result.summary())
+    summary = result.summary()
+    if args.json:
+        print(json.dumps(summary))
+        return 0
+    print(f"FMU: {summary['fmu']} ({summary['interface']})")
+    if summary["landing_time"] is None:
+        print(f"did not land by t = {summary['stop_time']:.4g} s")
+    else:
+        print(f"landed at t = {summary['landing_time']:.4f} s at (x, y) = ({summary['landing_x']:.3f}, "
+              f"{summary['landing_y']:.3f}) m")
+    print("tau (the tilt from backspin halved): " + ("not reached in the samples" if summary["tau"] is None
+                                                     else f"{summary['tau']:.3f} s"))
+    print(f"final tilt from backspin: {math.degrees(summary['final_tilt']):.1f} deg")
+    ended = "stopped at the landing" if summary["ended"] == "landing" else "the stop time"
+    print(f"recorded {summary['samples']} samples up to t = {summary['stop_time']:.4g} s ({ended})")
+    return 0
 
 
 def _interval(values) -> str:
@@ -144,7 +162,11 @@ def _predict(args: argparse.Namespace) -> int:
             raise ValueError("give both --mass and --radius (or a --preset)")
         disk, name = Disk(m=args.mass, r=args.radius), "custom"
     else:
-        disk, name = preset(args.preset).disk, args.preset
+        chosen = preset(args.preset)
+        disk, name = chosen.disk, args.preset
+        if args.v0 is None:                       # the preset's typical throw
+            args.v0, args.omega0 = chosen.throw.v0, chosen.throw.omega0
+        _warn("predict", [f"preset {name}: {w}" for w in chosen.validity()])
     out = prediction(disk, name, args.v0, args.omega0, lambdas, args.rho)
     if args.json:
         print(json.dumps(out))
@@ -154,7 +176,7 @@ def _predict(args: argparse.Namespace) -> int:
           f"({lambdas.source})")
     print(f"longest stable flight tau_max = {out['tau_max']:.3f} s (1 sigma: {_interval(out['tau_max_interval'])} s)")
     if args.v0 is not None:
-        print(f"throw v0 = {args.v0:g} m/s, omega0 = {args.omega0:g} rad/s: lambda = {out['lambda']:.3g} +- "
+        print(f"throw v0 = {args.v0:.3g} m/s, omega0 = {args.omega0:.3g} rad/s: lambda = {out['lambda']:.3g} +- "
               f"{out['lambda_err']:.2g} 1/s, tau = {out['tau']:.3f} s (1 sigma: {_interval(out['tau_interval'])} s)")
     return 0
 
@@ -339,7 +361,9 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--interface", choices=("cs", "me"), default="cs",
                      help="cs: Co-Simulation, the FMU's embedded solvers (default); me: Model Exchange, FMPy's solver")
     sim.add_argument("--fmi-version", choices=("2", "3"), default="3", help="FMI version of the FMU (default 3)")
-    sim.add_argument("--preset", help="disk preset: beer_mat, playing_card, cd, frisbee, discus")
+    sim.add_argument("--preset", help="a disk and its typical throw: m, r, d and the launch (v0 along x, the spin, "
+                     "the height); beer_mat (the paper's set 1), playing_card, cd, frisbee, discus; --rpm and "
+                     "--set override")
     sim.add_argument("--set", action="append", metavar="NAME=VALUE", help="a parameter or start value (repeatable)")
     sim.add_argument("--stop-time", type=float, default=2.0, help="s (default 2)")
     sim.add_argument("--output-interval", type=float, default=0.002, help="s (default 0.002: 500 fps)")
@@ -360,7 +384,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     pred = sub.add_parser("predict", help="maximal stable flight time of a disk (effective theory)",
                           description="tau_max = log 2 / lambda(v0/omega0 -> 0) from lambda0, and tau of a throw.")
-    pred.add_argument("--preset", default="beer_mat", help="disk preset: beer_mat (default), playing_card, cd, frisbee, discus")
+    pred.add_argument("--preset", default="beer_mat",
+                      help="a disk and its typical throw (used unless --v0, --omega0): beer_mat (default), "
+                           "playing_card, cd, frisbee, discus")
     pred.add_argument("--mass", type=float, help="kg (with --radius, instead of a preset)")
     pred.add_argument("--radius", type=float, help="m")
     pred.add_argument("--v0", type=float, help="m/s: also lambda and tau of this throw (with --omega0)")

@@ -204,13 +204,18 @@ def set_value(fmu, fmi_version: int, var, value) -> None:
 
 
 def start_values(md, preset: str | None = None, values: dict | None = None, rpm=None) -> dict:
-    """Validated start values by name: preset disk, then the throw of rpm, then explicit values."""
+    """Validated start values by name: the preset's disk and throw, then the throw of rpm, then explicit
+    values (each overrides the one before)."""
     variables = variables_by_name(md)
     settable = sorted(n for n, v in variables.items() if v.causality == "parameter")
     out: dict = {}
     if preset is not None:
-        d = disk_preset(preset).disk
+        chosen = disk_preset(preset)
+        d, throw = chosen.disk, chosen.throw
         out.update({k: getattr(d, k) for k in ("m", "r", "d") if k in variables})
+        out.update({"z0": throw.h, "vx0": throw.v0, "vy0": 0.0, "vz0": 0.0})
+        out.update({"dpsi0": throw.omega0} if "dpsi0" in variables else {"omega0": throw.omega0})
+        out = {k: v for k, v in out.items() if k in variables}
     values = dict(values or {})
     for name in values:
         if name not in variables or variables[name].causality != "parameter":

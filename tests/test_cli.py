@@ -260,3 +260,14 @@ def test_every_option_of_every_command_says_what_it_does():
     assert missing == []
     text = cli.build_parser()._subparsers._group_actions[0].choices["identify"].format_help()
     assert all(word in text for word in ("identify flight", "identify effective", "identify full"))
+
+
+@pytest.mark.slow
+def test_simulate_tells_a_person_what_it_did(build_dir, tmp_path):
+    out = run("simulate", "--preset", "frisbee", "--stop-time", "5", cwd=tmp_path)
+    assert out.returncode == 0, out.stderr
+    assert f"FMU: {build_dir / 'BeerMat-fmi3.fmu'} (CoSimulation)" in out.stdout     # which FMU, and where
+    assert "landed at t = " in out.stdout and " deg" in out.stdout and "(stopped at the landing)" in out.stdout
+    assert out.stderr.count("warning: preset frisbee: ") == 2                        # extrapolated, not thin
+    calm = run("simulate", "--set", "floor=false", "--stop-time", "0.5", cwd=tmp_path)
+    assert "did not land by t = 0.5 s" in calm.stdout and "(the stop time)" in calm.stdout

@@ -91,3 +91,25 @@ def test_presets():
     assert disk("cd").area == pytest.approx(math.pi * 0.06 ** 2)
     with pytest.raises(ParameterError, match="unknown disk preset 'coaster'; valid: beer_mat, playing_card"):
         preset("coaster")
+
+
+def test_a_preset_is_a_disk_and_a_throw_with_its_validity():
+    import csv
+    from importlib import resources
+
+    from beermat_fmi.model.presets import PAPER_RATIO_RANGE, THIN
+    from beermat_fmi.throws import LAUNCH_HEIGHT, rpm_to_throw
+    with resources.files("beermat_fmi").joinpath("data", "paper_flight_sets.csv").open() as f:
+        ratios = [float(row["v0_over_omega0_m"]) for row in csv.DictReader(f)]
+    assert PAPER_RATIO_RANGE == (min(ratios), max(ratios))
+    beer = preset("beer_mat").throw                           # the paper's set 1, as the shooter threw it
+    assert (beer.v0, beer.omega0, beer.h) == pytest.approx((*rpm_to_throw(5000, 0), LAUNCH_HEIGHT), rel=1e-12)
+    for name, p in PRESETS.items():
+        ratio, thin = p.throw.v0 / p.throw.omega0, p.disk.d / p.disk.r <= THIN
+        inside = PAPER_RATIO_RANGE[0] <= ratio <= PAPER_RATIO_RANGE[1]
+        assert len(p.validity()) == (not inside) + (not thin), name
+        assert p.throw.source
+    assert preset("beer_mat").validity() == [] and len(preset("discus").validity()) == 2
+    from beermat_fmi.model.presets import Throw
+    with pytest.raises(ParameterError, match="Throw.omega0 must be > 0"):
+        Throw(2.0, -1.0, 1.0, "backwards")

@@ -65,3 +65,15 @@ def test_start_values_are_coerced_to_the_variables_type():
         coerce(SimpleNamespace(name="b", type="Boolean"), "maybe")
     with pytest.raises(ValueError, match="r takes a number"):
         coerce(SimpleNamespace(name="r", type="Float64"), "fast")
+
+
+def test_a_preset_sets_its_disk_and_throw_and_values_override_it(build_dir):
+    from beermat_fmi.model import preset
+    p = preset("cd")
+    r = simulate("full", preset="cd", values={"z0": 1.1}, stop_time=0.5)
+    sv = r.start_values
+    assert (sv["m"], sv["r"], sv["d"]) == (p.disk.m, p.disk.r, p.disk.d)
+    assert (sv["vx0"], sv["dpsi0"], sv["z0"]) == (p.throw.v0, p.throw.omega0, 1.1)
+    assert r["vx"][0] == pytest.approx(p.throw.v0) and r["z"][0] == pytest.approx(1.1)
+    e = simulate("effective", preset="frisbee", stop_time=0.5)
+    assert e.start_values["omega0"] == preset("frisbee").throw.omega0
