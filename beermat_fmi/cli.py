@@ -324,6 +324,16 @@ def _demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def _figures(args: argparse.Namespace) -> int:
+    from beermat_fmi.figures import write_figures
+    paths = write_figures(args.out)
+    if args.json:
+        print(json.dumps({"figures": [str(p) for p in paths]}))
+    else:
+        print("\n".join(map(str, paths)))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="beermat-fmi",
@@ -476,6 +486,13 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--build", default="build", help="folder of the FMUs (default: build)")
     demo.add_argument("--json", action="store_true", help="print the result as one JSON object (the last line of stdout)")
     demo.set_defaults(func=_demo)
+
+    figs = sub.add_parser("figures", help="write the paper's figures (orientation experiments, lambda fit, y(t))",
+                          description="The three orientation experiments of the appendix, the lambda fit to the "
+                                      "paper's table and a flight's y(t) with the closed form, as PNG files.")
+    figs.add_argument("--out", default="figures", help="folder for the figures (default: figures)")
+    figs.add_argument("--json", action="store_true", help="print the paths as one JSON object")
+    figs.set_defaults(func=_figures)
     return parser
 
 

@@ -21,10 +21,11 @@ for ax, (name, change) in zip(axes, CASES.items()):
     b /= np.linalg.norm(b, axis=1)[:, None]
     azimuth = np.arctan2(b[:, 0] * s[:, 1] - b[:, 1] * s[:, 0], np.sum(b * s[:, :2], 1))
     elevation = np.arcsin(np.clip(s[:, 2], -1, 1))
-    ax.plot(r["time"], -elevation, label="theta - pi/2 (elevation of the spin axis)")
-    ax.plot(r["time"], np.where(np.abs(elevation) < np.radians(80), azimuth, np.nan), label="phi - phi0 - 3pi/2 (azimuth)")
-    ax.set_title(name)
-    ax.set_ylabel("rad")
+    ax.plot(r["time"], -np.degrees(elevation), label="theta - pi/2 (elevation of the spin axis)")
+    ax.plot(r["time"], np.where(np.abs(elevation) < np.radians(80), np.degrees(azimuth), np.nan),
+            label="phi - phi0 - 3pi/2 (azimuth; drawn where the axis is tilted, |elevation| < 80°)")
+    ax.set_title(f"{name} (FMU, Co-Simulation)", fontsize=9)
+    ax.set_ylabel("from backspin / deg")
     print(f"{name}: backspin angle at 6 s = {np.degrees(r['backspin_angle'][-1]):.1f} deg")
 axes[0].legend(fontsize=8)
 axes[-1].set_xlabel("t / s")
