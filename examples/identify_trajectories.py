@@ -37,12 +37,16 @@ print(f"effective theory: lambda0 = {eff.lambda0:.1f} +- {eff.lambda0_err:.1f}, 
       f"lambda1 = {eff.lambda1:.1f} +- {eff.lambda1_err:.1f} /s, eps = {eff.constants['eps']:.3f}, "
       f"rms {1e3 * eff.rms:.2f} mm ({eff.note})")
 
-fig, axes = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+THROWS = ("5000/0", "6000/1000", "7000/0", "5000/2000")
+fig, axes = plt.subplots(2, 1, figsize=(7, 6.5), sharex=True)
 for k, (fl, r_full, r_eff) in enumerate(zip(flights, full.residuals, eff.residuals)):
     for ax, col, data in ((axes[0], 1, fl.y), (axes[1], 2, fl.z)):
-        ax.plot(fl.t, 1e3 * data, ".", ms=2, color=f"C{k}")
+        ax.plot(fl.t, 1e3 * data, ".", ms=2, color=f"C{k}", label=f"flight {k + 1}: {THROWS[k]} rpm" if col == 1 else None)
         ax.plot(fl.t, 1e3 * (data + r_full[:, col]), "-", color=f"C{k}", lw=1)
         ax.plot(fl.t, 1e3 * (data + r_eff[:, col]), "--", color=f"C{k}", lw=1)
+axes[0].plot([], [], "k-", lw=1, label="full-model fit")
+axes[0].plot([], [], "k--", lw=1, label="effective-theory fit")
+axes[0].legend(fontsize=7, ncol=2, loc="lower left")
 axes[0].set_ylabel("y / mm")
 axes[1].set_ylabel("z / mm")
 axes[1].set_xlabel("t / s")
