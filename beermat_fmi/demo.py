@@ -28,9 +28,13 @@ def _plot_flights(results: dict, path: Path) -> Path:
             ax.set_ylabel(f"{n} / m")
         axes.flat[3].plot(t, np.degrees(r["backspin_angle"]), style, label=label)
     axes.flat[3].set_ylabel("backspin angle / deg")
+    landing = next((r.landing_time for r in results.values() if r.landing_time is not None), None)
+    if landing is not None:
+        for ax in axes.flat:
+            ax.axvline(landing, color="grey", ls=":", lw=1, label=f"landing, t = {landing:.3f} s")
     for ax in axes[1]:
         ax.set_xlabel("t / s")
-    axes.flat[0].legend()
+    axes.flat[0].legend(fontsize=8)
     fig.suptitle("The paper's beer mat, set 1 (v0 = 2.6 m/s, omega0 = 49.4 rad/s, h = 0.98 m)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
