@@ -250,8 +250,9 @@ def simulate(fmu: str | Path = "full", *, interface: str = "cs", fmi_version: in
              rpm=None, outputs=None, output_times=None, until_landing: bool = True) -> SimulationResult:
     """Fly an FMU (a path, or 'full' / 'effective', built on demand) through FMPy.
 
-    until_landing: the recording ends at the landing (the FMU's terminate_on_landing, unless values set
-    it); at most MAX_SAMPLES samples are recorded (SimulationError beyond).
+    until_landing: the recording (every output_interval) ends at the landing (the FMU's
+    terminate_on_landing, unless values set it); at most MAX_SAMPLES samples are recorded (SimulationError
+    beyond). output_times are all sampled, the landing or not.
 
     output_times: the times (s, ascending, from 0) to sample instead of every output_interval up
     to stop_time; Co-Simulation of an FMU made by beermat-fmi only, flown by its own core in one

@@ -226,7 +226,8 @@ def test_simulate_at_output_times_equals_simulate_fmu(fmus, tmp_path):
     path = fmus[("full", 3)]
     times = np.linspace(0.0, 1.0, 26)
     a = simulate(path, output_times=times, values=TUMBLING, wind=(1.0, -0.5, 0.0))
-    b = simulate(path, output_interval=0.04, stop_time=1.0, values=TUMBLING, wind=(1.0, -0.5, 0.0))
+    b = simulate(path, output_interval=0.04, stop_time=1.0, values=TUMBLING, wind=(1.0, -0.5, 0.0),
+                 until_landing=False)                    # output_times samples every time asked for
     assert set(a.columns) == set(b.columns)
     for name in a.columns:
         np.testing.assert_array_equal(a[name], b[name], err_msg=name)
