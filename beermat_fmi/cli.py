@@ -8,6 +8,15 @@ import math
 import sys
 
 
+_QUIET = [False]       # -q: no notes or warnings on stderr, errors only
+
+
+def _note(text: str) -> None:
+    """A line for the person at the terminal (stderr; silent with -q)."""
+    if not _QUIET[0]:
+        print(text, file=sys.stderr)
+
+
 def _check(args: argparse.Namespace) -> int:
     from beermat_fmi.model.checks import format_table, run_all
     results = run_all()
@@ -31,7 +40,7 @@ def _build(args: argparse.Namespace) -> int:
     names = None if args.platforms is None else [n.strip() for n in args.platforms.split(",") if n.strip()]
     targets, skipped = resolve(names)          # before any work: a missing compiler is an error here
     for p in skipped:
-        print(f"beermat-fmi build: skipped {p.name}: {p.missing()}", file=sys.stderr)
+        _note(f"beermat-fmi build: skipped {p.name}: {p.missing()}")
     chosen = [p.name for p in targets]
     paths = [path for model in models for path in build_fmus(model, args.out, versions, platforms=chosen)]
     if args.json:
@@ -232,8 +241,8 @@ def _read_flights(command: str, files: list[str]) -> tuple[list, dict]:
     for name in files:
         flight, n, landing = until_landing(read_flight(name))
         if n:
-            print(f"beermat-fmi {command}: {name}: dropped {n} frame{'s' * (n != 1)} after the landing at "
-                  f"t = {landing:.4g} s", file=sys.stderr)
+            _note(f"beermat-fmi {command}: {name}: dropped {n} frame{'s' * (n != 1)} after the landing at "
+                  f"t = {landing:.4g} s")
             dropped[name] = n
         flights.append(flight)
     return flights, dropped
@@ -241,7 +250,7 @@ def _read_flights(command: str, files: list[str]) -> tuple[list, dict]:
 
 def _warn(command: str, warnings: list[str]) -> None:
     for w in warnings:
-        print(f"beermat-fmi {command}: warning: {w}", file=sys.stderr)
+        _note(f"beermat-fmi {command}: warning: {w}")
 
 
 def _identify_flight(args: argparse.Namespace) -> int:
@@ -340,6 +349,8 @@ def build_parser() -> argparse.ArgumentParser:
         description="Flying spinning thin disks: CasADi models, their checks and FMI units.")
     parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     parser.add_argument("--debug", action="store_true", help="show the full traceback of an error")
+    parser.add_argument("-q", "--quiet", action="store_true",
+                        help="no notes or warnings on stderr (errors only); stdout is unchanged")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     check = sub.add_parser("check", help="run the symbolic derivation checks of the models",
                            description="Run every derivation check (EOM from the Lagrangian, "
@@ -498,6 +509,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    _QUIET[0] = args.quiet
     try:
         return args.func(args)
     except (ValueError, RuntimeError, OSError, KeyError) as err:   # bad input or a failed build: a clear message

@@ -271,3 +271,16 @@ def test_simulate_tells_a_person_what_it_did(build_dir, tmp_path):
     assert out.stderr.count("warning: preset frisbee: ") == 2                        # extrapolated, not thin
     calm = run("simulate", "--set", "floor=false", "--stop-time", "0.5", cwd=tmp_path)
     assert "did not land by t = 0.5 s" in calm.stdout and "(the stop time)" in calm.stdout
+
+
+def test_quiet_keeps_only_errors_on_stderr(tmp_path, capsys):
+    write_flight(tmp_path / "f.csv", T, closed_form_y(3), z=np.concatenate([np.linspace(1, 0.01, T.size - 50),
+                                                                             np.zeros(50)]))
+    assert cli.main(["identify", "flight", str(tmp_path / "f.csv")]) == 0
+    loud = capsys.readouterr()
+    assert "dropped" in loud.err and "tau = " in loud.out
+    assert cli.main(["-q", "identify", "flight", str(tmp_path / "f.csv")]) == 0
+    quiet = capsys.readouterr()
+    assert quiet.err == "" and quiet.out == loud.out
+    assert cli.main(["-q", "identify", "flight", str(tmp_path / "none.csv")]) == 2
+    assert "no flight file" in capsys.readouterr().err                 # errors still shown
