@@ -96,15 +96,14 @@ def _triple(text: str, what: str) -> tuple:
 
 
 def _simulate(args: argparse.Namespace) -> int:
-    from beermat_fmi.simulate import simulate
+    from beermat_fmi.simulate import check_noise, simulate
     from beermat_fmi.throws import parse_rpm
     interval = args.output_interval
     if args.fps is not None:
         if not (math.isfinite(args.fps) and args.fps > 0):
             raise ValueError(f"--fps must be a frame rate > 0 in 1/s, got {args.fps!r}")
         interval = 1.0 / args.fps
-    if not (math.isfinite(args.noise) and args.noise >= 0):
-        raise ValueError(f"--noise must be a standard deviation >= 0 in m, got {args.noise!r}")
+    check_noise(args.noise)                  # before the flight, as to_flight_csv would after it
     result = simulate(args.fmu, interface=args.interface, fmi_version=int(args.fmi_version), preset=args.preset,
                       values=_parse_set(args.set), stop_time=args.stop_time, output_interval=interval,
                       wind=_triple(args.wind, "--wind") if args.wind else None,
@@ -254,12 +253,11 @@ def _warn(command: str, warnings: list[str]) -> None:
 
 
 def _identify_flight(args: argparse.Namespace) -> int:
-    from beermat_fmi.flightdata import noise_estimate
+    from beermat_fmi.flightdata import track_noise
     from beermat_fmi.identify import fit_flight
     (flight,), dropped = _read_flights("identify flight", [args.file])
     fit = fit_flight(flight)
-    declared = flight.meta.get("noise")
-    noise = float(declared) if isinstance(declared, float) else noise_estimate(flight.y)
+    noise = track_noise(flight, flight.y)
     warnings = fit.warnings(noise)
     _warn("identify flight", warnings)
     out = {**fit.as_dict(), "dropped_frames": dropped.get(args.file, 0), "noise": noise, "warnings": warnings}
@@ -295,8 +293,8 @@ def _identify_effective(args: argparse.Namespace) -> int:
         print(json.dumps(out))
     else:
         for name, value in fit.constants.items():
-            held = name in fit.fixed or name in fixed
-            print(f"{name:>13} = {value:.5g} " + ("(held fixed)" if held else f"+- {fit.errors[name]:.2g}"))
+            print(f"{name:>13} = {value:.5g} "
+                  + ("(held fixed)" if name in fit.fixed else f"+- {fit.errors[name]:.2g}"))
         print(f"      lambda0 = {fit.lambda0:.3f} +- {fit.lambda0_err:.3f} 1/s")
         print(f"      lambda1 = {fit.lambda1:.3f} +- {fit.lambda1_err:.3f} 1/s   (rms {1e3 * fit.rms:.2f} mm)")
         print(f"         note: {fit.note}")

@@ -136,6 +136,13 @@ def noise_estimate(values: np.ndarray) -> float:
     return float(1.4826 * np.median(np.abs(d2 - np.median(d2))) / math.sqrt(6))   # robust (MAD) standard deviation
 
 
+def track_noise(data: FlightData, *coords) -> float:
+    """The tracking noise of a flight (m): the file's `# noise` if it declares one, else the largest
+    noise_estimate of the given coordinates."""
+    declared = data.meta.get("noise")
+    return float(declared) if isinstance(declared, float) else max(noise_estimate(c) for c in coords)
+
+
 def until_landing(data: FlightData) -> tuple[FlightData, int, float | None]:
     """The flight without its frames after the landing: (flight, frames dropped, landing time or None).
 
@@ -144,24 +151,18 @@ def until_landing(data: FlightData) -> tuple[FlightData, int, float | None]:
     which x and y stay within 6 noise standard deviations (the disk at rest), if it has 3 frames or more.
     The landing frame itself is kept."""
     n = data.n
-    declared = data.meta.get("noise")
-    coords = [c for c in (data.x, data.y, data.z) if c is not None]
-    sigma = float(declared) if isinstance(declared, float) else max(noise_estimate(c) for c in coords)
+    coords = [np.asarray(c, dtype=float) for c in (data.x, data.y, data.z) if c is not None]
+    sigma = track_noise(data, *coords)
     land = None
     if data.z is not None:
         low = np.nonzero(np.asarray(data.z) <= max(3 * sigma, 1e-3))[0]
         land = int(low[0]) if low.size else None
     else:
-        tol = max(6 * sigma, 1e-9)
-        start = n
-        lo = {id(c): math.inf for c in coords}
-        hi = {id(c): -math.inf for c in coords}
-        for k in range(n - 1, -1, -1):
-            for c in coords:
-                lo[id(c)], hi[id(c)] = min(lo[id(c)], c[k]), max(hi[id(c)], c[k])
-            if any(hi[id(c)] - lo[id(c)] > tol for c in coords):
-                break
-            start = k
+        # the spread of each coordinate over samples k..n-1 (it shrinks as k grows): the tail at rest
+        # starts at the first k where every spread is within tolerance
+        spread = np.max([np.maximum.accumulate(c[::-1])[::-1] - np.minimum.accumulate(c[::-1])[::-1]
+                         for c in coords], axis=0)
+        start = int(np.argmax(spread <= max(6 * sigma, 1e-9)))
         land = start if n - start >= 3 else None
     if land is None or land >= n - 1:
         return data, 0, None

@@ -388,12 +388,12 @@ def _fit_z(t: np.ndarray, z: np.ndarray, tau: float, t_i: float, g: float, inter
     out = {**dict(zip(names, map(float, qhat))), **{f"{n}_err": float(e) for n, e in zip(names, err)}}
     spread = 0.0
     if y_cov is not None:
-        steps = (1e-4 * tau, 1e-4 * t_i)
-        grad = [(z_by_projection(t, z, tau + steps[0], t_i, g)[0][0] - z_by_projection(t, z, tau - steps[0], t_i, g)[0][0])
-                / (2 * steps[0]),
-                (z_by_projection(t, z, tau, t_i + steps[1], g)[0][0] - z_by_projection(t, z, tau, t_i - steps[1], g)[0][0])
-                / (2 * steps[1])]
-        spread = float(math.sqrt(max(np.asarray(grad) @ np.asarray(y_cov) @ np.asarray(grad), 0.0)))
+        def eps_at(tau_, t_i_):
+            return z_by_projection(t, z, tau_, t_i_, g)[0][0]
+        h_tau, h_ti = 1e-4 * tau, 1e-4 * t_i           # central differences of eps by tau and t_i
+        grad = np.array([(eps_at(tau + h_tau, t_i) - eps_at(tau - h_tau, t_i)) / (2 * h_tau),
+                         (eps_at(tau, t_i + h_ti) - eps_at(tau, t_i - h_ti)) / (2 * h_ti)])
+        spread = float(math.sqrt(max(grad @ np.asarray(y_cov) @ grad, 0.0)))
         out["eps_err"] = float(math.hypot(out["eps_err"], spread))
     if interval:
         lo, hi = eps_profile_interval(t, z, tau, t_i, g)

@@ -72,10 +72,11 @@ def prediction(disk: Disk, name: str = "", v0: float | None = None, omega0: floa
     out = {"disk": name, "m": disk.m, "r": disk.r, "lambda0": lam.lambda0, "lambda0_err": lam.lambda0_err,
            "lambda1": lam.lambda1, "lambda1_err": lam.lambda1_err, "correlation": lam.correlation,
            "lambdas_from": lam.source}
-    rate0 = math.log(2) / tau_max(disk, lam.lambda0, rho)              # lambda of v0/omega0 -> 0: lambda0 alone
-    rate0_err = rate0 * lam.lambda0_err / lam.lambda0
-    out.update(tau_max=stable_time(rate0), tau_max_err=stable_time(rate0) * rate0_err / rate0,
-               tau_max_interval=_time_interval(rate0, rate0_err))
+    longest = tau_max(disk, lam.lambda0, rho)               # lambda of v0/omega0 -> 0 is lambda0 alone
+    relative = lam.lambda0_err / lam.lambda0
+    rate0 = math.log(2) / longest
+    out.update(tau_max=longest, tau_max_err=longest * relative,
+               tau_max_interval=_time_interval(rate0, rate0 * relative))
     if v0 is not None:
         rate = throw_decay_rate(disk, v0, omega0, lam.lambda0, lam.lambda1, rho)
         d0 = throw_decay_rate(disk, v0, omega0, 1.0, 0.0, rho)            # lambda is linear in lambda0, lambda1

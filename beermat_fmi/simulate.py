@@ -47,6 +47,13 @@ class SimulationError(RuntimeError):
     """The FMU refused a value or failed during the flight; the message is the FMU's own."""
 
 
+def check_noise(noise: float) -> float:
+    """A tracking noise (standard deviation, m): finite and >= 0, else ValueError."""
+    if not (math.isfinite(noise) and noise >= 0):
+        raise ValueError(f"noise must be a standard deviation >= 0 in m, got {noise!r}")
+    return noise
+
+
 #: the most samples one flight records (each a row of every output): more would need GBs of memory
 MAX_SAMPLES = 1_000_000
 
@@ -114,8 +121,7 @@ class SimulationResult:
         `# omega0`, `# v0`, `# h` (and `# noise`), samples up to the landing unless after_landing,
         Gaussian noise of `noise` m on each coordinate (a filmed track)."""
         from beermat_fmi.flightdata import write_flight
-        if not (math.isfinite(noise) and noise >= 0):
-            raise ValueError(f"noise must be a standard deviation >= 0 in m, got {noise!r}")
+        check_noise(noise)
         t = self["time"]
         keep = np.ones(t.size, dtype=bool)
         if not after_landing and self.landing_time is not None:
@@ -212,10 +218,10 @@ def start_values(md, preset: str | None = None, values: dict | None = None, rpm=
     if preset is not None:
         chosen = disk_preset(preset)
         d, throw = chosen.disk, chosen.throw
-        out.update({k: getattr(d, k) for k in ("m", "r", "d") if k in variables})
-        out.update({"z0": throw.h, "vx0": throw.v0, "vy0": 0.0, "vz0": 0.0})
-        out.update({"dpsi0": throw.omega0} if "dpsi0" in variables else {"omega0": throw.omega0})
-        out = {k: v for k, v in out.items() if k in variables}
+        spin = "dpsi0" if "dpsi0" in variables else "omega0"
+        given = {"m": d.m, "r": d.r, "d": d.d, "z0": throw.h, "vx0": throw.v0, "vy0": 0.0, "vz0": 0.0,
+                 spin: throw.omega0}
+        out.update({k: v for k, v in given.items() if k in variables})
     values = dict(values or {})
     for name in values:
         if name not in variables or variables[name].causality != "parameter":

@@ -12,7 +12,7 @@ import os
 import platform as _host
 import shutil
 import sys
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 
 @dataclass(frozen=True)
@@ -26,7 +26,7 @@ class Platform:
     suffix: str                # shared library suffix
     flags: tuple               # compiler flags besides the common ones
     link: tuple                # linker flags
-    runner: tuple              # the command that runs one of its programs here (empty: natively)
+    runner: tuple              # the command that runs one of its programs on another machine (emulator)
     runner_package: str        # the Debian package that installs the runner
 
     def folder(self, fmi_version: int) -> str:
@@ -50,9 +50,10 @@ class Platform:
                 f"(install the Debian package {self.package})")
 
     def run_command(self) -> list[str] | None:
-        """The prefix that runs one of this platform's programs here, or None if nothing can."""
-        if self.is_native or not self.runner:
-            return list(self.runner)
+        """The prefix that runs one of this platform's programs here (none for the native platform), or
+        None if nothing can."""
+        if self.is_native:
+            return []
         return list(self.runner) if shutil.which(self.runner[0]) else None
 
 
@@ -84,7 +85,7 @@ def native() -> Platform:
     else:
         raise RuntimeError(f"no FMU platform for this machine ({sys.platform}, {machine}); known: "
                            f"{', '.join(PLATFORMS)}")
-    return replace(PLATFORMS[name], runner=(), runner_package="")
+    return PLATFORMS[name]
 
 
 def resolve(names=None) -> tuple[list[Platform], list[Platform]]:
@@ -93,8 +94,10 @@ def resolve(names=None) -> tuple[list[Platform], list[Platform]]:
     compiler, naming the package)."""
     host = native()
     if names is None:
-        chosen = [host] + [p for n, p in PLATFORMS.items() if n != host.name and p.compiler()]
-        skipped = [p for n, p in PLATFORMS.items() if n != host.name and not p.compiler()]
+        chosen, skipped = [host], []
+        for p in PLATFORMS.values():
+            if p is not host:
+                (chosen if p.compiler() else skipped).append(p)
         return chosen, skipped
     names = [names] if isinstance(names, str) else list(names)
     chosen = []
@@ -103,7 +106,7 @@ def resolve(names=None) -> tuple[list[Platform], list[Platform]]:
             name = host.name
         if name not in PLATFORMS:
             raise ValueError(f"unknown platform {name!r}; valid: {', '.join(PLATFORMS)}, native")
-        p = host if name == host.name else PLATFORMS[name]
+        p = PLATFORMS[name]
         if p.compiler() is None:
             raise ValueError(p.missing())
         if p not in chosen:
