@@ -33,8 +33,9 @@ def _check(args: argparse.Namespace) -> int:
 
 
 def _build(args: argparse.Namespace) -> int:
-    from beermat_fmi.fmu_build.fmu import build_fmus
+    from beermat_fmi.fmu_build.fmu import build_fmu, load_interface
     from beermat_fmi.fmu_build.platforms import resolve
+    from beermat_fmi.progress import bar
     models = ("full", "effective") if args.model == "all" else (args.model,)
     versions = (2, 3) if args.fmi_version == "all" else (int(args.fmi_version),)
     names = None if args.platforms is None else [n.strip() for n in args.platforms.split(",") if n.strip()]
@@ -42,7 +43,9 @@ def _build(args: argparse.Namespace) -> int:
     for p in skipped:
         _note(f"beermat-fmi build: skipped {p.name}: {p.missing()}")
     chosen = [p.name for p in targets]
-    paths = [path for model in models for path in build_fmus(model, args.out, versions, platforms=chosen)]
+    units = [(load_interface(model), version) for model in models for version in versions]
+    paths = [build_fmu(itf, version, args.out, platforms=chosen)
+             for itf, version in bar(units, desc="beermat-fmi build", unit="FMU")]
     if args.json:
         print(json.dumps({"fmus": [str(p) for p in paths], "platforms": chosen,
                           "skipped": [p.name for p in skipped]}))
@@ -107,7 +110,10 @@ def _simulate(args: argparse.Namespace) -> int:
     result = simulate(args.fmu, interface=args.interface, fmi_version=int(args.fmi_version), preset=args.preset,
                       values=_parse_set(args.set), stop_time=args.stop_time, output_interval=interval,
                       wind=_triple(args.wind, "--wind") if args.wind else None,
-                      rpm=parse_rpm(args.rpm) if args.rpm else None, until_landing=not args.after_landing)
+                      rpm=parse_rpm(args.rpm) if args.rpm else None, until_landing=not args.after_landing,
+                      log_events=args.verbose)
+    for _status, category, message in result.log:
+        _note(f"beermat-fmi simulate: FMU [{category}] {message}")
     if args.preset:
         from beermat_fmi.model import preset
         _warn("simulate", [f"preset {args.preset}: {w}" for w in preset(args.preset).validity()])
@@ -207,7 +213,7 @@ def _sweep(args: argparse.Namespace) -> int:
         check_table_path(args.out)                 # before the work: a table that cannot be written
     rows = sweep(throws, args.fmu, fmi_version=int(args.fmi_version), stop_time=args.stop_time,
                  output_interval=args.output_interval, common=common, scheduler=args.scheduler,
-                 n_workers=args.workers, progress=not args.json, backend=args.backend)
+                 n_workers=args.workers, progress=not (args.json or args.quiet), backend=args.backend)
     if args.out:
         write_table(rows, args.out)
     report = {**summary(rows), "out": args.out}
@@ -282,11 +288,13 @@ def _disk(args: argparse.Namespace):
 
 
 def _identify_effective(args: argparse.Namespace) -> int:
+    from beermat_fmi.progress import ipopt_iterations
     from beermat_fmi.trajectory_fit import fit_effective
     fixed = tuple(n.strip() for n in (args.fix or "").split(",") if n.strip())
     disk = _disk(args)
     flights, dropped = _read_flights("identify effective", args.files)
-    fit = fit_effective(flights, m=disk.m, r=disk.r, fix_c_damp_theta=not args.free_c_damp, also_fixed=fixed)
+    with ipopt_iterations("identify effective: IPOPT iterations"):
+        fit = fit_effective(flights, m=disk.m, r=disk.r, fix_c_damp_theta=not args.free_c_damp, also_fixed=fixed)
     out = {**fit.as_dict(), "dropped_frames": dropped}
     _warn("identify effective", out["warnings"])
     if args.json:
@@ -303,12 +311,14 @@ def _identify_effective(args: argparse.Namespace) -> int:
 
 def _identify_full(args: argparse.Namespace) -> int:
     from beermat_fmi.full_fit import fit_full, fmu_forward_check
+    from beermat_fmi.progress import ipopt_iterations
     from beermat_fmi.model import FullParameters
     flights, dropped = _read_flights("identify full", args.files)
     names = [n.strip() for n in args.coefficients.split(",") if n.strip()]
     disk = _disk(args)
     base = FullParameters().replace(m=disk.m, r=disk.r)
-    fit = fit_full(flights, names, base=base)
+    with ipopt_iterations("identify full: IPOPT iterations"):
+        fit = fit_full(flights, names, base=base)
     out = fit.as_dict()
     if args.check_fmu:
         out["fmu_check"] = fmu_forward_check(fit, flights)
@@ -347,8 +357,11 @@ def build_parser() -> argparse.ArgumentParser:
         description="Flying spinning thin disks: CasADi models, their checks and FMI units.")
     parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     parser.add_argument("--debug", action="store_true", help="show the full traceback of an error")
-    parser.add_argument("-q", "--quiet", action="store_true",
-                        help="no notes or warnings on stderr (errors only); stdout is unchanged")
+    talk = parser.add_mutually_exclusive_group()
+    talk.add_argument("-q", "--quiet", action="store_true",
+                      help="no notes, warnings or progress on stderr (errors only); stdout is unchanged")
+    talk.add_argument("-v", "--verbose", action="store_true",
+                      help="more on stderr: the FMU's own log (initialisation, chart changes, events) in simulate")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     check = sub.add_parser("check", help="run the symbolic derivation checks of the models",
                            description="Run every derivation check (EOM from the Lagrangian, "
@@ -508,6 +521,8 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     _QUIET[0] = args.quiet
+    from beermat_fmi import progress
+    progress.SILENCED[0] = args.quiet
     try:
         return args.func(args)
     except (ValueError, RuntimeError, OSError, KeyError) as err:   # bad input or a failed build: a clear message

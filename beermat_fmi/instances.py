@@ -16,16 +16,17 @@ LOAD_LOCK = threading.Lock()
 
 
 @contextlib.contextmanager
-def open_instance(path, model_description, fmi_type: str):
-    """(unzip folder, instantiated FMPy FMU, its log as a list of (status, message)) for path; freed and the
-    extraction removed on exit."""
+def open_instance(path, model_description, fmi_type: str, logging_on: bool = False):
+    """(unzip folder, instantiated FMPy FMU, its log as a list of (status, category, message)) for path;
+    freed and the extraction removed on exit. logging_on: the FMU's debug logging (all categories)."""
     from fmpy import extract
     unzipdir = extract(str(path))
     fmu, log = None, []
     try:
         version = 2 if model_description.fmiVersion == "2.0" else 3
         fmu = load_fmu(unzipdir, model_description, version, "cs" if fmi_type == "CoSimulation" else "me")
-        callbacks = instantiate_logging(fmu, version, lambda status, category, message: log.append((status, message)))
+        callbacks = instantiate_logging(fmu, version, lambda status, category, message:
+                                        log.append((status, category, message)), logging_on)
         yield unzipdir, fmu, log
         del callbacks                           # kept alive (ctypes) as long as the instance
     finally:

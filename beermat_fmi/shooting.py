@@ -239,10 +239,44 @@ class _Problem:
     kkt_parts: ca.Function            # (w, p) -> (d residuals / dw, d continuity / dw)
     starts: list                      # index in w of each flight's initial state
     n_residuals: int
+    ticker: ca.Callback               # IPOPT's iteration callback: lives as long as the solver
 
 
 def _structure(fl: ShootingFlight) -> tuple:
     return (fl.step, fl.substeps, fl.t.size, fl.x0.size, len(fl.args))
+
+
+#: called with 1 after every IPOPT iteration of a trajectory fit, if set (beermat_fmi.progress)
+ON_ITERATION: list = [None]
+
+
+class _IterationTicker(ca.Callback):
+    """IPOPT's iteration callback: reports each iteration to ON_ITERATION[0]; never stops the solver."""
+
+    def __init__(self, nx: int, ng: int, np_: int):
+        ca.Callback.__init__(self)
+        self._sizes = {"x": nx, "lam_x": nx, "g": ng, "lam_g": ng, "f": 1, "lam_p": np_}
+        self.construct("ipopt_iterations", {})
+
+    def get_n_in(self):
+        return ca.nlpsol_n_out()
+
+    def get_n_out(self):
+        return 1
+
+    def get_name_in(self, i):
+        return ca.nlpsol_out(i)
+
+    def get_name_out(self, i):
+        return "ret"
+
+    def get_sparsity_in(self, i):
+        return ca.Sparsity.dense(self._sizes.get(ca.nlpsol_out(i), 0), 1)
+
+    def eval(self, arg):
+        if ON_ITERATION[0] is not None:
+            ON_ITERATION[0](1)
+        return [0]
 
 
 @functools.lru_cache(maxsize=16)
@@ -279,11 +313,12 @@ def _problem(structure: tuple, nc: int, max_iter: int, tol: float) -> _Problem:
     H = lam_f * (ca.mtimes(Jr.T, Jr) + mu * ca.DM.eye(w.numel()))
     hess = ca.Function("gauss_newton", [w, p, lam_f, lam_g], [ca.triu(H)],
                        ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
+    ticker = _IterationTicker(w.numel(), g.numel(), p.numel())
     options = {"hess_lag": hess, "print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes",
-               "ipopt.max_iter": max_iter, "ipopt.tol": tol}
+               "ipopt.max_iter": max_iter, "ipopt.tol": tol, "iteration_callback": ticker}
     solver = ca.nlpsol("shooting_fit", "ipopt", {"x": w, "p": p, "f": 0.5 * ca.sumsqr(res), "g": g}, options)
     return _Problem(solver, ca.Function("residuals", [w, p], [res]),
-                    ca.Function("kkt_parts", [w, p], [Jr, ca.jacobian(g, w)]), starts, res.numel())
+                    ca.Function("kkt_parts", [w, p], [Jr, ca.jacobian(g, w)]), starts, res.numel(), ticker)
 
 
 def fit(flights: list[ShootingFlight], c_start, c_lower, c_upper, c_free, *, max_iter: int = 200,

@@ -66,6 +66,7 @@ class SimulationResult:
     interface: str
     start_values: dict = field(default_factory=dict)
     stop_time: float | None = None          # the requested end (s); the samples end earlier at a landing
+    log: list = field(default_factory=list)  # the FMU's log messages (status, category, message), if asked for
 
     def __getitem__(self, name: str) -> np.ndarray:
         try:
@@ -253,12 +254,16 @@ def wind_input(wind, stop_time: float):
 
 def simulate(fmu: str | Path = "full", *, interface: str = "cs", fmi_version: int = 3, preset: str | None = None,
              values: dict | None = None, stop_time: float = 2.0, output_interval: float = 0.002, wind=None,
-             rpm=None, outputs=None, output_times=None, until_landing: bool = True) -> SimulationResult:
+             rpm=None, outputs=None, output_times=None, until_landing: bool = True,
+             log_events: bool = False) -> SimulationResult:
     """Fly an FMU (a path, or 'full' / 'effective', built on demand) through FMPy.
 
     until_landing: the recording (every output_interval) ends at the landing (the FMU's
     terminate_on_landing, unless values set it); at most MAX_SAMPLES samples are recorded (SimulationError
     beyond). output_times are all sampled, the landing or not.
+
+    log_events: switch the FMU's logging on and keep its messages (initialisation, chart changes,
+    events) in the result's log.
 
     output_times: the times (s, ascending, from 0) to sample instead of every output_interval up
     to stop_time; Co-Simulation of an FMU made by beermat-fmi only, flown by its own core in one
@@ -290,13 +295,13 @@ def simulate(fmu: str | Path = "full", *, interface: str = "cs", fmi_version: in
     def bounded(_time, _recorder):
         samples[0] += 1
         return samples[0] < MAX_SAMPLES
-    with open_instance(path, md, fmi_type) as (unzipdir, instance, log):
+    with open_instance(path, md, fmi_type, logging_on=log_events) as (unzipdir, instance, log):
         try:
             result = simulate_fmu(unzipdir, model_description=md, fmu_instance=instance, fmi_type=fmi_type,
                                   start_values=run_values, stop_time=stop_time, output_interval=output_interval,
                                   input=wind_input(wind, stop_time), output=names, step_finished=bounded)
         except FMICallException as err:
-            errors = [message for status, message in log if status >= 3] or [str(err)]
+            errors = [message for status, _, message in log if status >= 3] or [str(err)]
             raise SimulationError(f"{path.name}: {'; '.join(errors)}") from None
     if samples[0] >= MAX_SAMPLES:
         raise SimulationError(f"{path.name}: stopped after {MAX_SAMPLES} samples at t = {result['time'][-1]:.6g} s "
@@ -304,7 +309,7 @@ def simulate(fmu: str | Path = "full", *, interface: str = "cs", fmi_version: in
                               f"({stop_time:g} s every {output_interval:g} s asks for "
                               f"{stop_time / output_interval:.3g} samples)")
     columns = {n: np.asarray(result[n]) for n in result.dtype.names}
-    return SimulationResult(columns, path, INTERFACES[interface.lower()], sv, stop_time)
+    return SimulationResult(columns, path, INTERFACES[interface.lower()], sv, stop_time, list(log))
 
 
 _DTYPES = {"Boolean": bool, "Integer": np.int32, "Int32": np.int32}

@@ -194,7 +194,11 @@ class FullParameters:
 
 @dataclass(frozen=True)
 class InitialConditions(_Validated):
-    """Initial state of the full model; the axis D is given by (theta0, phi0) in the z chart."""
+    """Initial state of the full model; the axis D is given by (theta0, phi0) in the z chart.
+
+    The defaults are the paper's starting parameters of its simulations (appendix "Forces"):
+    flat at 1 m, 2.62 m/s along x, 0.05 m/s up, psi rate 49 rad/s.
+    """
     x0: float = _param(0.0, "m", "initial x position")
     y0: float = _param(0.0, "m", "initial y position")
     z0: float = _param(1.0, "m", "initial height")

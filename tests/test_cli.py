@@ -284,3 +284,64 @@ def test_quiet_keeps_only_errors_on_stderr(tmp_path, capsys):
     assert quiet.err == "" and quiet.out == loud.out
     assert cli.main(["-q", "identify", "flight", str(tmp_path / "none.csv")]) == 2
     assert "no flight file" in capsys.readouterr().err                 # errors still shown
+
+
+@pytest.mark.slow
+def test_verbose_shows_the_fmus_own_log(build_dir, tmp_path):
+    import re
+    loud = run("-v", "simulate", "--set", "floor=true", "--json", cwd=tmp_path)
+    assert loud.returncode == 0, loud.stderr
+    landing = json.loads(loud.stdout)["landing_time"]
+    assert "FMU [logEvents] initialized in chart 0 at t = 0 s" in loud.stderr
+    event = re.search(r"stop event \(floor_indicator\) reached at t = ([0-9.e+-]+) s", loud.stderr)
+    assert event and float(event.group(1)) == pytest.approx(landing, abs=1e-12)   # the event the summary reports
+    plain = run("simulate", "--set", "floor=true", "--json", cwd=tmp_path)
+    assert "FMU [" not in plain.stderr and json.loads(plain.stdout) == json.loads(loud.stdout)
+    both = run("-q", "-v", "simulate", cwd=tmp_path)
+    assert both.returncode == 2 and "not allowed with argument" in both.stderr
+
+
+def run_on_terminal(*args, cwd, timeout=600):
+    """beermat-fmi ARGS with stderr on a pseudo-terminal: (exit code, stdout, what the terminal showed)."""
+    import pty
+    import threading
+    master, slave = pty.openpty()
+    shown = []
+
+    def read():
+        while True:
+            try:
+                chunk = os.read(master, 4096)
+            except OSError:                    # EIO: the child closed the terminal
+                return
+            if not chunk:
+                return
+            shown.append(chunk)
+    reader = threading.Thread(target=read)
+    reader.start()
+    try:
+        proc = subprocess.run([sys.executable, "-m", "beermat_fmi", *args], stdout=subprocess.PIPE, stderr=slave,
+                              text=True, cwd=cwd, timeout=timeout)
+    finally:
+        os.close(slave)
+        reader.join(timeout=10)
+        os.close(master)
+    return proc.returncode, proc.stdout, b"".join(shown).decode(errors="replace")
+
+
+@pytest.mark.slow
+def test_long_work_shows_progress_on_a_terminal_only(tmp_path):
+    args = ("build", "--model", "effective", "--platforms", "native", "--json", "--out", str(tmp_path / "b"))
+    code, out, terminal = run_on_terminal(*args, cwd=tmp_path)
+    assert code == 0, terminal
+    assert "beermat-fmi build: 100%" in terminal and "2/2" in terminal and "FMU/s" in terminal  # tqdm's bar
+    assert len(json.loads(out)["fmus"]) == 2                                                # stdout stays data
+    code, _, silent = run_on_terminal("-q", *args, cwd=tmp_path)
+    assert code == 0 and silent == ""
+    piped = run(*args, cwd=tmp_path)
+    assert piped.returncode == 0 and piped.stderr == ""                  # no bar where stderr is not a terminal
+    write_flight(tmp_path / "f.csv", T, closed_form_y(3), x=2.6 * T, z=1.0 - 0.4 * T ** 2, meta={"omega0": 49.4})
+    code, _, terminal = run_on_terminal("identify", "effective", str(tmp_path / "f.csv"), "--fix", "c_pot",
+                                        cwd=tmp_path)
+    assert code == 0, terminal
+    assert "identify effective: IPOPT iterations: " in terminal and "iter" in terminal
