@@ -334,6 +334,52 @@ def _identify_full(args: argparse.Namespace) -> int:
     return 0
 
 
+def _calibrate(args: argparse.Namespace) -> int:
+    from beermat_fmi.calibrate import Launch, calibrate, read_table
+    from beermat_fmi.progress import bar
+    rows = read_table(args.table) if args.table else None
+    names = [n.strip() for n in args.coefficients.split(",") if n.strip()]
+    launch = Launch(height=args.height, theta0=math.radians(args.tilt), fps=args.fps, window=args.window)
+    with bar(desc="calibrate: simulated tables", unit="table") as b:
+        cal = calibrate(rows, names, launch=launch, grid_points=args.grid, progress=b.update)
+    out = cal.as_dict()
+    if args.plot:
+        from beermat_fmi.figures import write_calibration_figure
+        write_calibration_figure(cal, args.plot)
+    _warn("calibrate", out["verdict"])
+    if args.json:
+        print(json.dumps(out))
+        return 0
+
+    def num(v, fmt):
+        return "failed" if v is None else format(v, fmt)
+    print(f"{'fit':>4} {'v0/w0':>6}  {'lambda measured':>16} {'calibrated':>10} {'default':>8}   "
+          f"{'t_i measured':>15} {'calibrated':>10} {'default':>8}")
+    print(f"{'':>4} {'m':>6}  {'1/s':>16} {'':>10} {'':>8}   {'s':>15}")
+    for r in out["sets"]:
+        print(f"{r['fit']:>4} {r['v0_over_omega0']:6.3f}  {r['lambda']:8.3f} +- {r['lambda_err']:5.3f} "
+              f"{num(r['lambda_calibrated'], '10.3f')} {num(r['lambda_default'], '8.3f')}   "
+              f"{r['t_i']:7.4f} +- {r['t_i_err']:.4f} {num(r['t_i_calibrated'], '10.4f')} "
+              f"{num(r['t_i_default'], '8.4f')}")
+    print("calibrated (weighted by the table's errors; errors scaled by chi2/dof):")
+    for n, v in out["coefficients"].items():
+        print(f"  {n:>12} = {v:.4g} +- {out['coefficients_err'][n]:.2g}   (default {out['default_coefficients'][n]:.4g})")
+    print(f"  chi2/dof = {out['chi2_dof']:.3g} ({out['dof']} dof)")
+    u = out["unweighted"]
+    print("calibrated (unweighted lambda, as the paper fitted lambda0, lambda1): "
+          + ", ".join(f"{n} = {v:.4g} +- {u['coefficients_err'][n]:.2g}" for n, v in u["coefficients"].items())
+          + f"; rms {math.sqrt(u['rss_dof']):.3g} 1/s")
+    for label, fit in (("measured (the table)", out["lambda_fit_measured"]),
+                       ("calibrated full model", out),
+                       ("calibrated, unweighted", u["lambda_fit"]), ("default full model", out["lambda_fit_default"])):
+        if fit and fit.get("lambda0") is not None:
+            print(f"lambda fit, {label + ':':<24} lambda0 = {fit['lambda0']:6.2f} +- {fit['lambda0_err']:.2f}, "
+                  f"lambda1 = {fit['lambda1']:6.2f} +- {fit['lambda1_err']:.2f} 1/s")
+        else:
+            print(f"lambda fit, {label + ':':<24} fewer than 3 flights with the closed form's shape")
+    return 0
+
+
 def _demo(args: argparse.Namespace) -> int:
     from beermat_fmi.demo import run_demo
     report = run_demo(args.out, build_dir=args.build)
@@ -500,6 +546,31 @@ def build_parser() -> argparse.ArgumentParser:
                       help="fly the result through the full-model FMU as an independent check")
     full.add_argument("--json", action="store_true", help="print the result as one JSON object (the last line of stdout)")
     full.set_defaults(func=_identify_full)
+
+    cal = sub.add_parser("calibrate", help="calibrate full-model coefficients to a per-flight table (lambda, t_i)",
+                         description="Throw the full model as each set of the table was thrown (the treadmills' "
+                                     "v0, omega0, flat from --height), fit the closed form y(t) to its flight as "
+                                     "'identify flight' does, and adjust --coefficients until the simulated lambda "
+                                     "and t_i match the table's: weighted by the table's errors and, separately, "
+                                     "unweighted in lambda as the paper fitted lambda0, lambda1. Prints the per-set "
+                                     "comparison, the coefficients with errors, chi2/dof and the lambda0, lambda1 "
+                                     "of the calibrated model. A few minutes.")
+    cal.add_argument("--table", metavar="FILE",
+                     help="CSV with columns fit, set, lambda_per_s, lambda_err_per_s, t_i_s, t_i_err_s, u_l_rpm, "
+                          "u_r_rpm (default: the paper's tables)")
+    cal.add_argument("--coefficients", default="c_magnus,c_lever,c_dyn", metavar="NAME,...",
+                     help="aerodynamic coefficients to calibrate (default c_magnus,c_lever,c_dyn)")
+    cal.add_argument("--height", type=float, default=0.98, help="launch height, m (default 0.98: the paper's table)")
+    cal.add_argument("--tilt", type=float, default=0.0,
+                     help="initial tilt of the spin axis about the flight direction, degrees (default 0: the "
+                          "apparatus's horizontal guides)")
+    cal.add_argument("--fps", type=float, default=500.0, help="frame rate of the simulated film, 1/s (default 500)")
+    cal.add_argument("--window", type=float, help="filmed time from the launch, s (default: until the landing)")
+    cal.add_argument("--grid", type=int, default=3,
+                     help="start values per coefficient on the start grid (default 3; 1: start at the defaults)")
+    cal.add_argument("--plot", metavar="FILE.png", help="lambda against (v0/omega0)^2: table, default, calibrated")
+    cal.add_argument("--json", action="store_true", help="print the result as one JSON object (the last line of stdout)")
+    cal.set_defaults(func=_calibrate)
 
     demo = sub.add_parser("demo", help="the main job: build, fly the paper's beer mat (ME and CS), fit, plot",
                           description="Build the FMUs if needed, fly set 1 through FMPy in ME and CS, identify "

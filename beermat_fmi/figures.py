@@ -100,6 +100,50 @@ def y_of_t_figure(noise: float = 0.0025, seed: int = 1):
     return fig
 
 
+def calibration_figure(cal):
+    """lambda against (v0/omega0)^2: the table, the full model with its default and with the calibrated
+    coefficients, and the paper's lambda fit to the table and to the calibrated model (a Calibration)."""
+    from beermat_fmi.model.effective import decay_rate_approx
+    from beermat_fmi.model import Disk
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(7.5, 4.8))
+    x2 = cal.ratios ** 2
+    lam = np.array([r.lam for r in cal.rows])
+    ax.errorbar(x2, lam, yerr=[r.lam_err for r in cal.rows], fmt="o", ms=4, color="k", capsize=3,
+                label="the table (measured)", zorder=3)
+    ax.plot(x2, cal.default[:, 0], "x", color="C3", ms=7,
+            label="full model, default coefficients (" + ", ".join(f"{n} = {v:.3g}" for n, v in cal.base.items()) + ")")
+    ax.plot(x2, cal.weighted.simulated[:, 0], "s", mfc="none", color="C0", ms=7,
+            label="full model, calibrated (" + ", ".join(f"{n} = {v:.3g}" for n, v in cal.weighted.values.items())
+            + f"; χ²/dof = {cal.weighted.chi2_dof:.3g})")
+    grid = np.linspace(0, 1.05 * x2.max(), 200)
+    disk = Disk()
+    for key, color, what in (("measured", "k", "table"), ("calibrated", "C0", "calibrated model")):
+        fit = cal.lambda_fits()[key]
+        if fit:
+            line = decay_rate_approx(fit["lambda0"], fit["lambda1"], disk.m, disk.r, 1.25, np.sqrt(grid), 1.0)
+            ax.plot(grid, np.asarray(line).ravel(), "-" if key == "measured" else "--", color=color, lw=1,
+                    label=f"λ fit to the {what}: λ₀ = {fit['lambda0']:.1f} ± {fit['lambda0_err']:.1f}, "
+                          f"λ₁ = {fit['lambda1']:.1f} ± {fit['lambda1_err']:.1f} s⁻¹")
+    top = 1.3 * max(lam.max(), np.nanmax(cal.weighted.simulated[:, 0]))
+    ax.set_ylim(0, top)
+    ax.set_xlabel("(v₀/ω₀)² / m²")
+    ax.set_ylabel("λ = log 2 / τ / s⁻¹")
+    ax.set_title("Calibrating the full model to the per-flight table (points above the frame: off scale)", fontsize=9)
+    ax.legend(fontsize=7, loc="upper left")
+    fig.tight_layout()
+    return fig
+
+
+def write_calibration_figure(cal, path: str | Path) -> Path:
+    """calibration_figure(cal) as a PNG at path."""
+    plt = _pyplot()
+    fig = calibration_figure(cal)
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+    return Path(path)
+
+
 FIGURES = {"orientation_experiments.png": orientation_figure, "lambda_fit.png": lambda_figure,
            "y_of_t.png": y_of_t_figure}
 
