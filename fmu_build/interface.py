@@ -208,7 +208,11 @@ def full_interface() -> FmuInterface:
                        "(the chart changes where it falls through 0), 1 once landed"))
     settings = _common_settings(dict([_FLOOR_EVENT, chart_event])) + [
         Variable("laminar", "String", "parameter", "fixed", "option", spec.n_p - 1, "invariant", "",
-                 "laminar damping: invariant (torque, chart-free; default) or paper (the appendix literally)",
+                 "laminar damping: invariant (torque, chart-free; default) or paper (the appendix literally; not a "
+                 "torque, so its flight depends on where the charts switch: 0.6 deg in the axis and 5 cm "
+                 "over 6 s between two valid switching thresholds, see 'beermat-fmi check'; in Model Exchange "
+                 "the chart changes only at the importer's events and communication points, so there it also "
+                 "depends on the importer's step)",
                  initial="exact", options=LAMINAR),
         Variable("chart", "Int32", "output", "discrete", "chart", 0, None, "",
                  "coordinate chart of the angles: 0 x, 1 y, 2 z", initial="calculated")]
