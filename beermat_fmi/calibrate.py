@@ -14,14 +14,18 @@ takes them by forward differences of the whole chain -- compiled full model (rto
 coefficients comes from that Jacobian at the optimum (the inner fits' dependence included) and is scaled
 by chi2/dof, as the paper scaled its lambda0, lambda1 errors by RSS/dof. A start is picked on a coarse
 grid first: the chain is not convex, and flights far from the closed form's shape make the inner fit
-fail (those rows then count as a fixed penalty).
+fail (such a row counts as a 100 % miss of its lambda and t_i).
 """
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import itertools
 import math
+import multiprocessing
+import os
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -36,15 +40,15 @@ from beermat_fmi.throws import LAUNCH_HEIGHT, rpm_to_throw
 #: lift's lever arm (the tilt torque) and the dynamic laminar damping of the axis (spin-dependent)
 DEFAULT_COEFFICIENTS = ("c_magnus", "c_lever", "c_dyn")
 TABLE_COLUMNS = ("fit", "set", "lambda_per_s", "lambda_err_per_s", "t_i_s", "t_i_err_s", "u_l_rpm", "u_r_rpm")
-FAILED = 30.0            # residual (in units of the row's errors, or 1/s unweighted) of a row whose fit failed
 RTOL, ATOL = 1e-9, 1e-12
 DIFF_STEP = 1e-4
 MAX_NFEV = 25            # outer iterations' function evaluations (the Jacobian's are extra)
 #: what the verdict says the model lacks where it cannot reproduce a table
 MISSING_PHYSICS = ("The full model has no counterpart of the effective theory's c_rot term (the tilt torque "
-                   "~ rho r A^2 omega0^2, which the paper added a posteriori to match these data): the table's "
-                   "lambda depends on v0/omega0 alone, as the effective theory's lambda(v0/omega0), while the full "
-                   "model's (lift, drag, Magnus force, laminar damping) falls as the spin grows at equal v0/omega0")
+                   "~ rho r A^2 omega0^2, which the paper added a posteriori to match these data): at equal "
+                   "v0/omega0 the table's lambda hardly depends on the spin, as the effective theory's "
+                   "lambda(v0/omega0) says, while the full model's (lift, drag, Magnus force, laminar damping) "
+                   "changes with it")
 
 
 class CalibrationError(ValueError):
@@ -136,8 +140,13 @@ class Launch:
 def simulated_fit(params: FullParameters, u_l: float, u_r: float, launch: Launch = Launch()):
     """The closed-form fit (identify.fit_flight) of the full model's y(t) for a set, or None where the
     fit fails or ends on a bound of its range (the flight does not have the closed form's shape)."""
-    from beermat_fmi.integrate import fly
     v0, omega0 = rpm_to_throw(u_l, u_r, disk_radius=params.disk.r)
+    return throw_fit(params, v0, omega0, launch)
+
+
+def throw_fit(params: FullParameters, v0: float, omega0: float, launch: Launch = Launch()):
+    """simulated_fit for a throw given by v0 (m/s) and omega0 (rad/s)."""
+    from beermat_fmi.integrate import fly
     t_end = 10.0 if launch.window is None else launch.window
     t_eval = np.arange(int(t_end * launch.fps) + 1) / launch.fps
     try:
@@ -155,20 +164,23 @@ def simulated_fit(params: FullParameters, u_l: float, u_r: float, launch: Launch
     return None if fit.at_bounds else fit          # tau or t_i on a bound: the shape is not the closed form's
 
 
-def simulate_table(params: FullParameters, rows: list[TableRow], launch: Launch = Launch()) -> np.ndarray:
+def _set_fit(flat: dict, u_l: float, u_r: float, launch: Launch) -> tuple:
+    """(lambda, t_i) of one set, NaN where the fit fails (a process pool's task: plain arguments)."""
+    fit = simulated_fit(FullParameters().replace(**flat), u_l, u_r, launch)
+    return (math.nan, math.nan) if fit is None else (fit.lam, fit.t_i)
+
+
+def simulate_table(params: FullParameters, rows: list[TableRow], launch: Launch = Launch(), pool=None) -> np.ndarray:
     """(lambda 1/s, t_i s) of every row as the full model flies it (NaN where the inner fit fails);
-    rows of one set are flown once."""
-    fits = {}
-    for row in rows:
-        key = (row.u_l, row.u_r)
-        if key not in fits:
-            fits[key] = simulated_fit(params, row.u_l, row.u_r, launch)
-    out = np.full((len(rows), 2), np.nan)
-    for k, row in enumerate(rows):
-        fit = fits[(row.u_l, row.u_r)]
-        if fit is not None:
-            out[k] = fit.lam, fit.t_i
-    return out
+    rows of one set are flown once, on pool (a concurrent.futures executor) if given."""
+    keys = list(dict.fromkeys((row.u_l, row.u_r) for row in rows))
+    flat = params.flat()
+    if pool is None:
+        fits = [_set_fit(flat, u_l, u_r, launch) for u_l, u_r in keys]
+    else:
+        fits = list(pool.map(_set_fit, *zip(*[(flat, u_l, u_r, launch) for u_l, u_r in keys])))
+    by_set = dict(zip(keys, fits))
+    return np.array([by_set[(row.u_l, row.u_r)] for row in rows], float).reshape(len(rows), 2)
 
 
 def synthetic_rows(params: FullParameters, treadmills, *, lam_rel_err: float = 0.01, t_i_rel_err: float = 0.02,
@@ -201,29 +213,31 @@ def write_table(rows: list[TableRow], path: str | Path) -> Path:
 
 
 def _residuals(sim: np.ndarray, rows: list[TableRow], weighted: bool) -> np.ndarray:
+    """Residuals of the simulated (lambda, t_i) against the rows; a row whose inner fit failed counts as
+    a 100 % miss (simulated 0): worse than any row that keeps the closed form's shape within a factor 2."""
+    sim = np.where(np.isfinite(sim), sim, 0.0)
     lam = np.array([r.lam for r in rows])
     if weighted:
-        r = np.concatenate([(sim[:, 0] - lam) / np.array([r.lam_err for r in rows]),
-                            (sim[:, 1] - np.array([r.t_i for r in rows])) / np.array([r.t_i_err for r in rows])])
-    else:                                   # the paper's lambda fit: the lambda residuals alone, in 1/s
-        r = sim[:, 0] - lam
-    return np.where(np.isfinite(r), r, FAILED)
+        return np.concatenate([(sim[:, 0] - lam) / np.array([r.lam_err for r in rows]),
+                               (sim[:, 1] - np.array([r.t_i for r in rows])) / np.array([r.t_i_err for r in rows])])
+    return sim[:, 0] - lam                  # the paper's lambda fit: the lambda residuals alone, in 1/s
 
 
 @dataclass
 class OuterFit:
     """One least-squares calibration (weighted or not)."""
     values: dict                    # name -> calibrated value
-    errors: dict                    # name -> standard error (covariance scaled by chi2/dof)
+    errors: dict                    # name -> standard error (covariance scaled by chi2/dof); None on a bound
     cov: np.ndarray
     chi2_dof: float                 # weighted: chi2/dof; unweighted: RSS/dof in (1/s)^2
     dof: int
     simulated: np.ndarray           # (lambda, t_i) per row at the calibrated values
     evaluations: int
     undetermined: list = field(default_factory=list)
+    at_bounds: list = field(default_factory=list)    # held on a bound of its range (no error)
 
 
-def _fit(rows, names, base, launch, weighted, lower, upper, grid, progress) -> OuterFit:
+def _fit(rows, names, base, launch, weighted, lower, upper, grid, progress, pool, max_nfev) -> OuterFit:
     from scipy.optimize import least_squares
     count = [0]
 
@@ -231,27 +245,30 @@ def _fit(rows, names, base, launch, weighted, lower, upper, grid, progress) -> O
         count[0] += 1
         if progress is not None:
             progress(1)
-        return simulate_table(base.replace(**dict(zip(names, map(float, q)))), rows, launch)
+        return simulate_table(base.replace(**dict(zip(names, map(float, q)))), rows, launch, pool)
 
     def residuals(q):
         return _residuals(simulate(q), rows, weighted)
     start = min(grid, key=lambda q: float(np.sum(residuals(np.array(q)) ** 2)))
     scale = np.maximum(np.abs(start), 1e-2)
     sol = least_squares(residuals, np.array(start, float), bounds=(lower, upper), x_scale=scale,
-                        diff_step=DIFF_STEP, method="trf", xtol=1e-8, ftol=1e-10, max_nfev=MAX_NFEV)
+                        diff_step=DIFF_STEP, method="trf", xtol=1e-8, ftol=1e-10, max_nfev=max_nfev)
     r, J = sol.fun, sol.jac
-    dof = max(r.size - len(names), 1)
+    span = np.where(np.isfinite(upper), upper - lower, np.abs(sol.x) + 1.0)
+    bound = (sol.x - lower <= 1e-6 * span) | (upper - sol.x <= 1e-6 * span)
+    free = ~bound
+    dof = max(r.size - int(free.sum()), 1)
     chi2_dof = float(r @ r / dof)
-    try:
-        cov = np.linalg.pinv(J.T @ J) * chi2_dof
-    except np.linalg.LinAlgError:
-        cov = np.full((len(names),) * 2, np.inf)
+    cov = np.full((len(names),) * 2, np.nan)      # a coefficient on its bound has no error (held there)
+    Jf = J[:, free]
+    cov[np.ix_(free, free)] = np.linalg.pinv(Jf.T @ Jf) * chi2_dof
     err = np.sqrt(np.maximum(np.diag(cov), 0))
     column = np.linalg.norm(J, axis=0)
-    undetermined = [n for n, c, e, v in zip(names, column, err, sol.x)
-                    if c == 0 or not np.isfinite(e) or e > max(abs(v), 1e-3)]
-    return OuterFit(dict(zip(names, map(float, sol.x))), dict(zip(names, map(float, err))), cov, chi2_dof, dof,
-                    simulate(sol.x), count[0], undetermined)
+    undetermined = [n for n, c, e, v, f in zip(names, column, err, sol.x, free)
+                    if f and (c == 0 or not np.isfinite(e) or e > max(abs(v), 1e-3))]
+    return OuterFit(dict(zip(names, map(float, sol.x))),
+                    {n: (float(e) if f else None) for n, e, f in zip(names, err, free)}, cov, chi2_dof, dof,
+                    simulate(sol.x), count[0], undetermined, [n for n, b in zip(names, bound) if b])
 
 
 def _lambda_fit(ratio, lam) -> dict | None:
@@ -271,6 +288,7 @@ class Calibration:
     base: dict                          # the base's values of the calibrated coefficients
     ratios: np.ndarray                  # v0/omega0 per row (m)
     launch: Launch
+    omega0: np.ndarray                  # spin per row (rad/s)
 
     def lambda_fits(self) -> dict:
         """The paper's lambda(v0/omega0) fit (unweighted) to the measured and to the simulated lambda."""
@@ -292,13 +310,46 @@ class Calibration:
         if off:
             out.append(f"no choice of {', '.join(w.values)} reproduces the table within its errors "
                        f"(chi2/dof = {w.chi2_dof:.3g}): {len(off)} of {len(self.rows)} rows are off by more than "
-                       f"3 errors: " + "; ".join(off) + ". " + MISSING_PHYSICS)
+                       f"3 errors: " + "; ".join(off))
+            out += self._spin_dependence()
         failed = [r.fit for r, s in zip(self.rows, w.simulated) if not np.all(np.isfinite(s))]
         if failed:
             out.append(f"the calibrated model's flights of row(s) {', '.join(failed)} do not have the closed "
                        "form's shape (the y(t) fit fails)")
+        for n in w.at_bounds:
+            out.append(f"{n} ends on a bound of its range ({w.values[n]:.3g}): the table asks for a value beyond "
+                       "it; held there, without an error")
         if w.undetermined:
             out.append(f"the table does not determine {', '.join(w.undetermined)} (error larger than the value)")
+        return out
+
+    def _spin_dependence(self) -> list[str]:
+        """Rows of (nearly) equal v0/omega0 thrown at different spins: where the table's lambda hardly
+        changes with the spin but the calibrated model's does, say so with the numbers."""
+        out = []
+        omega = self.omega0
+        groups, current = [], []
+        for i in np.argsort(self.ratios):
+            if current and self.ratios[i] > 1.05 * self.ratios[current[0]]:
+                groups.append(current)
+                current = []
+            current.append(int(i))
+        groups.append(current)
+        for g in groups:
+            omegas = {round(float(omega[i]), 1): i for i in g}       # one row per spin
+            if len(omegas) < 2:
+                continue
+            idx = [omegas[w] for w in sorted(omegas)]
+            meas = np.array([self.rows[i].lam for i in idx])
+            sim = self.weighted.simulated[idx, 0]
+            if not np.all(np.isfinite(sim)):
+                continue
+            spread_meas, spread_sim = meas.max() / meas.min(), sim.max() / sim.min()
+            if spread_sim > 1.2 * spread_meas:
+                out.append(f"at v0/omega0 = {self.ratios[idx[0]]:.3f} m, omega0 = "
+                           + ", ".join(f"{w:g}" for w in sorted(omegas)) + " rad/s: the table's lambda "
+                           + ", ".join(f"{v:.2f}" for v in meas) + " 1/s, the calibrated model's "
+                           + ", ".join(f"{v:.2f}" for v in sim) + " 1/s. " + MISSING_PHYSICS)
         return out
 
     def as_dict(self) -> dict:
@@ -339,13 +390,14 @@ def _correlation(cov: np.ndarray) -> list:
 
 def calibrate(rows: list[TableRow] | None = None, names=DEFAULT_COEFFICIENTS, *,
               base: FullParameters | None = None, launch: Launch = Launch(), grid_points: int = 3,
-              unweighted: bool = True, progress=None) -> Calibration:
+              unweighted: bool = True, workers: int | None = None, progress=None) -> Calibration:
     """Calibrate the named full-model coefficients to the table rows (default: the paper's), weighted by
     the rows' errors and, separately, unweighted in lambda as the paper fitted lambda0, lambda1.
 
-    The start is the best point of a grid of grid_points values per coefficient (0.25x .. 2x the base's
+    The start is the best point of a grid of grid_points values per coefficient (0.1x .. 2x the base's
     value, or 0 .. 1 where it is 0); progress(1) is called after every simulated table. unweighted=False
-    skips the unweighted calibration.
+    skips the unweighted calibration. The sets of a table are flown on ``workers`` processes (default: one
+    per core; 1: in this process).
     """
     rows = paper_rows() if rows is None else list(rows)
     base = FullParameters() if base is None else base
@@ -363,12 +415,100 @@ def calibrate(rows: list[TableRow] | None = None, names=DEFAULT_COEFFICIENTS, *,
     lower = np.zeros(len(names))
     upper = np.array([math.pi / 2 if n.startswith("alpha") else np.inf for n in names])
     axes = [[flat[n]] if grid_points == 1 else
-            (list(np.geomspace(0.25 * flat[n], 2 * flat[n], grid_points)) if flat[n] > 0
+            (list(np.geomspace(0.1 * flat[n], 2 * flat[n], grid_points)) if flat[n] > 0
              else list(np.linspace(0, 1, grid_points))) for n in names]
     grid = [np.minimum(q, np.where(np.isfinite(upper), upper, np.inf)) for q in itertools.product(*axes)]
-    ratios = np.array([np.divide(*rpm_to_throw(r.u_l, r.u_r, disk_radius=base.disk.r)) for r in rows])
-    default = simulate_table(base, rows, launch)
-    weighted = _fit(rows, names, base, launch, True, lower, upper, grid, progress)
-    plain = _fit(rows, names, base, launch, False, lower, upper, [np.array(list(weighted.values.values()))],
-                 progress) if unweighted else None
-    return Calibration(rows, weighted, plain, default, {n: flat[n] for n in names}, ratios, launch)
+    throws = np.array([rpm_to_throw(r.u_l, r.u_r, disk_radius=base.disk.r) for r in rows])
+    ratios = throws[:, 0] / throws[:, 1]
+    workers = (os.cpu_count() or 1) if workers is None else int(workers)
+    if workers < 1:
+        raise CalibrationError(f"workers must be >= 1, got {workers}")
+    with contextlib.ExitStack() as stack:
+        pool = None
+        if workers > 1 and len({(r.u_l, r.u_r) for r in rows}) > 1:
+            pool = stack.enter_context(ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")))
+        default = simulate_table(base, rows, launch, pool)
+        weighted = _fit(rows, names, base, launch, True, lower, upper, grid, progress, pool, MAX_NFEV)
+        plain = _fit(rows, names, base, launch, False, lower, upper, [np.array(list(weighted.values.values()))],
+                     progress, pool, MAX_NFEV // 2) if unweighted else None
+    return Calibration(rows, weighted, plain, default, {n: flat[n] for n in names}, ratios, launch, throws[:, 1])
+
+
+# ---- the calibrated coefficients as a product: predictions with the full model -----------------------
+
+@dataclass(frozen=True)
+class CalibratedCoefficients:
+    """Coefficients with their standard errors and correlation matrix (order of values)."""
+    values: dict
+    errors: dict
+    correlation: tuple
+    source: str
+
+    def covariance(self) -> np.ndarray:
+        e = np.array([self.errors[n] for n in self.values])
+        return np.array(self.correlation, float) * np.outer(e, e)
+
+    @classmethod
+    def shipped(cls) -> "CalibratedCoefficients":
+        """The preset beer_mat_calibrated's coefficients (the paper's table, weighted calibration)."""
+        from beermat_fmi.model import preset
+        p = preset("beer_mat_calibrated")
+        return cls(dict(p.coefficients), dict(p.coefficient_errors), p.coefficient_correlation,
+                   "the preset beer_mat_calibrated: calibrated to the paper's table")
+
+    @classmethod
+    def from_json(cls, path: str | Path) -> "CalibratedCoefficients":
+        """From the JSON of `beermat-fmi calibrate --json` (coefficients, coefficients_err, correlation)."""
+        import json
+        path = Path(path)
+        try:
+            data = json.loads(path.read_text().strip().splitlines()[-1])
+        except FileNotFoundError:
+            raise CalibrationError(f"no calibration file {path}") from None
+        except (json.JSONDecodeError, IndexError):
+            raise CalibrationError(f"{path}: not the JSON of 'beermat-fmi calibrate --json'") from None
+        if not isinstance(data, dict) or not {"coefficients", "coefficients_err", "correlation"} <= set(data):
+            raise CalibrationError(f"{path}: needs coefficients, coefficients_err and correlation "
+                                   "(the output of 'beermat-fmi calibrate --json')")
+        values, errors = data["coefficients"], data["coefficients_err"]
+        names = list(values)
+        valid = set(FullParameters().aerodynamics.field_names())
+        for n in names:
+            if n not in valid:
+                raise CalibrationError(f"{path}: {n!r} is not an aerodynamic coefficient")
+            if errors.get(n, 0.0) is None:          # held on a bound: no error
+                errors[n] = 0.0
+            for what, v in (("value", values[n]), ("error", errors.get(n))):
+                if not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+                    raise CalibrationError(f"{path}: the {what} of {n} must be a number >= 0, got {v!r}")
+        corr = np.array([[0.0 if c is None else c for c in row] for row in data["correlation"]], float)
+        if corr.shape != (len(names), len(names)):
+            raise CalibrationError(f"{path}: correlation must be {len(names)} x {len(names)}")
+        return cls({n: float(values[n]) for n in names}, {n: float(errors[n]) for n in names},
+                   tuple(map(tuple, corr)), f"the calibration in {path.name}")
+
+
+def predict_full(disk, v0: float, omega0: float, height: float, coefficients: CalibratedCoefficients) -> dict:
+    """tau = log 2 / lambda and t_i of a throw flown by the full model with the calibrated coefficients
+    (the disk's m, r, d; the other parameters the defaults), fitted by the closed form as the calibration
+    does, with standard errors from the coefficients' covariance (forward differences, linear propagation).
+    tau is None where the flight does not have the closed form's shape."""
+    params = FullParameters(disk=disk).replace(**coefficients.values)
+    launch = Launch(height=height)
+    out = {"model": "full", "coefficients": coefficients.values, "coefficients_from": coefficients.source,
+           "v0": v0, "omega0": omega0, "h": height}
+    fit = throw_fit(params, v0, omega0, launch)
+    if fit is None:
+        return {**out, "tau": None, "tau_err": None, "lambda": None, "lambda_err": None, "t_i": None,
+                "note": "the full model's flight does not have the closed form's shape: no tau"}
+    grads = []
+    for name, value in coefficients.values.items():
+        step = 10 * DIFF_STEP * max(abs(value), 1e-2)
+        moved = throw_fit(params.replace(**{name: value + step}), v0, omega0, launch)
+        grads.append(np.nan if moved is None else (moved.tau - fit.tau) / step)
+    g = np.array(grads)
+    var = float(g @ coefficients.covariance() @ g) if np.all(np.isfinite(g)) else math.nan
+    tau_err = math.sqrt(var) if var >= 0 else math.nan
+    return {**out, "tau": fit.tau, "tau_err": None if not math.isfinite(tau_err) else tau_err,
+            "lambda": fit.lam, "lambda_err": None if not math.isfinite(tau_err) else fit.lam * tau_err / fit.tau,
+            "t_i": fit.t_i}

@@ -160,6 +160,8 @@ def _predict(args: argparse.Namespace) -> int:
     else:
         lambdas = Lambdas(PAPER_LAMBDA0 if args.lambda0 is None else args.lambda0,
                           PAPER_LAMBDA1 if args.lambda1 is None else args.lambda1, source="given (no errors)")
+    if args.model == "full" and (args.all or args.v0 is None and args.mass is not None):
+        raise ValueError("--model full predicts the tau of one throw: give a --preset, or --v0 and --omega0")
     if args.all:
         rows = prediction_table(lambdas, args.rho)
         if args.json:
@@ -174,7 +176,8 @@ def _predict(args: argparse.Namespace) -> int:
     if args.mass is not None or args.radius is not None:
         if args.mass is None or args.radius is None:
             raise ValueError("give both --mass and --radius (or a --preset)")
-        disk, name = Disk(m=args.mass, r=args.radius), "custom"
+        disk, name = Disk(m=args.mass, r=args.radius, **({} if args.thickness is None else {"d": args.thickness})), \
+            "custom"
     else:
         chosen = preset(args.preset)
         disk, name = chosen.disk, args.preset
@@ -182,6 +185,8 @@ def _predict(args: argparse.Namespace) -> int:
             args.v0, args.omega0 = chosen.throw.v0, chosen.throw.omega0
         _warn("predict", [f"preset {name}: {w}" for w in chosen.validity()])
     out = prediction(disk, name, args.v0, args.omega0, lambdas, args.rho)
+    if args.model == "full":
+        return _predict_full(args, disk, name, out)
     if args.json:
         print(json.dumps(out))
         return 0
@@ -192,6 +197,36 @@ def _predict(args: argparse.Namespace) -> int:
     if args.v0 is not None:
         print(f"throw v0 = {args.v0:.3g} m/s, omega0 = {args.omega0:.3g} rad/s: lambda = {out['lambda']:.3g} +- "
               f"{out['lambda_err']:.2g} 1/s, tau = {out['tau']:.3f} s (1 sigma: {_interval(out['tau_interval'])} s)")
+    return 0
+
+
+def _predict_full(args: argparse.Namespace, disk, name: str, effective: dict) -> int:
+    """predict --model full: the throw flown by the calibrated full model, next to the effective theory."""
+    from beermat_fmi.calibrate import CalibratedCoefficients, predict_full
+    from beermat_fmi.model import preset
+    coefficients = (CalibratedCoefficients.from_json(args.calibration) if args.calibration
+                    else CalibratedCoefficients.shipped())
+    from beermat_fmi.throws import LAUNCH_HEIGHT
+    height = args.height if args.height is not None else (
+        preset(args.preset).throw.h if args.mass is None else LAUNCH_HEIGHT)
+    full = predict_full(disk, args.v0, args.omega0, height, coefficients)
+    out = {**full, "disk": name, "m": disk.m, "r": disk.r, "d": disk.d, "effective": effective}
+    if args.json:
+        print(json.dumps(out))
+        return 0
+    print(f"{name}: m = {disk.m:.4g} kg, r = {disk.r:.4g} m, d = {disk.d:.4g} m; throw v0 = {args.v0:.3g} m/s, "
+          f"omega0 = {args.omega0:.3g} rad/s from {height:.3g} m")
+    print("full model (" + ", ".join(f"{n} = {v:.4g}" for n, v in coefficients.values.items())
+          + f"; {coefficients.source}):")
+    if full["tau"] is None:
+        print(f"  {full['note']}")
+    else:
+        err = "" if full["tau_err"] is None else f" +- {full['tau_err']:.2g}"
+        print(f"  tau = {full['tau']:.3f}{err} s (lambda = {full['lambda']:.3g} 1/s, t_i = {full['t_i']:.3f} s; the "
+              "error from the coefficients' covariance)")
+    print(f"effective theory (lambda0 = {effective['lambda0']:.3g} +- {effective['lambda0_err']:.2g}, lambda1 = "
+          f"{effective['lambda1']:.3g} +- {effective['lambda1_err']:.2g} 1/s): tau = {effective['tau']:.3f} +- "
+          f"{effective['tau_err']:.2g} s")
     return 0
 
 
@@ -341,7 +376,7 @@ def _calibrate(args: argparse.Namespace) -> int:
     names = [n.strip() for n in args.coefficients.split(",") if n.strip()]
     launch = Launch(height=args.height, theta0=math.radians(args.tilt), fps=args.fps, window=args.window)
     with bar(desc="calibrate: simulated tables", unit="table") as b:
-        cal = calibrate(rows, names, launch=launch, grid_points=args.grid, progress=b.update)
+        cal = calibrate(rows, names, launch=launch, grid_points=args.grid, workers=args.workers, progress=b.update)
     out = cal.as_dict()
     if args.plot:
         from beermat_fmi.figures import write_calibration_figure
@@ -353,6 +388,9 @@ def _calibrate(args: argparse.Namespace) -> int:
 
     def num(v, fmt):
         return "failed" if v is None else format(v, fmt)
+
+    def pm(err):
+        return "(on its bound, held)" if err is None else f"+- {err:.2g}"
     print(f"{'fit':>4} {'v0/w0':>6}  {'lambda measured':>16} {'calibrated':>10} {'default':>8}   "
           f"{'t_i measured':>15} {'calibrated':>10} {'default':>8}")
     print(f"{'':>4} {'m':>6}  {'1/s':>16} {'':>10} {'':>8}   {'s':>15}")
@@ -363,11 +401,11 @@ def _calibrate(args: argparse.Namespace) -> int:
               f"{num(r['t_i_default'], '8.4f')}")
     print("calibrated (weighted by the table's errors; errors scaled by chi2/dof):")
     for n, v in out["coefficients"].items():
-        print(f"  {n:>12} = {v:.4g} +- {out['coefficients_err'][n]:.2g}   (default {out['default_coefficients'][n]:.4g})")
+        print(f"  {n:>12} = {v:.4g} {pm(out['coefficients_err'][n])}   (default {out['default_coefficients'][n]:.4g})")
     print(f"  chi2/dof = {out['chi2_dof']:.3g} ({out['dof']} dof)")
-    u = out["unweighted"]
+    u = out["unweighted"] or {"coefficients": {}, "coefficients_err": {}, "rss_dof": math.nan, "lambda_fit": None}
     print("calibrated (unweighted lambda, as the paper fitted lambda0, lambda1): "
-          + ", ".join(f"{n} = {v:.4g} +- {u['coefficients_err'][n]:.2g}" for n, v in u["coefficients"].items())
+          + ", ".join(f"{n} = {v:.4g} {pm(u['coefficients_err'][n])}" for n, v in u["coefficients"].items())
           + f"; rms {math.sqrt(u['rss_dof']):.3g} 1/s")
     for label, fit in (("measured (the table)", out["lambda_fit_measured"]),
                        ("calibrated full model", out),
@@ -440,7 +478,8 @@ def build_parser() -> argparse.ArgumentParser:
                      help="cs: Co-Simulation, the FMU's embedded solvers (default); me: Model Exchange, FMPy's solver")
     sim.add_argument("--fmi-version", choices=("2", "3"), default="3", help="FMI version of the FMU (default 3)")
     sim.add_argument("--preset", help="a disk and its typical throw: m, r, d and the launch (v0 along x, the spin, "
-                     "the height); beer_mat (the paper's set 1), playing_card, cd, frisbee, discus; --rpm and "
+                     "the height); beer_mat (the paper's set 1), beer_mat_calibrated (also the full model's calibrated "
+                     "c_magnus, c_lever, c_dyn: see 'calibrate'), playing_card, cd, frisbee, discus; --rpm and "
                      "--set override")
     sim.add_argument("--set", action="append", metavar="NAME=VALUE", help="a parameter or start value (repeatable)")
     sim.add_argument("--stop-time", type=float, default=2.0, help="s (default 2)")
@@ -464,7 +503,7 @@ def build_parser() -> argparse.ArgumentParser:
                           description="tau_max = log 2 / lambda(v0/omega0 -> 0) from lambda0, and tau of a throw.")
     pred.add_argument("--preset", default="beer_mat",
                       help="a disk and its typical throw (used unless --v0, --omega0): beer_mat (default), "
-                           "playing_card, cd, frisbee, discus")
+                           "beer_mat_calibrated, playing_card, cd, frisbee, discus")
     pred.add_argument("--mass", type=float, help="kg (with --radius, instead of a preset)")
     pred.add_argument("--radius", type=float, help="m")
     pred.add_argument("--v0", type=float, help="m/s: also lambda and tau of this throw (with --omega0)")
@@ -475,6 +514,14 @@ def build_parser() -> argparse.ArgumentParser:
     pred.add_argument("--fit", metavar="FIT.json",
                       help="lambda0, lambda1 from the JSON of 'identify lambda|effective --json'")
     pred.add_argument("--all", action="store_true", help="table of every preset")
+    pred.add_argument("--model", choices=("effective", "full"), default="effective",
+                      help="effective: the effective theory's formula (default); full: also fly the throw with "
+                           "the calibrated full model (the beer_mat_calibrated preset's coefficients, or "
+                           "--calibration) and fit the closed form to its y(t)")
+    pred.add_argument("--calibration", metavar="CAL.json", help="coefficients from 'beermat-fmi calibrate --json' "
+                      "(--model full)")
+    pred.add_argument("--thickness", type=float, help="m (with --mass, --radius; default the beer mat's)")
+    pred.add_argument("--height", type=float, help="launch height, m (--model full; default the preset's)")
     pred.add_argument("--json", action="store_true", help="print the result as one JSON object (the last line of stdout)")
     pred.set_defaults(func=_predict)
 
@@ -568,6 +615,7 @@ def build_parser() -> argparse.ArgumentParser:
     cal.add_argument("--window", type=float, help="filmed time from the launch, s (default: until the landing)")
     cal.add_argument("--grid", type=int, default=3,
                      help="start values per coefficient on the start grid (default 3; 1: start at the defaults)")
+    cal.add_argument("--workers", type=int, help="processes flying the sets (default: one per core)")
     cal.add_argument("--plot", metavar="FILE.png", help="lambda against (v0/omega0)^2: table, default, calibrated")
     cal.add_argument("--json", action="store_true", help="print the result as one JSON object (the last line of stdout)")
     cal.set_defaults(func=_calibrate)

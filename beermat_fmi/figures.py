@@ -114,7 +114,7 @@ def calibration_figure(cal):
     ax.plot(x2, cal.default[:, 0], "x", color="C3", ms=7,
             label="full model, default coefficients (" + ", ".join(f"{n} = {v:.3g}" for n, v in cal.base.items()) + ")")
     ax.plot(x2, cal.weighted.simulated[:, 0], "s", mfc="none", color="C0", ms=7,
-            label="full model, calibrated (" + ", ".join(f"{n} = {v:.3g}" for n, v in cal.weighted.values.items())
+            label="full model, calibrated (" + ", ".join(f"{n} = {0 if abs(v) < 1e-12 else v:.3g}" for n, v in cal.weighted.values.items())
             + f"; χ²/dof = {cal.weighted.chi2_dof:.3g})")
     grid = np.linspace(0, 1.05 * x2.max(), 200)
     disk = Disk()

@@ -89,8 +89,9 @@ def prediction(disk: Disk, name: str = "", v0: float | None = None, omega0: floa
 
 
 def prediction_table(lambdas: Lambdas | None = None, rho: float = 1.25) -> list[dict]:
-    """tau_max (with its error and interval) for every preset."""
-    return [prediction(p.disk, name, lambdas=lambdas, rho=rho) for name, p in PRESETS.items()]
+    """tau_max (with its error and interval) for every preset's disk (a calibrated preset repeats its
+    disk's: the effective theory does not see the full model's coefficients)."""
+    return [prediction(p.disk, name, lambdas=lambdas, rho=rho) for name, p in PRESETS.items() if not p.coefficients]
 
 
 def fitted_lambdas(path: str | Path) -> Lambdas:

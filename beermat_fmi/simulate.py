@@ -221,7 +221,7 @@ def start_values(md, preset: str | None = None, values: dict | None = None, rpm=
         d, throw = chosen.disk, chosen.throw
         spin = "dpsi0" if "dpsi0" in variables else "omega0"
         given = {"m": d.m, "r": d.r, "d": d.d, "z0": throw.h, "vx0": throw.v0, "vy0": 0.0, "vz0": 0.0,
-                 spin: throw.omega0}
+                 spin: throw.omega0, **chosen.coefficients}
         out.update({k: v for k, v in given.items() if k in variables})
     values = dict(values or {})
     for name in values:

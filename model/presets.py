@@ -7,7 +7,7 @@ A preset's throw is launched along x with speed v0, spin omega0 about the uprigh
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from .parameters import Disk, ParameterError
 
@@ -37,6 +37,11 @@ class Preset:
     disk: Disk
     source: str
     throw: Throw
+    #: full-model coefficients that differ from the defaults (a calibrated preset), their standard errors
+    #: and correlation matrix (in the order of coefficients)
+    coefficients: dict = field(default_factory=dict)
+    coefficient_errors: dict = field(default_factory=dict)
+    coefficient_correlation: tuple = ()
 
     def validity(self) -> list[str]:
         """Where this preset leaves the conditions the paper measured and the model assumes (empty: none)."""
@@ -57,6 +62,18 @@ PRESETS: dict[str, Preset] = {p.name: p for p in (
            "the paper's beer mat (appendix 'Parameters used in the numerical simulation')",
            Throw(2.6179938779914944, 49.396110905499896, 0.98,
                  "the paper's set 1: the shooter at 5000/0 rpm (10 mm gears), from 0.98 m")),
+    Preset("beer_mat_calibrated", Disk(m=0.0059, r=0.053, d=0.0017),
+           "the paper's beer mat with the full model's c_magnus, c_lever, c_dyn calibrated to the paper's 13 "
+           "per-flight fits ('beermat-fmi calibrate', weighted by their errors; launched flat from 0.98 m, filmed "
+           "at 500 fps to the landing): c_magnus ends on its bound 0. It reproduces lambda(v0/omega0) -- "
+           "lambda0 = 11.1 +- 2.3, lambda1 = 11.5 +- 1.2 1/s against the measured 12.4 +- 1.5, 10.7 +- 0.7 -- "
+           "but not each flight (chi2/dof = 1.5e3): the full model has no counterpart of the effective theory's "
+           "c_rot term",
+           Throw(2.6179938779914944, 49.396110905499896, 0.98,
+                 "the paper's set 1: the shooter at 5000/0 rpm (10 mm gears), from 0.98 m"),
+           coefficients={"c_magnus": 0.0, "c_lever": 0.5947, "c_dyn": 0.3753},
+           coefficient_errors={"c_magnus": 0.0, "c_lever": 0.032, "c_dyn": 0.022},
+           coefficient_correlation=((1.0, 0.0, 0.0), (0.0, 1.0, -0.82), (0.0, -0.82, 1.0))),
     Preset("playing_card", Disk(m=0.0018, r=0.042, d=0.0003),
            "poker card 63 x 88 mm, 1.8 g, 0.3 mm; r of the disk of equal area (assumption)",
            Throw(10.0, 100.0, 1.5, "a hand flick: 10 m/s, 16 turns/s, from shoulder height (assumption)")),

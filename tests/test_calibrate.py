@@ -144,3 +144,86 @@ def test_calibrate_command_refuses_bad_input(tmp_path, args, message):
     proc = run("calibrate", *args, cwd=tmp_path)
     assert proc.returncode == 2 and message in proc.stderr and "Traceback" not in proc.stderr
     assert proc.stderr.count("\n") == 1
+
+
+@pytest.mark.slow
+def test_the_shipped_preset_is_the_calibrations_optimum():
+    """beer_mat_calibrated's coefficients sit at the weighted calibration's optimum on the paper's table (a
+    Gauss-Newton step from them is below a tenth of their errors; c_magnus on its bound 0, pushed below it),
+    and their errors and correlation are the Jacobian's."""
+    from beermat_fmi.model import preset
+    p = preset("beer_mat_calibrated")
+    rows, names = cal.paper_rows(), list(p.coefficients)
+    base = FullParameters().replace(**p.coefficients)
+
+    def residuals(values):
+        return cal._residuals(cal.simulate_table(base.replace(**dict(zip(names, values))), rows), rows, True)
+    q = np.array([p.coefficients[n] for n in names])
+    r = residuals(q)
+    J = np.empty((r.size, q.size))
+    for k in range(q.size):
+        h = 1e-4 * max(abs(q[k]), 1e-2)
+        up = q.copy()
+        up[k] += h
+        if q[k] == 0:                                         # one-sided on the bound
+            J[:, k] = (residuals(up) - r) / h
+        else:
+            down = q.copy()
+            down[k] -= h
+            J[:, k] = (residuals(up) - residuals(down)) / (2 * h)
+    assert q[names.index("c_magnus")] == 0 and (J[:, names.index("c_magnus")] @ r) > 0   # chi2 rises from 0
+    free = [k for k, n in enumerate(names) if n != "c_magnus"]
+    Jf = J[:, free]
+    step = -np.linalg.lstsq(Jf, r, rcond=None)[0]
+    chi2_dof = r @ r / (r.size - len(free))
+    cov = np.linalg.inv(Jf.T @ Jf) * chi2_dof
+    err = np.sqrt(np.diag(cov))
+    shipped = np.array([p.coefficient_errors[names[k]] for k in free])
+    assert np.all(np.abs(step) < 0.1 * err), (step, err)
+    assert err == pytest.approx(shipped, rel=0.1)
+    assert cov[0, 1] / (err[0] * err[1]) == pytest.approx(p.coefficient_correlation[free[0]][free[1]], abs=0.05)
+    import re
+    stated = float(re.search(r"chi2/dof = ([0-9.e+]+)", p.source).group(1))
+    assert chi2_dof == pytest.approx(stated, rel=0.1)
+
+
+@pytest.mark.slow
+def test_predict_full_flies_the_calibrated_model(tmp_path):
+    from beermat_fmi.model import Disk
+    from beermat_fmi.throws import rpm_to_throw
+    shipped = cal.CalibratedCoefficients.shipped()
+    v0, omega0 = rpm_to_throw(5000, 0)
+    out = cal.predict_full(Disk(), v0, omega0, 0.98, shipped)
+    direct = cal.simulated_fit(FullParameters().replace(**shipped.values), 5000, 0)     # the same throw
+    assert out["tau"] == pytest.approx(direct.tau, rel=1e-9) and out["t_i"] == pytest.approx(direct.t_i, rel=1e-9)
+    # the error: the tau of c_lever moved by its error, against linear propagation of that one coefficient
+    one = cal.CalibratedCoefficients(shipped.values, {n: (e if n == "c_lever" else 0.0)
+                                                      for n, e in shipped.errors.items()},
+                                     shipped.correlation, "c_lever only")
+    moved = cal.simulated_fit(FullParameters().replace(**{**shipped.values,
+                                                          "c_lever": shipped.values["c_lever"]
+                                                          + shipped.errors["c_lever"]}), 5000, 0)
+    assert cal.predict_full(Disk(), v0, omega0, 0.98, one)["tau_err"] == pytest.approx(
+        abs(moved.tau - direct.tau), rel=0.1)
+    proc = run("predict", "--model", "full", "--json", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    got = json.loads(proc.stdout)
+    assert got["tau"] == pytest.approx(out["tau"], rel=1e-9) and got["effective"]["tau"] > 0
+    assert got["coefficients"] == shipped.values
+    bad = run("predict", "--model", "full", "--all", cwd=tmp_path)
+    assert bad.returncode == 2 and "one throw" in bad.stderr
+    (tmp_path / "c.json").write_text('{"coefficients": {"c_lever": -1}, "coefficients_err": {"c_lever": 0.1}, '
+                                     '"correlation": [[1]]}')
+    bad = run("predict", "--model", "full", "--calibration", "c.json", cwd=tmp_path)
+    assert bad.returncode == 2 and "the value of c_lever must be a number >= 0" in bad.stderr
+
+
+@pytest.mark.slow
+def test_simulate_with_the_calibrated_preset_sets_its_coefficients(build_dir):
+    from beermat_fmi.model import preset
+    from beermat_fmi.simulate import simulate
+    r = simulate("full", preset="beer_mat_calibrated")
+    for name, value in preset("beer_mat_calibrated").coefficients.items():
+        assert r.start_values[name] == value
+    plain = simulate("full", preset="beer_mat")
+    assert "c_lever" not in plain.start_values and r.landing_time != pytest.approx(plain.landing_time, abs=1e-3)

@@ -83,13 +83,14 @@ def test_effective_constants_reproduce_the_papers_lambdas():
 
 
 def test_presets():
-    assert set(PRESETS) == {"beer_mat", "playing_card", "cd", "frisbee", "discus"}
+    assert set(PRESETS) == {"beer_mat", "beer_mat_calibrated", "playing_card", "cd", "frisbee", "discus"}
+    assert preset("beer_mat_calibrated").disk == Disk() and preset("beer_mat").coefficients == {}
     assert disk("beer_mat") == Disk()
     for p in PRESETS.values():
         assert p.disk.m > 0 and p.disk.r > 0 and p.source
     assert disk("discus").inertia == pytest.approx(2.0 * 0.11 ** 2 / 4)
     assert disk("cd").area == pytest.approx(math.pi * 0.06 ** 2)
-    with pytest.raises(ParameterError, match="unknown disk preset 'coaster'; valid: beer_mat, playing_card"):
+    with pytest.raises(ParameterError, match="unknown disk preset 'coaster'; valid: beer_mat, beer_mat_calibrated, playing_card"):
         preset("coaster")
 
 
