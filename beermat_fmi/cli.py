@@ -353,7 +353,7 @@ def _identify_full(args: argparse.Namespace) -> int:
     disk = _disk(args)
     base = FullParameters().replace(m=disk.m, r=disk.r)
     with ipopt_iterations("identify full: IPOPT iterations"):
-        fit = fit_full(flights, names, base=base)
+        fit = fit_full(flights, names, base=base, laminar=args.laminar, wind=args.wind)
     out = fit.as_dict()
     if args.check_fmu:
         out["fmu_check"] = fmu_forward_check(fit, flights)
@@ -362,7 +362,11 @@ def _identify_full(args: argparse.Namespace) -> int:
         return 0
     for name, value in fit.coefficients.items():
         print(f"{name:>13} = {value:.5g} +- {fit.errors[name]:.2g}")
-    print(f"sqrt(RSS/dof) = {1e3 * fit.rms:.2f} mm ({fit.iterations} iterations, chart {'xyz'[fit.chart]})")
+    if fit.wind:
+        print("         wind = (" + ", ".join(f"{fit.wind[n]:.3g} +- {fit.wind[n + '_err']:.2g}" for n in ("wind_x", "wind_y"))
+              + ", 0) m/s")
+    print(f"sqrt(RSS/dof) = {1e3 * fit.rms:.2f} mm ({fit.iterations} iterations; charts "
+          f"{', '.join('xyz'[c] for c in fit.charts)} by heading; laminar {fit.laminar})")
     for i, check in enumerate(out.get("fmu_check", [])):
         print(f"FMU flight {i + 1}: rms against the data {1e3 * check['rms_data']:.2f} mm, "
               f"largest distance from the fit {check['max_from_fit']:.2g} m")
@@ -589,6 +593,10 @@ def build_parser() -> argparse.ArgumentParser:
                       help="the coefficients to fit (any of the aerodynamic parameters)")
     full.add_argument("--mass", type=float, help="kg (default: the beer mat)")
     full.add_argument("--radius", type=float, help="m (default: the beer mat)")
+    full.add_argument("--laminar", choices=("invariant", "paper"), default="invariant",
+                      help="the laminar damping form: invariant (default) or paper (chart-dependent: see README)")
+    full.add_argument("--wind", action="store_true",
+                      help="also fit a constant horizontal wind (wind_x, wind_y, m/s) common to all flights")
     full.add_argument("--check-fmu", action="store_true",
                       help="fly the result through the full-model FMU as an independent check")
     full.add_argument("--json", action="store_true", help="print the result as one JSON object (the last line of stdout)")

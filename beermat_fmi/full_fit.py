@@ -5,10 +5,12 @@ The paper guessed the full model's coefficients (c_magnus, c_drag0, c_dyn,
 z) samples of several flights, each flight with its own initial state
 (position, velocity, axis; see FREE_STATE) as nuisance parameters,
 started as a horizontal throw with spin omega0 (from the
-metadata) about the vertical axis. The same engine as the effective theory's
-fit (:mod:`beermat_fmi.shooting`): RK4 steps of the CasADi model in the chart
-that is regular at the start (x chart for a horizontal disk: D stays far from
-e_x while it tilts to backspin), Gauss-Newton covariance scaled by RSS/dof.
+metadata) about the vertical axis; optionally with a constant horizontal wind
+common to all flights. The same engine as the effective theory's fit
+(:mod:`beermat_fmi.shooting`): RK4 steps of the CasADi model, each flight in
+the chart of its heading (x chart for a flight along +-x: D stays far from e_x
+while it tilts to backspin; y chart along +-y), Gauss-Newton covariance
+scaled by RSS/dof.
 
 :func:`fmu_forward_check` flies the fitted coefficients and initial states
 through the full-model FMU (FMPy, its own embedded solver) as an independent
@@ -26,7 +28,7 @@ import casadi as ca
 import numpy as np
 
 from beermat_fmi import shooting
-from beermat_fmi.model.charts import best_chart, state_from_axis, z_chart_initial_conditions
+from beermat_fmi.model.charts import state_from_axis, z_chart_initial_conditions
 from beermat_fmi.model.full import PARAMETER_NAMES, STATE_NAMES, full_model
 from beermat_fmi.model.parameters import Aerodynamics, FullParameters
 
@@ -38,6 +40,9 @@ DEFAULT_COEFFICIENTS = ("c_magnus", "c_drag0", "c_dyn")
 #: singular values 1e-4 ... 1e-6 of the largest on 0.5 s flights) and the spin trades off
 #: against c_magnus
 FREE_STATE = np.array([name not in ("psi", "p_theta", "p_phi", "p_psi") for name in STATE_NAMES])
+#: a constant horizontal wind (m/s), fitted with wind=True, within +- WIND_BOUND
+WIND_NAMES = ("wind_x", "wind_y")
+WIND_BOUND = 30.0
 
 
 @dataclass
@@ -53,25 +58,42 @@ class FullFit:
     parameters: FullParameters  # the base parameters with the fitted coefficients
     residuals: list = None      # per flight (n, 3): fitted minus observed positions, m
     laminar: str = "invariant"  # the laminar damping form fitted
+    charts: list = None         # per flight: the chart of its initial state (the heading's: see fit_full)
+    wind: dict = None           # fitted constant wind (m/s) and its errors, if asked for
 
     def as_dict(self) -> dict:
         out = dict(self.coefficients)
         out.update({f"{k}_err": v for k, v in self.errors.items()})
         out.update(rms=self.rms, dof=self.dof, iterations=self.iterations, chart="xyz"[self.chart],
+                   charts=["xyz"[c] for c in (self.charts or [self.chart])], laminar=self.laminar,
                    correlation=self.correlation.tolist())
+        if self.wind:
+            out.update(self.wind)
         return out
+
+    def chart_of(self, i: int) -> int:
+        """The chart of flight i's initial state."""
+        return self.charts[i] if self.charts else self.chart
 
 
 @functools.lru_cache(maxsize=None)
 def rk4_step(names: tuple, chart: int, laminar: str = "invariant") -> ca.Function:
-    """Function (x, c, a, h) -> x after one RK4 step of the full model without wind; ``c`` the
-    coefficients ``names``, ``a`` the full parameter vector (its entries for ``names`` unused)."""
+    """Function (x, c, a, h) -> x after one RK4 step of the full model; ``c`` the coefficients ``names``
+    (and wind_x, wind_y if named: a constant wind, else none), ``a`` the full parameter vector (its
+    entries for ``names`` unused)."""
     rhs = full_model(chart, laminar).rhs
     x, c, a, h = (ca.SX.sym("x", 12), ca.SX.sym("c", len(names)), ca.SX.sym("a", len(PARAMETER_NAMES)),
                   ca.SX.sym("h"))
     p = ca.vertcat(*[c[names.index(n)] if n in names else a[i] for i, n in enumerate(PARAMETER_NAMES)])
-    wind = ca.DM.zeros(3)
+    wind = ca.vertcat(*[c[names.index(n)] if n in names else 0.0 for n in ("wind_x", "wind_y", "wind_z")])
     return ca.Function(f"rk4_full_{'xyz'[chart]}", [x, c, a, h], [shooting.rk4(lambda y: rhs(y, wind, p), x, h)])
+
+
+def heading_chart(velocity) -> int:
+    """The chart for a flight heading along velocity: x for headings nearer +-x, y nearer +-y. A flying
+    disk turns its axis towards the horizontal normal of its heading (backspin), where that chart is
+    regular (the x chart is singular for an axis along e_x, i.e. backspin while flying along y)."""
+    return 0 if abs(velocity[0]) >= abs(velocity[1]) else 1
 
 
 def _check_names(names) -> tuple:
@@ -90,13 +112,17 @@ def initial_state_guess(t, positions, omega0: float, chart: int) -> np.ndarray:
 
 
 def fit_full(flights, names=DEFAULT_COEFFICIENTS, *, base: FullParameters | None = None,
-             start: dict | None = None, laminar: str = "invariant") -> FullFit:
+             start: dict | None = None, laminar: str = "invariant", wind: bool = False) -> FullFit:
     """Fit the full model's coefficients ``names`` to flights (FlightData with x, y, z and meta omega0).
 
     ``base`` gives every other parameter (the paper's beer mat by default) and, unless ``start``
-    overrides them, the starting values of the fitted ones.
+    overrides them, the starting values of the fitted ones. Each flight is fitted in the chart of its
+    heading (heading_chart). wind: a constant horizontal wind common to all flights is fitted too
+    (FullFit.wind, m/s).
     """
     names = _check_names(names)
+    if laminar not in ("invariant", "paper"):
+        raise ValueError(f"unknown laminar form {laminar!r}; valid: invariant, paper")
     base = base or FullParameters()
     flat = base.flat()
     c0 = np.array([float((start or {}).get(n, flat[n])) for n in names])
@@ -104,31 +130,43 @@ def fit_full(flights, names=DEFAULT_COEFFICIENTS, *, base: FullParameters | None
         raise ValueError(f"start values must be finite and >= 0, got {dict(zip(names, c0))}")
     if not flights:
         raise ValueError("no flights to fit")
-    chart = best_chart(np.array([0.0, 0.0, 1.0]))
-    step = rk4_step(names, chart, laminar)
+    all_names = names + (WIND_NAMES if wind else ())
+    c0 = np.concatenate([c0, np.zeros(len(all_names) - len(names))])
     ith = STATE_NAMES.index("theta")
     lower = np.full(12, -np.inf)
     upper = np.full(12, np.inf)
     # keep D well away from the chart's pole: |D_chart| = |cos theta| <= 0.95
     lower[ith], upper[ith] = math.acos(0.95), math.acos(-0.95)
-    problems = []
+    problems, charts = [], []
     for fl in flights:
         positions, omega0 = shooting.trajectory_data(fl, "full-model fit")
+        chart = heading_chart(shooting.start_of(np.asarray(fl.t, float), positions)[1])
         x0 = initial_state_guess(fl.t, positions, omega0, chart)
-        problems.append(shooting.ShootingFlight(fl.t, positions, step, x0, list(base.vector()), FREE_STATE,
-                                                lower, upper))
+        charts.append(chart)
+        problems.append(shooting.ShootingFlight(fl.t, positions, rk4_step(all_names, chart, laminar), x0,
+                                                list(base.vector()), FREE_STATE, lower, upper))
     typical = np.where(c0 > 0, c0, 1.0)
-    res = shooting.fit(problems, c0, 1e-6 * typical, 1e3 * typical, np.ones(len(names), bool))
-    coefficients = dict(zip(names, map(float, res.c)))
-    return FullFit(coefficients, dict(zip(names, map(float, res.errors))), res.correlation(), res.rms, res.dof,
-                   chart, res.x0, res.iterations, base.replace(**coefficients), res.residuals, laminar)
+    is_wind = np.array([n in WIND_NAMES for n in all_names])
+    c_lower = np.where(is_wind, -WIND_BOUND, 1e-6 * typical)
+    c_upper = np.where(is_wind, WIND_BOUND, 1e3 * typical)
+    res = shooting.fit(problems, c0, c_lower, c_upper, np.ones(len(all_names), bool))
+    k = len(names)
+    coefficients = dict(zip(names, map(float, res.c[:k])))
+    fitted_wind = None
+    if wind:
+        fitted_wind = {**dict(zip(WIND_NAMES, map(float, res.c[k:]))),
+                       **{f"{n}_err": float(e) for n, e in zip(WIND_NAMES, res.errors[k:])}}
+    return FullFit(coefficients, dict(zip(names, map(float, res.errors[:k]))), res.correlation(), res.rms,
+                   res.dof, charts[0], res.x0, res.iterations, base.replace(**coefficients), res.residuals, laminar,
+                   charts, fitted_wind)
 
 
 def fmu_start_values(fit: FullFit, i: int) -> dict:
     """Start values of the full-model FMU for flight i: fitted coefficients and initial state
     (the FMU takes the axis and rates in the z chart)."""
     x = fit.initial_states[i]
-    _, _, omega, D, _ = (np.array(v).ravel() for v in full_model(fit.chart).invariants(x, fit.parameters.vector()))
+    _, _, omega, D, _ = (np.array(v).ravel()
+                         for v in full_model(fit.chart_of(i)).invariants(x, fit.parameters.vector()))
     values = dict(zip(("x0", "y0", "z0", "vx0", "vy0", "vz0"), map(float, x[[0, 1, 2, 6, 7, 8]])))
     values.update(z_chart_initial_conditions(D, omega))     # regular also for a flat disk (theta = 0)
     values.update(fit.parameters.flat())
@@ -146,7 +184,8 @@ def fmu_forward_check(fit: FullFit, flights, fmu="full", fmi_version: int = 3) -
         dt = float(np.mean(np.diff(t)))
         values = fmu_start_values(fit, i)
         values.update(rtol=1e-10, floor=False)
-        result = simulate(fmu, interface="cs", fmi_version=fmi_version, values=values,
+        wind = None if not fit.wind else (fit.wind["wind_x"], fit.wind["wind_y"], 0.0)
+        result = simulate(fmu, interface="cs", fmi_version=fmi_version, values=values, wind=wind,
                           stop_time=float(t[-1]) + 1e-9, output_interval=dt, outputs=["x", "y", "z"])
         n = t.size
         fmu_xyz = np.stack([result["x"][:n], result["y"][:n], result["z"][:n]], 1)

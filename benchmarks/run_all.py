@@ -2,7 +2,8 @@
 
     python3 benchmarks/run_all.py [--readme README.md] [--out FILE]
 
-Each benchmark (bench_integrators, bench_rhs, bench_cosim, bench_sweep, bench_identify, bench_own_model) runs in its own
+Each benchmark (bench_integrators, bench_rhs, bench_cosim, bench_sweep, bench_identify, bench_own_model,
+bench_calibrate) runs in its own
 process, one after the other; its standard output is kept verbatim. --out writes the report as a
 text file; --readme replaces the README's section between the markers below with it, so the
 README's performance figures are exactly one run's output (about 15 minutes on 2 cores).
@@ -19,7 +20,8 @@ import sys
 import time
 from pathlib import Path
 
-BENCHMARKS = ("bench_integrators", "bench_rhs", "bench_cosim", "bench_sweep", "bench_identify", "bench_own_model")
+BENCHMARKS = ("bench_integrators", "bench_rhs", "bench_cosim", "bench_sweep", "bench_identify", "bench_own_model",
+              "bench_calibrate")
 BEGIN, END = "<!-- benchmarks:begin (written by benchmarks/run_all.py) -->", "<!-- benchmarks:end -->"
 
 

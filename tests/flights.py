@@ -38,3 +38,25 @@ def with_noise(flights, seed, sigma=SIGMA):
     rng = np.random.default_rng(seed)
     return [FlightData(f.t, *(c + rng.normal(0, sigma, f.t.size) for c in (f.x, f.y, f.z)), f.meta)
             for f in flights]
+
+
+def fmu_flights(fmu, starts, coefficients=FULL_TRUE, t_end=0.5, wind=None):
+    """Noise-free flights at 500 fps from a full-model FMU (rtol 1e-10) for explicit start values (each a
+    dict of the FMU's initial conditions, plus '# omega0' from dpsi0) and an optional constant wind (m/s)."""
+    from beermat_fmi.simulate import simulate
+    flights = []
+    for start in starts:
+        values = {"rtol": 1e-10, "floor": False, **coefficients, **start}
+        r = simulate(fmu, values=values, stop_time=t_end, output_interval=0.002, outputs=["x", "y", "z"], wind=wind)
+        n = int(round(t_end / 0.002))
+        flights.append(FlightData(r["time"][:n], r["x"][:n], r["y"][:n], r["z"][:n], {"omega0": start["dpsi0"]}))
+    return flights
+
+
+def heading_start(ul, ur, degrees, **extra):
+    """The FMU's start values of the shooter's throw at ul, ur rpm heading at the angle degrees from +x."""
+    import math
+    from beermat_fmi.throws import rpm_to_throw, throw_start_values
+    v0, w0 = rpm_to_throw(ul, ur)
+    a = math.radians(degrees)
+    return {**throw_start_values(v0, w0), "vx0": v0 * math.cos(a), "vy0": v0 * math.sin(a), **extra}

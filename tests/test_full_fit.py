@@ -93,3 +93,29 @@ def test_effective_theory_fitted_to_full_model_flights(fmus, clean_flights):
     assert fit.lambda0 > 0 and fit.lambda1 > 0
     with pytest.raises(RuntimeError, match=r"did not converge.*rms .* mm.*may not describe these flights"):
         fit_effective(_noisy(clean_flights, 12))
+
+
+@pytest.mark.slow
+def test_any_heading_and_a_constant_wind(fmus, tmp_path):
+    """Flights heading along 0, 90 and 180 degrees (each in its heading's chart; the x chart alone is
+    singular for backspin while flying along y), and flights in a constant wind, fitted with the wind."""
+    from flights import fmu_flights, heading_start
+    fmu = fmus["full", 3]
+    turned = _noisy(fmu_flights(fmu, [heading_start(5000, 0, 0), heading_start(10000, 5000, 90),
+                                      heading_start(15000, 0, 180)]), 0)
+    fit = fit_full(turned, start=START)
+    assert fit.charts == [0, 1, 0] and fit.rms == pytest.approx(SIGMA, rel=0.05)
+    assert all(abs(fit.coefficients[n] - v) < 3.5 * fit.errors[n] for n, v in TRUE.items()), fit.coefficients
+    wind = (1.0, -0.5, 0.0)
+    windy = _noisy(fmu_flights(fmu, [heading_start(5000, 0, 0), heading_start(10000, 5000, 45),
+                                     heading_start(15000, 0, 120)], wind=wind), 1)
+    fit = fit_full(windy, start=START, wind=True)
+    assert fit.rms == pytest.approx(SIGMA, rel=0.05)
+    for k, n in enumerate(("wind_x", "wind_y")):
+        assert abs(fit.wind[n] - wind[k]) < 3.5 * fit.wind[n + "_err"] and fit.wind[n + "_err"] < 0.05
+    assert all(abs(fit.coefficients[n] - v) < 3.5 * fit.errors[n] for n, v in TRUE.items()), fit.coefficients
+    check = fmu_forward_check(fit, windy, fmu)[0]            # the FMU flown in the fitted wind
+    assert check["rms_data"] == pytest.approx(SIGMA, rel=0.1) and check["max_from_fit"] < 1e-6
+    assert fit_full(windy, start=START).rms > 3 * SIGMA        # without the wind it does not fit
+    with pytest.raises(ValueError, match="unknown laminar form 'smooth'"):
+        fit_full(windy, laminar="smooth")

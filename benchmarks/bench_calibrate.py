@@ -1,0 +1,85 @@
+"""Calibration benchmark: how the outer problem gets its derivatives, and what a calibration costs.
+
+1. The outer optimiser on one synthetic table (7 sets of the paper, made by the full model with
+   c_magnus = 0.3 and the default c_lever, 1 % / 2 % noise on lambda / t_i), calibrating c_magnus and c_lever
+   from c_magnus = 1, c_lever = 0.3: beermat_fmi.calibrate (trust-region Gauss-Newton, forward-difference
+   Jacobian through the compiled model and the inner closed-form fit) against SciPy's Nelder-Mead on chi2
+   (derivative-free, xatol 1e-7, fatol 1e-8), both serial, from the same start. Equal accuracy: both must
+   end within 0.1 of the Gauss-Newton errors of each other. Printed: simulated tables and seconds of
+   each, and the ratio. What differs besides the method: nothing (the same residuals and forward chain).
+2. The paper's table with the default settings (c_magnus, c_lever, c_dyn, 3-point start grid, weighted
+   and unweighted), on one process and on one per core: wall time, simulated tables, and the time of
+   one simulated table; target: under 5 minutes.
+
+Run: python3 benchmarks/bench_calibrate.py   (about 5 minutes). Compare the ratios, not the seconds.
+"""
+
+import os
+import time
+
+import numpy as np
+from scipy.optimize import minimize
+
+from beermat_fmi import calibrate as cal
+from beermat_fmi.model import FullParameters
+
+TRUTH = FullParameters().replace(c_magnus=0.3)
+SETS = [(5000, 0), (10000, 0), (10000, 5000), (10500, 5000), (13000, 5000), (15000, -3000), (15000, 0)]
+NAMES = ("c_magnus", "c_lever")
+START = FullParameters().replace(c_magnus=1.0, c_lever=0.3)
+
+
+def outer_methods() -> None:
+    rows = cal.synthetic_rows(TRUTH, SETS, seed=1)
+    t0 = time.perf_counter()
+    ours = cal.calibrate(rows, NAMES, base=START, grid_points=1, unweighted=False, workers=1)
+    t_ours = time.perf_counter() - t0
+    n_ours = ours.weighted.evaluations
+    count = [0]
+
+    def chi2(q):
+        count[0] += 1
+        if np.any(q < 0):
+            return 1e12
+        r = cal._residuals(cal.simulate_table(START.replace(**dict(zip(NAMES, q))), rows), rows, True)
+        return float(r @ r)
+    t0 = time.perf_counter()
+    nm = minimize(chi2, [START.flat()[n] for n in NAMES], method="Nelder-Mead",
+                  options={"xatol": 1e-7, "fatol": 1e-8, "maxfev": 2000})
+    t_nm = time.perf_counter() - t0
+    q_ours = np.array(list(ours.weighted.values.values()))
+    err = np.array(list(ours.weighted.errors.values()))
+    apart = np.abs(nm.x - q_ours) / err
+    print("1. outer optimiser, synthetic table (7 sets, c_magnus and c_lever, serial)")
+    print(f"   Gauss-Newton (forward differences): {n_ours:4d} tables, {t_ours:6.1f} s -> "
+          + ", ".join(f"{n} = {v:.5f} +- {e:.5f}" for n, v, e in zip(NAMES, q_ours, err)))
+    print(f"   Nelder-Mead (derivative-free):       {count[0]:4d} tables, {t_nm:6.1f} s -> "
+          + ", ".join(f"{n} = {v:.5f}" for n, v in zip(NAMES, nm.x)))
+    print(f"   apart by {apart.max():.3f} errors (equal accuracy: < 0.1: {'yes' if apart.max() < 0.1 else 'NO'})")
+    print(f"   ratio Nelder-Mead / Gauss-Newton: {count[0] / n_ours:.1f}x tables, {t_nm / t_ours:.1f}x time")
+
+
+def paper_table() -> None:
+    print("2. the paper's table, default settings (3 coefficients, start grid, weighted + unweighted)")
+    rows = cal.paper_rows()
+    t0 = time.perf_counter()
+    reps = 3
+    for _ in range(reps):
+        cal.simulate_table(FullParameters().replace(c_magnus=0.3), rows)
+    one = (time.perf_counter() - t0) / reps
+    print(f"   one simulated table (11 sets, serial): {one:.2f} s")
+    times = {}
+    for workers in (1, os.cpu_count() or 1):
+        t0 = time.perf_counter()
+        c = cal.calibrate(workers=workers)
+        times[workers] = time.perf_counter() - t0
+        n = c.weighted.evaluations + c.unweighted.evaluations
+        print(f"   {workers} process(es): {times[workers]:6.1f} s, {n} tables "
+              f"(target < 300 s: {'yes' if times[workers] < 300 else 'NO'}); chi2/dof {c.weighted.chi2_dof:.3g}")
+    if len(times) > 1:
+        print(f"   ratio 1 process / {max(times)} processes: {times[1] / times[max(times)]:.2f}x")
+
+
+if __name__ == "__main__":
+    outer_methods()
+    paper_table()
