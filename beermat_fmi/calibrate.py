@@ -170,6 +170,13 @@ def _set_fit(flat: dict, u_l: float, u_r: float, launch: Launch) -> tuple:
     return (math.nan, math.nan) if fit is None else (fit.lam, fit.t_i)
 
 
+def _process_context():
+    """fork where the platform has it: the workers need no importable __main__ (a user's script without
+    an `if __name__ == "__main__":` guard works) and start at once; spawn elsewhere."""
+    methods = multiprocessing.get_all_start_methods()
+    return multiprocessing.get_context("fork" if "fork" in methods else "spawn")
+
+
 def simulate_table(params: FullParameters, rows: list[TableRow], launch: Launch = Launch(), pool=None) -> np.ndarray:
     """(lambda 1/s, t_i s) of every row as the full model flies it (NaN where the inner fit fails);
     rows of one set are flown once, on pool (a concurrent.futures executor) if given."""
@@ -235,40 +242,101 @@ class OuterFit:
     evaluations: int
     undetermined: list = field(default_factory=list)
     at_bounds: list = field(default_factory=list)    # held on a bound of its range (no error)
+    intervals: dict = field(default_factory=dict)    # name -> profile-likelihood [lo, hi] (None: open)
 
 
-def _fit(rows, names, base, launch, weighted, lower, upper, grid, progress, pool, max_nfev) -> OuterFit:
-    from scipy.optimize import least_squares
-    count = [0]
+class _Outer:
+    """The outer least squares of one calibration: residuals of coefficient values, the fit, profiles."""
 
-    def simulate(q):
-        count[0] += 1
-        if progress is not None:
-            progress(1)
-        return simulate_table(base.replace(**dict(zip(names, map(float, q)))), rows, launch, pool)
+    def __init__(self, rows, names, base, launch, weighted, lower, upper, pool, progress):
+        self.rows, self.names, self.base, self.launch, self.weighted = rows, names, base, launch, weighted
+        self.lower, self.upper, self.pool, self.progress = lower, upper, pool, progress
+        self.count = 0
 
-    def residuals(q):
-        return _residuals(simulate(q), rows, weighted)
-    start = min(grid, key=lambda q: float(np.sum(residuals(np.array(q)) ** 2)))
-    scale = np.maximum(np.abs(start), 1e-2)
-    sol = least_squares(residuals, np.array(start, float), bounds=(lower, upper), x_scale=scale,
-                        diff_step=DIFF_STEP, method="trf", xtol=1e-8, ftol=1e-10, max_nfev=max_nfev)
-    r, J = sol.fun, sol.jac
-    span = np.where(np.isfinite(upper), upper - lower, np.abs(sol.x) + 1.0)
-    bound = (sol.x - lower <= 1e-6 * span) | (upper - sol.x <= 1e-6 * span)
-    free = ~bound
-    dof = max(r.size - int(free.sum()), 1)
-    chi2_dof = float(r @ r / dof)
-    cov = np.full((len(names),) * 2, np.nan)      # a coefficient on its bound has no error (held there)
-    Jf = J[:, free]
-    cov[np.ix_(free, free)] = np.linalg.pinv(Jf.T @ Jf) * chi2_dof
-    err = np.sqrt(np.maximum(np.diag(cov), 0))
-    column = np.linalg.norm(J, axis=0)
-    undetermined = [n for n, c, e, v, f in zip(names, column, err, sol.x, free)
-                    if f and (c == 0 or not np.isfinite(e) or e > max(abs(v), 1e-3))]
-    return OuterFit(dict(zip(names, map(float, sol.x))),
-                    {n: (float(e) if f else None) for n, e, f in zip(names, err, free)}, cov, chi2_dof, dof,
-                    simulate(sol.x), count[0], undetermined, [n for n, b in zip(names, bound) if b])
+    def simulate(self, q) -> np.ndarray:
+        self.count += 1
+        if self.progress is not None:
+            self.progress(1)
+        return simulate_table(self.base.replace(**dict(zip(self.names, map(float, q)))), self.rows, self.launch,
+                              self.pool)
+
+    def residuals(self, q) -> np.ndarray:
+        return _residuals(self.simulate(q), self.rows, self.weighted)
+
+    def _least_squares(self, f, start, lower, upper, max_nfev):
+        from scipy.optimize import least_squares
+        return least_squares(f, np.array(start, float), bounds=(lower, upper), x_scale=np.maximum(np.abs(start), 1e-2),
+                             diff_step=DIFF_STEP, method="trf", xtol=1e-8, ftol=1e-10, max_nfev=max_nfev)
+
+    def fit(self, grid, max_nfev: int) -> OuterFit:
+        names, lower, upper = self.names, self.lower, self.upper
+        start = min(grid, key=lambda q: float(np.sum(self.residuals(np.array(q)) ** 2)))
+        sol = self._least_squares(self.residuals, start, lower, upper, max_nfev)
+        r, J = sol.fun, sol.jac
+        span = np.where(np.isfinite(upper), upper - lower, np.abs(sol.x) + 1.0)
+        bound = (sol.x - lower <= 1e-6 * span) | (upper - sol.x <= 1e-6 * span)
+        free = ~bound
+        dof = max(r.size - int(free.sum()), 1)
+        chi2_dof = float(r @ r / dof)
+        cov = np.full((len(names),) * 2, np.nan)      # a coefficient on its bound has no error (held there)
+        Jf = J[:, free]
+        cov[np.ix_(free, free)] = np.linalg.pinv(Jf.T @ Jf) * chi2_dof
+        err = np.sqrt(np.maximum(np.diag(cov), 0))
+        column = np.linalg.norm(J, axis=0)
+        undetermined = [n for n, c, e, v, f in zip(names, column, err, sol.x, free)
+                        if f and (c == 0 or not np.isfinite(e) or e > max(abs(v), 1e-3))]
+        return OuterFit(dict(zip(names, map(float, sol.x))),
+                        {n: (float(e) if f else None) for n, e, f in zip(names, err, free)}, cov, chi2_dof, dof,
+                        self.simulate(sol.x), self.count, undetermined, [n for n, b in zip(names, bound) if b])
+
+    def profile(self, fit: OuterFit, k: int, steps: int = 10, bisections: int = 5) -> list:
+        """Profile-likelihood interval [lo, hi] of coefficient k: where chi2, the others refitted, rises by
+        the fit's chi2/dof (Delta chi2 = 1 in the units the errors are scaled to). None: open within the
+        range searched (steps doublings of the first step: its error, or 1 % of its value)."""
+        names, lower, upper = self.names, self.lower, self.upper
+        q_hat = np.array(list(fit.values.values()))
+        others = [i for i in range(len(names)) if i != k]
+        threshold = fit.chi2_dof * fit.dof + fit.chi2_dof
+
+        def assemble(v, qo):
+            q = q_hat.copy()
+            q[k] = v
+            q[others] = qo
+            return q
+
+        def chi2_at(v, start):
+            if not others:
+                r = self.residuals(assemble(v, []))
+                return float(r @ r), start
+            sol = self._least_squares(lambda qo: self.residuals(assemble(v, qo)), start, lower[others],
+                                      upper[others], 15)
+            return float(sol.fun @ sol.fun), sol.x
+        first = fit.errors[names[k]] or 0.01 * max(abs(q_hat[k]), abs(self.base.flat()[names[k]]), 1e-2)
+        ends = []
+        for direction in (-1.0, 1.0):
+            inside, start, step, outside = q_hat[k], q_hat[others], first, None
+            limit = lower[k] if direction < 0 else upper[k]
+            for _ in range(steps):
+                if inside == limit:
+                    break
+                v = float(np.clip(q_hat[k] + direction * step, lower[k], upper[k]))
+                c2, moved = chi2_at(v, start)
+                if c2 > threshold:
+                    outside = v
+                    break
+                inside, start, step = v, moved, 2 * step
+            if outside is None:
+                ends.append(float(inside) if inside == limit else None)
+                continue
+            for _ in range(bisections):
+                mid = 0.5 * (inside + outside)
+                c2, moved = chi2_at(mid, start)
+                if c2 > threshold:
+                    outside = mid
+                else:
+                    inside, start = mid, moved
+            ends.append(float(0.5 * (inside + outside)))
+        return ends
 
 
 def _lambda_fit(ratio, lam) -> dict | None:
@@ -317,8 +385,11 @@ class Calibration:
             out.append(f"the calibrated model's flights of row(s) {', '.join(failed)} do not have the closed "
                        "form's shape (the y(t) fit fails)")
         for n in w.at_bounds:
+            interval = w.intervals.get(n)
+            within = ("" if not interval else " (profile-likelihood interval: "
+                      + " .. ".join("open" if v is None else f"{v:.3g}" for v in interval) + ")")
             out.append(f"{n} ends on a bound of its range ({w.values[n]:.3g}): the table asks for a value beyond "
-                       "it; held there, without an error")
+                       f"it; held there, without an error{within}")
         if w.undetermined:
             out.append(f"the table does not determine {', '.join(w.undetermined)} (error larger than the value)")
         return out
@@ -370,6 +441,7 @@ class Calibration:
         return {"lambda0": cal.get("lambda0"), "lambda0_err": cal.get("lambda0_err"),
                 "lambda1": cal.get("lambda1"), "lambda1_err": cal.get("lambda1_err"),
                 "chi2_dof": w.chi2_dof, "dof": w.dof, "coefficients": w.values, "coefficients_err": w.errors,
+                "coefficients_interval": w.intervals,
                 "correlation": _correlation(w.cov), "undetermined": w.undetermined,
                 "default_coefficients": self.base,
                 "unweighted": None if u is None else {
@@ -390,13 +462,15 @@ def _correlation(cov: np.ndarray) -> list:
 
 def calibrate(rows: list[TableRow] | None = None, names=DEFAULT_COEFFICIENTS, *,
               base: FullParameters | None = None, launch: Launch = Launch(), grid_points: int = 3,
-              unweighted: bool = True, workers: int | None = None, progress=None) -> Calibration:
+              unweighted: bool = True, workers: int | None = None, profile: str = "auto",
+              progress=None) -> Calibration:
     """Calibrate the named full-model coefficients to the table rows (default: the paper's), weighted by
     the rows' errors and, separately, unweighted in lambda as the paper fitted lambda0, lambda1.
 
     The start is the best point of a grid of grid_points values per coefficient (0.1x .. 2x the base's
     value, or 0 .. 1 where it is 0); progress(1) is called after every simulated table. unweighted=False
-    skips the unweighted calibration. The sets of a table are flown on ``workers`` processes (default: one
+    skips the unweighted calibration. profile: 'auto' gives profile-likelihood intervals for the
+    coefficients on a bound or not determined, 'all' for every one, 'none' for none. The sets of a table are flown on ``workers`` processes (default: one
     per core; 1: in this process).
     """
     rows = paper_rows() if rows is None else list(rows)
@@ -409,6 +483,8 @@ def calibrate(rows: list[TableRow] | None = None, names=DEFAULT_COEFFICIENTS, *,
                                f"got {', '.join(names) or 'none'}")
     if len(names) >= len(rows):
         raise CalibrationError(f"{len(names)} coefficients from {len(rows)} rows: give fewer coefficients")
+    if profile not in ("auto", "all", "none"):
+        raise CalibrationError(f"profile must be auto, all or none, got {profile!r}")
     if not 1 <= grid_points <= 7:
         raise CalibrationError(f"grid_points must be 1 .. 7, got {grid_points}")
     flat = base.flat()
@@ -426,11 +502,16 @@ def calibrate(rows: list[TableRow] | None = None, names=DEFAULT_COEFFICIENTS, *,
     with contextlib.ExitStack() as stack:
         pool = None
         if workers > 1 and len({(r.u_l, r.u_r) for r in rows}) > 1:
-            pool = stack.enter_context(ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")))
+            pool = stack.enter_context(ProcessPoolExecutor(workers, mp_context=_process_context()))
         default = simulate_table(base, rows, launch, pool)
-        weighted = _fit(rows, names, base, launch, True, lower, upper, grid, progress, pool, MAX_NFEV)
-        plain = _fit(rows, names, base, launch, False, lower, upper, [np.array(list(weighted.values.values()))],
-                     progress, pool, MAX_NFEV // 2) if unweighted else None
+        outer = _Outer(rows, names, base, launch, True, lower, upper, pool, progress)
+        weighted = outer.fit(grid, MAX_NFEV)
+        chosen = names if profile == "all" else [] if profile == "none" else \
+            weighted.at_bounds + weighted.undetermined
+        weighted.intervals = {n: outer.profile(weighted, names.index(n)) for n in names if n in chosen}
+        weighted.evaluations = outer.count
+        plain = _Outer(rows, names, base, launch, False, lower, upper, pool, progress).fit(
+            [np.array(list(weighted.values.values()))], MAX_NFEV // 2) if unweighted else None
     return Calibration(rows, weighted, plain, default, {n: flat[n] for n in names}, ratios, launch, throws[:, 1])
 
 

@@ -380,7 +380,8 @@ def _calibrate(args: argparse.Namespace) -> int:
     names = [n.strip() for n in args.coefficients.split(",") if n.strip()]
     launch = Launch(height=args.height, theta0=math.radians(args.tilt), fps=args.fps, window=args.window)
     with bar(desc="calibrate: simulated tables", unit="table") as b:
-        cal = calibrate(rows, names, launch=launch, grid_points=args.grid, workers=args.workers, progress=b.update)
+        cal = calibrate(rows, names, launch=launch, grid_points=args.grid, workers=args.workers,
+                        profile=args.profile, progress=b.update)
     out = cal.as_dict()
     if args.plot:
         from beermat_fmi.figures import write_calibration_figure
@@ -405,7 +406,11 @@ def _calibrate(args: argparse.Namespace) -> int:
               f"{num(r['t_i_default'], '8.4f')}")
     print("calibrated (weighted by the table's errors; errors scaled by chi2/dof):")
     for n, v in out["coefficients"].items():
-        print(f"  {n:>12} = {v:.4g} {pm(out['coefficients_err'][n])}   (default {out['default_coefficients'][n]:.4g})")
+        interval = out["coefficients_interval"].get(n)
+        profiled = "" if not interval else "; profile interval " + " .. ".join(
+            "open" if x is None else f"{x:.3g}" for x in interval)
+        print(f"  {n:>12} = {v:.4g} {pm(out['coefficients_err'][n])}   (default "
+              f"{out['default_coefficients'][n]:.4g}{profiled})")
     print(f"  chi2/dof = {out['chi2_dof']:.3g} ({out['dof']} dof)")
     u = out["unweighted"] or {"coefficients": {}, "coefficients_err": {}, "rss_dof": math.nan, "lambda_fit": None}
     print("calibrated (unweighted lambda, as the paper fitted lambda0, lambda1): "
@@ -624,6 +629,9 @@ def build_parser() -> argparse.ArgumentParser:
     cal.add_argument("--grid", type=int, default=3,
                      help="start values per coefficient on the start grid (default 3; 1: start at the defaults)")
     cal.add_argument("--workers", type=int, help="processes flying the sets (default: one per core)")
+    cal.add_argument("--profile", choices=("auto", "all", "none"), default="auto",
+                     help="profile-likelihood intervals: auto (default) for coefficients on a bound or not "
+                          "determined, all, or none")
     cal.add_argument("--plot", metavar="FILE.png", help="lambda against (v0/omega0)^2: table, default, calibrated")
     cal.add_argument("--json", action="store_true", help="print the result as one JSON object (the last line of stdout)")
     cal.set_defaults(func=_calibrate)

@@ -227,3 +227,19 @@ def test_simulate_with_the_calibrated_preset_sets_its_coefficients(build_dir):
         assert r.start_values[name] == value
     plain = simulate("full", preset="beer_mat")
     assert "c_lever" not in plain.start_values and r.landing_time != pytest.approx(plain.landing_time, abs=1e-3)
+
+
+def test_profile_interval_of_a_determined_coefficient_is_its_error():
+    """On a nearly linear problem (one coefficient) the profile-likelihood interval is the Gauss-Newton
+    value +- error; flown on a process pool, the tables equal the serial ones."""
+    from concurrent.futures import ProcessPoolExecutor
+    truth = FullParameters().replace(c_lever=0.45)
+    rows = cal.synthetic_rows(truth, [(5000, 0), (10000, 5000), (10500, 5000), (11000, 5000)], seed=4)
+    c = cal.calibrate(rows, ("c_lever",), grid_points=1, unweighted=False, profile="all", workers=1)
+    value, err = c.weighted.values["c_lever"], c.weighted.errors["c_lever"]
+    lo, hi = c.weighted.intervals["c_lever"]
+    assert lo == pytest.approx(value - err, abs=0.15 * err) and hi == pytest.approx(value + err, abs=0.15 * err)
+    assert c.as_dict()["coefficients_interval"] == {"c_lever": [lo, hi]}
+    with ProcessPoolExecutor(2, mp_context=cal._process_context()) as pool:
+        pooled = cal.simulate_table(truth, rows, pool=pool)
+    assert np.array_equal(pooled, cal.simulate_table(truth, rows))

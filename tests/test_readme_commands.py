@@ -70,6 +70,7 @@ def test_the_readmes_calibration_numbers_are_a_runs():
     sets = {s["fit"]: s for s in out["sets"]}
     quoted = [
         "c_magnus ends on its bound 0" if w["c_magnus"] < 1e-9 and e["c_magnus"] is None else "c_magnus moved",
+        f"its profile-likelihood interval is 0 .. {out['coefficients_interval']['c_magnus'][1]:.2g}",
         f"c_lever = {w['c_lever']:.3f} ± {e['c_lever']:.3f}", f"c_dyn = {w['c_dyn']:.3f} ± {e['c_dyn']:.3f}",
         f"correlation {out['correlation'][1][2]:.2f}".replace("-", "−"),
         f"χ²/dof = {out['chi2_dof']:.3g}".replace("e+0", "e"),
