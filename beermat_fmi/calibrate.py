@@ -20,26 +20,24 @@ fail (such a row counts as a 100 % miss of its lambda and t_i).
 from __future__ import annotations
 
 import contextlib
-import csv
 import itertools
 import math
 import multiprocessing
 import os
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
 from beermat_fmi.flightdata import FlightData
-from beermat_fmi.identify import fit_flight, fit_lambda, _table
+from beermat_fmi.flight_tables import CalibrationError, TableRow, paper_rows
+from beermat_fmi.identify import fit_flight, fit_lambda
 from beermat_fmi.model import FullParameters, InitialConditions
 from beermat_fmi.throws import LAUNCH_HEIGHT, rpm_to_throw
 
 #: the coefficients calibrated by default: the Magnus force (the sideways push of a fast spin), the
 #: lift's lever arm (the tilt torque) and the dynamic laminar damping of the axis (spin-dependent)
 DEFAULT_COEFFICIENTS = ("c_magnus", "c_lever", "c_dyn")
-TABLE_COLUMNS = ("fit", "set", "lambda_per_s", "lambda_err_per_s", "t_i_s", "t_i_err_s", "u_l_rpm", "u_r_rpm")
 RTOL, ATOL = 1e-9, 1e-12
 DIFF_STEP = 1e-4
 MAX_NFEV = 25            # outer iterations' function evaluations (the Jacobian's are extra)
@@ -49,66 +47,6 @@ MISSING_PHYSICS = ("The full model has no counterpart of the effective theory's 
                    "v0/omega0 the table's lambda hardly depends on the spin, as the effective theory's "
                    "lambda(v0/omega0) says, while the full model's (lift, drag, Magnus force, laminar damping) "
                    "changes with it")
-
-
-class CalibrationError(ValueError):
-    """A table or a request the calibration cannot use; the message says what."""
-
-
-@dataclass(frozen=True)
-class TableRow:
-    """One fitted flight: its set's treadmills (rpm) and the closed-form fit's lambda (1/s), t_i (s)."""
-    fit: str
-    set: str
-    u_l: float
-    u_r: float
-    lam: float
-    lam_err: float
-    t_i: float
-    t_i_err: float
-
-
-def paper_rows() -> list[TableRow]:
-    """The paper's 13 fitted flights with their sets' treadmill speeds (the project's copy of its tables)."""
-    sets = {row["set"]: row for row in _table("paper_flight_sets.csv")}
-    return [_row({**row, "u_l_rpm": sets[row["set"]]["u_l_rpm"], "u_r_rpm": sets[row["set"]]["u_r_rpm"]}, i + 2,
-                 "the paper's table") for i, row in enumerate(_table("paper_fit_results.csv"))]
-
-
-def _row(raw: dict, line: int, source: str) -> TableRow:
-    values = {}
-    for name in TABLE_COLUMNS[2:]:
-        try:
-            values[name] = float(raw[name])
-        except (TypeError, ValueError):
-            raise CalibrationError(f"{source}, line {line}: {name} must be a number, got {raw[name]!r}") from None
-        if not math.isfinite(values[name]):
-            raise CalibrationError(f"{source}, line {line}: {name} must be finite, got {raw[name]!r}")
-    for name in ("lambda_per_s", "lambda_err_per_s", "t_i_s", "t_i_err_s"):
-        if values[name] <= 0:
-            raise CalibrationError(f"{source}, line {line}: {name} must be > 0, got {values[name]:g}")
-    if values["u_l_rpm"] == values["u_r_rpm"]:
-        raise CalibrationError(f"{source}, line {line}: u_l_rpm = u_r_rpm throws without spin")
-    return TableRow(str(raw["fit"]), str(raw["set"]), values["u_l_rpm"], values["u_r_rpm"], values["lambda_per_s"],
-                    values["lambda_err_per_s"], values["t_i_s"], values["t_i_err_s"])
-
-
-def read_table(path: str | Path) -> list[TableRow]:
-    """A user's table: CSV with the columns TABLE_COLUMNS (the paper's fit table plus the sets' rpm)."""
-    path = Path(path)
-    if not path.is_file():
-        raise CalibrationError(f"no table file {path}")
-    with path.open(newline="") as f:
-        reader = csv.DictReader(row for row in f if not row.lstrip().startswith("#"))
-        header = reader.fieldnames or []
-        missing = [c for c in TABLE_COLUMNS if c not in header]
-        if missing:
-            raise CalibrationError(f"{path}: missing column(s) {', '.join(missing)}; "
-                                   f"a table needs {', '.join(TABLE_COLUMNS)}")
-        rows = [_row(raw, i + 2, str(path)) for i, raw in enumerate(reader)]
-    if len(rows) < 3:
-        raise CalibrationError(f"{path}: {len(rows)} row(s); the calibration needs at least 3")
-    return rows
 
 
 @dataclass(frozen=True)
@@ -206,17 +144,6 @@ def synthetic_rows(params: FullParameters, treadmills, *, lam_rel_err: float = 0
         t_i = fit.t_i + (0 if rng is None else rng.normal(0, t_i_err))
         rows.append(TableRow(str(k + 1), str(k + 1), float(u_l), float(u_r), lam, lam_err, t_i, t_i_err))
     return rows
-
-
-def write_table(rows: list[TableRow], path: str | Path) -> Path:
-    """rows as a CSV table in TABLE_COLUMNS (what read_table and `calibrate --table` read)."""
-    path = Path(path)
-    with path.open("w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(TABLE_COLUMNS)
-        for r in rows:
-            w.writerow([r.fit, r.set, r.lam, r.lam_err, r.t_i, r.t_i_err, r.u_l, r.u_r])
-    return path
 
 
 def _residuals(sim: np.ndarray, rows: list[TableRow], weighted: bool) -> np.ndarray:
@@ -513,83 +440,3 @@ def calibrate(rows: list[TableRow] | None = None, names=DEFAULT_COEFFICIENTS, *,
         plain = _Outer(rows, names, base, launch, False, lower, upper, pool, progress).fit(
             [np.array(list(weighted.values.values()))], MAX_NFEV // 2) if unweighted else None
     return Calibration(rows, weighted, plain, default, {n: flat[n] for n in names}, ratios, launch, throws[:, 1])
-
-
-# ---- the calibrated coefficients as a product: predictions with the full model -----------------------
-
-@dataclass(frozen=True)
-class CalibratedCoefficients:
-    """Coefficients with their standard errors and correlation matrix (order of values)."""
-    values: dict
-    errors: dict
-    correlation: tuple
-    source: str
-
-    def covariance(self) -> np.ndarray:
-        e = np.array([self.errors[n] for n in self.values])
-        return np.array(self.correlation, float) * np.outer(e, e)
-
-    @classmethod
-    def shipped(cls) -> "CalibratedCoefficients":
-        """The preset beer_mat_calibrated's coefficients (the paper's table, weighted calibration)."""
-        from beermat_fmi.model import preset
-        p = preset("beer_mat_calibrated")
-        return cls(dict(p.coefficients), dict(p.coefficient_errors), p.coefficient_correlation,
-                   "the preset beer_mat_calibrated: calibrated to the paper's table")
-
-    @classmethod
-    def from_json(cls, path: str | Path) -> "CalibratedCoefficients":
-        """From the JSON of `beermat-fmi calibrate --json` (coefficients, coefficients_err, correlation)."""
-        import json
-        path = Path(path)
-        try:
-            data = json.loads(path.read_text().strip().splitlines()[-1])
-        except FileNotFoundError:
-            raise CalibrationError(f"no calibration file {path}") from None
-        except (json.JSONDecodeError, IndexError):
-            raise CalibrationError(f"{path}: not the JSON of 'beermat-fmi calibrate --json'") from None
-        if not isinstance(data, dict) or not {"coefficients", "coefficients_err", "correlation"} <= set(data):
-            raise CalibrationError(f"{path}: needs coefficients, coefficients_err and correlation "
-                                   "(the output of 'beermat-fmi calibrate --json')")
-        values, errors = data["coefficients"], data["coefficients_err"]
-        names = list(values)
-        valid = set(FullParameters().aerodynamics.field_names())
-        for n in names:
-            if n not in valid:
-                raise CalibrationError(f"{path}: {n!r} is not an aerodynamic coefficient")
-            if errors.get(n, 0.0) is None:          # held on a bound: no error
-                errors[n] = 0.0
-            for what, v in (("value", values[n]), ("error", errors.get(n))):
-                if not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
-                    raise CalibrationError(f"{path}: the {what} of {n} must be a number >= 0, got {v!r}")
-        corr = np.array([[0.0 if c is None else c for c in row] for row in data["correlation"]], float)
-        if corr.shape != (len(names), len(names)):
-            raise CalibrationError(f"{path}: correlation must be {len(names)} x {len(names)}")
-        return cls({n: float(values[n]) for n in names}, {n: float(errors[n]) for n in names},
-                   tuple(map(tuple, corr)), f"the calibration in {path.name}")
-
-
-def predict_full(disk, v0: float, omega0: float, height: float, coefficients: CalibratedCoefficients) -> dict:
-    """tau = log 2 / lambda and t_i of a throw flown by the full model with the calibrated coefficients
-    (the disk's m, r, d; the other parameters the defaults), fitted by the closed form as the calibration
-    does, with standard errors from the coefficients' covariance (forward differences, linear propagation).
-    tau is None where the flight does not have the closed form's shape."""
-    params = FullParameters(disk=disk).replace(**coefficients.values)
-    launch = Launch(height=height)
-    out = {"model": "full", "coefficients": coefficients.values, "coefficients_from": coefficients.source,
-           "v0": v0, "omega0": omega0, "h": height}
-    fit = throw_fit(params, v0, omega0, launch)
-    if fit is None:
-        return {**out, "tau": None, "tau_err": None, "lambda": None, "lambda_err": None, "t_i": None,
-                "note": "the full model's flight does not have the closed form's shape: no tau"}
-    grads = []
-    for name, value in coefficients.values.items():
-        step = 10 * DIFF_STEP * max(abs(value), 1e-2)
-        moved = throw_fit(params.replace(**{name: value + step}), v0, omega0, launch)
-        grads.append(np.nan if moved is None else (moved.tau - fit.tau) / step)
-    g = np.array(grads)
-    var = float(g @ coefficients.covariance() @ g) if np.all(np.isfinite(g)) else math.nan
-    tau_err = math.sqrt(var) if var >= 0 else math.nan
-    return {**out, "tau": fit.tau, "tau_err": None if not math.isfinite(tau_err) else tau_err,
-            "lambda": fit.lam, "lambda_err": None if not math.isfinite(tau_err) else fit.lam * tau_err / fit.tau,
-            "t_i": fit.t_i}

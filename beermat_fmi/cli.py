@@ -202,7 +202,7 @@ def _predict(args: argparse.Namespace) -> int:
 
 def _predict_full(args: argparse.Namespace, disk, name: str, effective: dict) -> int:
     """predict --model full: the throw flown by the calibrated full model, next to the effective theory."""
-    from beermat_fmi.calibrate import CalibratedCoefficients, predict_full
+    from beermat_fmi.full_predict import CalibratedCoefficients, predict_full
     from beermat_fmi.model import preset
     coefficients = (CalibratedCoefficients.from_json(args.calibration) if args.calibration
                     else CalibratedCoefficients.shipped())
@@ -374,7 +374,8 @@ def _identify_full(args: argparse.Namespace) -> int:
 
 
 def _calibrate(args: argparse.Namespace) -> int:
-    from beermat_fmi.calibrate import Launch, calibrate, read_table
+    from beermat_fmi.calibrate import Launch, calibrate
+    from beermat_fmi.flight_tables import read_table
     from beermat_fmi.progress import bar
     rows = read_table(args.table) if args.table else None
     names = [n.strip() for n in args.coefficients.split(",") if n.strip()]

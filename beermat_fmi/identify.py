@@ -44,16 +44,18 @@ class LambdaFit:
                 ("chi2_dof" if self.weighted else "rms"): self.rms ** 2 if self.weighted else self.rms, "n": self.n}
 
 
-def _table(name: str) -> list[dict]:
+def paper_table(name: str) -> list[dict]:
+    """Rows of one of the paper's tables shipped in beermat_fmi/data (paper_flight_sets.csv,
+    paper_fit_results.csv), as dicts of strings."""
     with resources.files("beermat_fmi").joinpath("data", name).open() as f:
         return list(csv.DictReader(f))
 
 
 def paper_flights(v0_source: str = "rpm", r: float = _DISK.r) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(v0/omega0 in m, lambda in 1/s, lambda error) of the paper's 13 fitted flights."""
-    sets = {row["set"]: row for row in _table("paper_flight_sets.csv")}
+    sets = {row["set"]: row for row in paper_table("paper_flight_sets.csv")}
     ratio, lam, err = [], [], []
-    for row in _table("paper_fit_results.csv"):
+    for row in paper_table("paper_fit_results.csv"):
         s = sets[row["set"]]
         if v0_source == "rpm":
             v0, omega0 = rpm_to_throw(float(s["u_l_rpm"]), float(s["u_r_rpm"]), disk_radius=r)
@@ -416,7 +418,7 @@ def closed_form_bias(t_end: float = 1.0, constants=None) -> list[dict]:
     from beermat_fmi.model import effective as eff
     from beermat_fmi.synthetic import effective_flights
     out = []
-    for s in _table("paper_flight_sets.csv"):
+    for s in paper_table("paper_flight_sets.csv"):
         v0, omega0 = rpm_to_throw(float(s["u_l_rpm"]), float(s["u_r_rpm"]))
         prm = EffectiveParameters(omega0=omega0, constants=constants or EffectiveConstants())
         flight = effective_flights([(v0, omega0)], t_end=t_end, noise=0.0, constants=constants)[0]

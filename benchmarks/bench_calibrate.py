@@ -21,6 +21,7 @@ import numpy as np
 from scipy.optimize import minimize
 
 from beermat_fmi import calibrate as cal
+from beermat_fmi.flight_tables import paper_rows
 from beermat_fmi.model import FullParameters
 
 TRUTH = FullParameters().replace(c_magnus=0.3)
@@ -61,7 +62,7 @@ def outer_methods() -> None:
 
 def paper_table() -> None:
     print("2. the paper's table, default settings (3 coefficients, start grid, weighted + unweighted)")
-    rows = cal.paper_rows()
+    rows = paper_rows()
     t0 = time.perf_counter()
     reps = 3
     for _ in range(reps):

@@ -9,6 +9,8 @@ import numpy as np
 import pytest
 
 from beermat_fmi import calibrate as cal
+from beermat_fmi import flight_tables as tables
+from beermat_fmi import full_predict as fp
 from beermat_fmi.flightdata import FlightData
 from beermat_fmi.identify import fit_flight
 from beermat_fmi.model import FullParameters, InitialConditions
@@ -27,7 +29,7 @@ def test_paper_rows_are_the_two_tables_joined():
         fits = list(csv.DictReader(f))
     with open(DATA / "paper_flight_sets.csv") as f:
         sets = {r["set"]: r for r in csv.DictReader(f)}
-    rows = cal.paper_rows()
+    rows = tables.paper_rows()
     assert [r.fit for r in rows] == [f["fit"] for f in fits] and len(rows) == 13
     for row, f in zip(rows, fits):
         s = sets[f["set"]]
@@ -37,8 +39,8 @@ def test_paper_rows_are_the_two_tables_joined():
 
 
 def test_a_written_table_reads_back(tmp_path):
-    path = cal.write_table(cal.paper_rows(), tmp_path / "t.csv")
-    assert cal.read_table(path) == cal.paper_rows()
+    path = tables.write_table(tables.paper_rows(), tmp_path / "t.csv")
+    assert tables.read_table(path) == tables.paper_rows()
 
 
 @pytest.mark.parametrize("edit, message", [
@@ -50,25 +52,25 @@ def test_a_written_table_reads_back(tmp_path):
     (lambda rows: rows[:2], "2 row(s); the calibration needs at least 3"),
 ])
 def test_a_bad_table_is_named(tmp_path, edit, message):
-    rows = [dict(zip(cal.TABLE_COLUMNS, map(str, (r.fit, r.set, r.lam, r.lam_err, r.t_i, r.t_i_err, r.u_l, r.u_r))))
-            for r in cal.paper_rows()]
+    rows = [dict(zip(tables.TABLE_COLUMNS, map(str, (r.fit, r.set, r.lam, r.lam_err, r.t_i, r.t_i_err, r.u_l, r.u_r))))
+            for r in tables.paper_rows()]
     rows = edit(rows)
     path = tmp_path / "bad.csv"
     with path.open("w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()
         w.writerows(rows)
-    with pytest.raises(cal.CalibrationError, match=message.replace("(", r"\(").replace(")", r"\)")):
-        cal.read_table(path)
+    with pytest.raises(tables.CalibrationError, match=message.replace("(", r"\(").replace(")", r"\)")):
+        tables.read_table(path)
 
 
 def test_bad_requests_are_named():
-    with pytest.raises(cal.CalibrationError, match="distinct names"):
+    with pytest.raises(tables.CalibrationError, match="distinct names"):
         cal.calibrate(names=("c_bogus",))
-    with pytest.raises(cal.CalibrationError, match="give fewer coefficients"):
-        cal.calibrate(cal.paper_rows()[:3], names=("c_magnus", "c_lever", "c_dyn"))
+    with pytest.raises(tables.CalibrationError, match="give fewer coefficients"):
+        cal.calibrate(tables.paper_rows()[:3], names=("c_magnus", "c_lever", "c_dyn"))
     for bad in (dict(height=0.0), dict(theta0=2.0), dict(fps=5.0), dict(window=-1.0)):
-        with pytest.raises(cal.CalibrationError):
+        with pytest.raises(tables.CalibrationError):
             cal.Launch(**bad)
 
 
@@ -116,7 +118,7 @@ def test_synthetic_tables_calibrate_back_to_their_coefficients():
 def test_calibrate_command_on_a_users_table(tmp_path):
     truth = FullParameters().replace(c_lever=0.45)          # the command starts from the defaults (0.393)
     rows = cal.synthetic_rows(truth, [(5000, 0), (10000, 5000), (10500, 5000), (11000, 5000)], seed=4)
-    cal.write_table(rows, tmp_path / "mine.csv")
+    tables.write_table(rows, tmp_path / "mine.csv")
     proc = run("calibrate", "--table", "mine.csv", "--coefficients", "c_lever", "--grid", "1", "--json",
                "--plot", "cal.png", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
@@ -146,64 +148,123 @@ def test_calibrate_command_refuses_bad_input(tmp_path, args, message):
     assert proc.stderr.count("\n") == 1
 
 
-@pytest.mark.slow
-def test_the_shipped_preset_is_the_calibrations_optimum():
-    """beer_mat_calibrated's coefficients sit at the weighted calibration's optimum on the paper's table (a
-    Gauss-Newton step from them is below a tenth of their errors; c_magnus on its bound 0, pushed below it),
-    and their errors and correlation are the Jacobian's."""
+@pytest.fixture(scope="module")
+def paper_optimum():
+    """The weighted calibration's residuals and Jacobian (central differences; one-sided for c_magnus on its
+    bound) on the paper's table at the shipped preset's coefficients."""
     from beermat_fmi.model import preset
     p = preset("beer_mat_calibrated")
-    rows, names = cal.paper_rows(), list(p.coefficients)
+    rows, names = tables.paper_rows(), list(p.coefficients)
     base = FullParameters().replace(**p.coefficients)
 
-    def residuals(values):
-        return cal._residuals(cal.simulate_table(base.replace(**dict(zip(names, values))), rows), rows, True)
+    def simulated(values):
+        return cal.simulate_table(base.replace(**dict(zip(names, values))), rows)
     q = np.array([p.coefficients[n] for n in names])
-    r = residuals(q)
+    sim = simulated(q)
+    r = cal._residuals(sim, rows, True)
     J = np.empty((r.size, q.size))
     for k in range(q.size):
         h = 1e-4 * max(abs(q[k]), 1e-2)
-        up = q.copy()
+        up, down = q.copy(), q.copy()
         up[k] += h
-        if q[k] == 0:                                         # one-sided on the bound
-            J[:, k] = (residuals(up) - r) / h
-        else:
-            down = q.copy()
-            down[k] -= h
-            J[:, k] = (residuals(up) - residuals(down)) / (2 * h)
-    assert q[names.index("c_magnus")] == 0 and (J[:, names.index("c_magnus")] @ r) > 0   # chi2 rises from 0
+        down[k] -= h
+        r_up = cal._residuals(simulated(up), rows, True)
+        J[:, k] = (r_up - r) / h if q[k] == 0 else (r_up - cal._residuals(simulated(down), rows, True)) / (2 * h)
     free = [k for k, n in enumerate(names) if n != "c_magnus"]
-    Jf = J[:, free]
-    step = -np.linalg.lstsq(Jf, r, rcond=None)[0]
     chi2_dof = r @ r / (r.size - len(free))
-    cov = np.linalg.inv(Jf.T @ Jf) * chi2_dof
+    return dict(preset=p, rows=rows, names=names, q=q, sim=sim, r=r, J=J, free=free, chi2_dof=chi2_dof,
+                cov=np.linalg.inv(J[:, free].T @ J[:, free]) * chi2_dof, simulated=simulated)
+
+
+@pytest.mark.slow
+def test_the_shipped_preset_is_the_calibrations_optimum(paper_optimum):
+    """beer_mat_calibrated's coefficients sit at the weighted calibration's optimum on the paper's table (a
+    Gauss-Newton step from them is below a tenth of their errors; c_magnus on its bound 0, pushed below it),
+    and their errors and correlation are the Jacobian's."""
+    import re
+    o = paper_optimum
+    p, names, r, J, free, cov = o["preset"], o["names"], o["r"], o["J"], o["free"], o["cov"]
+    assert o["q"][names.index("c_magnus")] == 0 and (J[:, names.index("c_magnus")] @ r) > 0   # chi2 rises from 0
+    step = -np.linalg.lstsq(J[:, free], r, rcond=None)[0]
     err = np.sqrt(np.diag(cov))
     shipped = np.array([p.coefficient_errors[names[k]] for k in free])
     assert np.all(np.abs(step) < 0.1 * err), (step, err)
     assert err == pytest.approx(shipped, rel=0.1)
     assert cov[0, 1] / (err[0] * err[1]) == pytest.approx(p.coefficient_correlation[free[0]][free[1]], abs=0.05)
-    import re
     stated = float(re.search(r"chi2/dof = ([0-9.e+]+)", p.source).group(1))
-    assert chi2_dof == pytest.approx(stated, rel=0.1)
+    assert o["chi2_dof"] == pytest.approx(stated, rel=0.1)
+
+
+@pytest.mark.slow
+def test_the_readmes_calibration_numbers(paper_optimum):
+    """Every number the README's calibration section quotes, recomputed at the optimum (the preset's
+    coefficients), with the default coefficients, on c_magnus's profile, and by predict --model full."""
+    from beermat_fmi.identify import fit_lambda
+    from beermat_fmi.model import Disk
+    from beermat_fmi.throws import rpm_to_throw
+    root = Path(__file__).resolve().parents[1]
+    text = (root / "README.md").read_text().split("## Calibrating the full model", 1)[1].split("\n## ", 1)[0]
+    text = " ".join(text.split())
+    o = paper_optimum
+    rows, sim, cov = o["rows"], o["sim"], o["cov"]
+    ratio = np.array([np.divide(*rpm_to_throw(r.u_l, r.u_r)) for r in rows])
+    ok = np.isfinite(sim[:, 0])
+    lam = fit_lambda(ratio[ok], sim[ok, 0])
+    default = cal.simulate_table(FullParameters(), rows)
+    good = np.isfinite(default[:, 0])
+    dfit = fit_lambda(ratio[good], default[good, 0])
+    measured = fit_lambda(ratio, [r.lam for r in rows])
+    err = np.sqrt(np.diag(cov))
+    (kl, kd), q = o["free"], o["q"]
+    pulls = np.column_stack([(sim[:, 0] - [r.lam for r in rows]) / [r.lam_err for r in rows],
+                             (sim[:, 1] - [r.t_i for r in rows]) / [r.t_i_err for r in rows]])
+    off = int(np.sum(np.isfinite(pulls).all(1) & (np.abs(pulls) > 3).any(1)))
+    by_fit = {r.fit: s for r, s in zip(rows, sim)}
+    shipped = fp.CalibratedCoefficients.shipped()
+    full = fp.predict_full(Disk(), *rpm_to_throw(5000, 0), 0.98, shipped)
+    quoted = [
+        f"c_lever = {q[kl]:.3f} ± {err[0]:.3f}", f"c_dyn = {q[kd]:.3f} ± {err[1]:.3f}",
+        f"correlation {cov[0, 1] / (err[0] * err[1]):.2f}".replace("-", "−"),
+        f"χ²/dof = {o['chi2_dof']:.3g}".replace("e+0", "e"),
+        f"λ₀ = {lam.lambda0:.1f} ± {lam.lambda0_err:.1f}, λ₁ = {lam.lambda1:.1f} ± {lam.lambda1_err:.1f}",
+        f"measured {measured.lambda0:.2f} ± {measured.lambda0_err:.2f}, {measured.lambda1:.2f} ± "
+        f"{measured.lambda1_err:.2f}",
+        f"λ₀ = {dfit.lambda0:.0f} ± {dfit.lambda0_err:.0f}, λ₁ = {dfit.lambda1:.0f} ± {dfit.lambda1_err:.0f} on the "
+        f"{dfit.n} flights".replace("-", "−"),
+        f"{off} of 13 rows are off by more than 3 errors (up to {np.nanmax(np.abs(pulls)):.0f}σ)",
+        ", ".join(f"{by_fit[k][0]:.2f}" for k in ("1", "2", "9")) + " s⁻¹",
+        f"τ = {full['tau']:.3f} ± {full['tau_err']:.3f} s",
+    ]
+    missing = [s for s in quoted if s not in text]
+    assert missing == [], missing
+    assert not np.isfinite(by_fit["4"][0]) and "set 4" in text
+    # c_magnus's profile interval ends where chi2, c_lever and c_dyn refitted, has risen by chi2/dof
+    import re
+    from scipy.optimize import least_squares
+    hi = float(re.search(r"its profile-likelihood interval is 0 \.\. ([0-9.]+)", text).group(1))
+    r0 = o["r"] @ o["r"]
+    refit = least_squares(lambda qo: cal._residuals(o["simulated"]([hi, *qo]), rows, True), q[o["free"]],
+                          diff_step=cal.DIFF_STEP, max_nfev=15)
+    assert 2 * refit.cost - r0 == pytest.approx(o["chi2_dof"], rel=0.15)
 
 
 @pytest.mark.slow
 def test_predict_full_flies_the_calibrated_model(tmp_path):
     from beermat_fmi.model import Disk
     from beermat_fmi.throws import rpm_to_throw
-    shipped = cal.CalibratedCoefficients.shipped()
+    shipped = fp.CalibratedCoefficients.shipped()
     v0, omega0 = rpm_to_throw(5000, 0)
-    out = cal.predict_full(Disk(), v0, omega0, 0.98, shipped)
+    out = fp.predict_full(Disk(), v0, omega0, 0.98, shipped)
     direct = cal.simulated_fit(FullParameters().replace(**shipped.values), 5000, 0)     # the same throw
     assert out["tau"] == pytest.approx(direct.tau, rel=1e-9) and out["t_i"] == pytest.approx(direct.t_i, rel=1e-9)
     # the error: the tau of c_lever moved by its error, against linear propagation of that one coefficient
-    one = cal.CalibratedCoefficients(shipped.values, {n: (e if n == "c_lever" else 0.0)
+    one = fp.CalibratedCoefficients(shipped.values, {n: (e if n == "c_lever" else 0.0)
                                                       for n, e in shipped.errors.items()},
                                      shipped.correlation, "c_lever only")
     moved = cal.simulated_fit(FullParameters().replace(**{**shipped.values,
                                                           "c_lever": shipped.values["c_lever"]
                                                           + shipped.errors["c_lever"]}), 5000, 0)
-    assert cal.predict_full(Disk(), v0, omega0, 0.98, one)["tau_err"] == pytest.approx(
+    assert fp.predict_full(Disk(), v0, omega0, 0.98, one)["tau_err"] == pytest.approx(
         abs(moved.tau - direct.tau), rel=0.1)
     proc = run("predict", "--model", "full", "--json", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr

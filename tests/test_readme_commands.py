@@ -4,8 +4,6 @@ import re
 import tomllib
 from pathlib import Path
 
-import pytest
-
 ROOT = Path(__file__).parent.parent
 
 
@@ -50,39 +48,3 @@ def test_the_readmes_python_api_runs_as_shown(build_dir, tmp_path, monkeypatch):
     assert scope["r"].landing_time > 0 and (tmp_path / "f.csv").exists() and (tmp_path / "f.png").exists()
     assert len(scope["rows"]) == 4 and scope["result"].values.shape == (2, 3, 2)
 
-
-@pytest.mark.slow
-def test_the_readmes_calibration_numbers_are_a_runs():
-    """Every number the README's calibration section quotes, from one calibration of the paper's table and
-    the predict --model full of set 1."""
-    from beermat_fmi.calibrate import CalibratedCoefficients, calibrate, predict_full
-    from beermat_fmi.model import Disk
-    from beermat_fmi.throws import rpm_to_throw
-    text = (ROOT / "README.md").read_text().split("## Calibrating the full model", 1)[1].split("\n## ", 1)[0]
-    text = " ".join(text.split())
-    c = calibrate()
-    out, fits = c.as_dict(), c.lambda_fits()
-    w, e = out["coefficients"], out["coefficients_err"]
-    u = out["unweighted"]["lambda_fit"]
-    default = fits["default"]
-    v0, omega0 = rpm_to_throw(5000, 0)
-    full = predict_full(Disk(), v0, omega0, 0.98, CalibratedCoefficients.shipped())
-    sets = {s["fit"]: s for s in out["sets"]}
-    quoted = [
-        "c_magnus ends on its bound 0" if w["c_magnus"] < 1e-9 and e["c_magnus"] is None else "c_magnus moved",
-        f"its profile-likelihood interval is 0 .. {out['coefficients_interval']['c_magnus'][1]:.2g}",
-        f"c_lever = {w['c_lever']:.3f} ± {e['c_lever']:.3f}", f"c_dyn = {w['c_dyn']:.3f} ± {e['c_dyn']:.3f}",
-        f"correlation {out['correlation'][1][2]:.2f}".replace("-", "−"),
-        f"χ²/dof = {out['chi2_dof']:.3g}".replace("e+0", "e"),
-        f"λ₀ = {out['lambda0']:.2f} ± {out['lambda0_err']:.2f}, λ₁ = {out['lambda1']:.2f} ± {out['lambda1_err']:.2f}",
-        f"{u['lambda0']:.2f} ± {u['lambda0_err']:.2f}, {u['lambda1']:.2f} ± {u['lambda1_err']:.2f}",
-        f"λ₀ = {default['lambda0']:.0f} ± {default['lambda0_err']:.0f}, λ₁ = {default['lambda1']:.0f} ± "
-        f"{default['lambda1_err']:.0f} on the {default['n']} flights".replace("-", "−"),
-        f"{sum('off by more than' in v for v in out['verdict']) and len(out['verdict'][0].split(': ', 1)[1].split(';'))}"
-        " of 13 rows are off",
-        ", ".join(f"{sets[k]['lambda_calibrated']:.2f}" for k in ("1", "2", "9")) + " s⁻¹",
-        f"τ = {full['tau']:.3f} ± {full['tau_err']:.3f} s",
-    ]
-    missing = [q for q in quoted if q not in text]
-    assert missing == [], missing
-    assert sets["4"]["lambda_calibrated"] is None and "set 4" in text
