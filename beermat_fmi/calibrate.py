@@ -10,7 +10,7 @@ How the outer problem gets its derivatives: the simulated (lambda, t_i) are smoo
 coefficients wherever the inner fit's optimum is unique (its optimality conditions define it
 implicitly), so the outer Gauss-Newton (SciPy's trust-region reflective least squares, bounds >= 0)
 takes them by forward differences of the whole chain -- compiled full model (rtol 1e-9) and inner fit
-(IPOPT to 1e-10) -- with relative steps of 1e-4, well above the chain's noise. The covariance of the
+(IPOPT to 1e-12) -- with relative steps of 1e-4, well above the chain's noise. The covariance of the
 coefficients comes from that Jacobian at the optimum (the inner fits' dependence included) and is scaled
 by chi2/dof, as the paper scaled its lambda0, lambda1 errors by RSS/dof. A start is picked on a coarse
 grid first: the chain is not convex, and flights far from the closed form's shape make the inner fit
@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from beermat_fmi import profiles
 from beermat_fmi.flightdata import FlightData
 from beermat_fmi.flight_tables import CalibrationError, TableRow, paper_rows
 from beermat_fmi.identify import fit_flight, fit_lambda
@@ -239,31 +240,8 @@ class _Outer:
                                       upper[others], 15)
             return float(sol.fun @ sol.fun), sol.x
         first = fit.errors[names[k]] or 0.01 * max(abs(q_hat[k]), abs(self.base.flat()[names[k]]), 1e-2)
-        ends = []
-        for direction in (-1.0, 1.0):
-            inside, start, step, outside = q_hat[k], q_hat[others], first, None
-            limit = lower[k] if direction < 0 else upper[k]
-            for _ in range(steps):
-                if inside == limit:
-                    break
-                v = float(np.clip(q_hat[k] + direction * step, lower[k], upper[k]))
-                c2, moved = chi2_at(v, start)
-                if c2 > threshold:
-                    outside = v
-                    break
-                inside, start, step = v, moved, 2 * step
-            if outside is None:
-                ends.append(float(inside) if inside == limit else None)
-                continue
-            for _ in range(bisections):
-                mid = 0.5 * (inside + outside)
-                c2, moved = chi2_at(mid, start)
-                if c2 > threshold:
-                    outside = mid
-                else:
-                    inside, start = mid, moved
-            ends.append(float(0.5 * (inside + outside)))
-        return ends
+        return profiles.interval(chi2_at, float(q_hat[k]), first, float(lower[k]), float(upper[k]), threshold,
+                                 q_hat[others], steps, bisections)
 
 
 def _lambda_fit(ratio, lam) -> dict | None:

@@ -344,27 +344,44 @@ def _identify_effective(args: argparse.Namespace) -> int:
     return 0
 
 
+def _profiled(interval) -> str:
+    """'  (profile interval lo .. hi)' for a text line, '' without one."""
+    if not interval:
+        return ""
+    return "  (profile interval " + " .. ".join("open" if v is None else f"{v:.4g}" for v in interval) + ")"
+
+
 def _identify_full(args: argparse.Namespace) -> int:
-    from beermat_fmi.full_fit import fit_full, fmu_forward_check
+    from beermat_fmi.full_fit import fit_full, fmu_forward_check, profile_interval
     from beermat_fmi.progress import ipopt_iterations
     from beermat_fmi.model import FullParameters
     flights, dropped = _read_flights("identify full", args.files)
     names = [n.strip() for n in args.coefficients.split(",") if n.strip()]
     disk = _disk(args)
     base = FullParameters().replace(m=disk.m, r=disk.r)
+    fitted = names + (["wind_x", "wind_y"] if args.wind else [])
+    chosen = [] if not args.profile else fitted if args.profile == "all" else \
+        [n.strip() for n in args.profile.split(",") if n.strip()]
+    unknown = [n for n in chosen if n not in fitted]
+    if unknown:                                    # before the work
+        raise ValueError(f"--profile: {', '.join(repr(n) for n in unknown)} was not fitted; fitted: {', '.join(fitted)}")
     with ipopt_iterations("identify full: IPOPT iterations"):
         fit = fit_full(flights, names, base=base, laminar=args.laminar, wind=args.wind)
     out = fit.as_dict()
+    intervals = {}
+    with ipopt_iterations("identify full: profiles, IPOPT iterations"):
+        for name in chosen:
+            intervals[name] = out[f"{name}_interval"] = profile_interval(fit, flights, name)
     if args.check_fmu:
         out["fmu_check"] = fmu_forward_check(fit, flights)
     if args.json:
         print(json.dumps(out))
         return 0
     for name, value in fit.coefficients.items():
-        print(f"{name:>13} = {value:.5g} +- {fit.errors[name]:.2g}")
+        print(f"{name:>13} = {value:.5g} +- {fit.errors[name]:.2g}" + _profiled(intervals.get(name)))
     if fit.wind:
         print("         wind = (" + ", ".join(f"{fit.wind[n]:.3g} +- {fit.wind[n + '_err']:.2g}" for n in ("wind_x", "wind_y"))
-              + ", 0) m/s")
+              + ", 0) m/s" + "".join(f"; {n}{_profiled(intervals[n])}" for n in ("wind_x", "wind_y") if n in intervals))
     print(f"sqrt(RSS/dof) = {1e3 * fit.rms:.2f} mm ({fit.iterations} iterations; charts "
           f"{', '.join('xyz'[c] for c in fit.charts)} by heading; laminar {fit.laminar})")
     for i, check in enumerate(out.get("fmu_check", [])):
@@ -407,11 +424,8 @@ def _calibrate(args: argparse.Namespace) -> int:
               f"{num(r['t_i_default'], '8.4f')}")
     print("calibrated (weighted by the table's errors; errors scaled by chi2/dof):")
     for n, v in out["coefficients"].items():
-        interval = out["coefficients_interval"].get(n)
-        profiled = "" if not interval else "; profile interval " + " .. ".join(
-            "open" if x is None else f"{x:.3g}" for x in interval)
         print(f"  {n:>12} = {v:.4g} {pm(out['coefficients_err'][n])}   (default "
-              f"{out['default_coefficients'][n]:.4g}{profiled})")
+              f"{out['default_coefficients'][n]:.4g})" + _profiled(out["coefficients_interval"].get(n)))
     print(f"  chi2/dof = {out['chi2_dof']:.3g} ({out['dof']} dof)")
     u = out["unweighted"] or {"coefficients": {}, "coefficients_err": {}, "rss_dof": math.nan, "lambda_fit": None}
     print("calibrated (unweighted lambda, as the paper fitted lambda0, lambda1): "
@@ -603,6 +617,9 @@ def build_parser() -> argparse.ArgumentParser:
                       help="the laminar damping form: invariant (default) or paper (chart-dependent: see README)")
     full.add_argument("--wind", action="store_true",
                       help="also fit a constant horizontal wind (wind_x, wind_y, m/s) common to all flights")
+    full.add_argument("--profile", metavar="NAME,...|all",
+                      help="profile-likelihood intervals of these fitted values (coefficients, wind_x, wind_y), "
+                           "each refitting everything else (about a minute each)")
     full.add_argument("--check-fmu", action="store_true",
                       help="fly the result through the full-model FMU as an independent check")
     full.add_argument("--json", action="store_true", help="print the result as one JSON object (the last line of stdout)")

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from beermat_fmi import shooting
+from beermat_fmi import profiles, shooting
 from beermat_fmi.model.charts import state_from_axis, z_chart_initial_conditions
 from beermat_fmi.model.full import PARAMETER_NAMES, STATE_NAMES, full_model
 from beermat_fmi.model.parameters import Aerodynamics, FullParameters
@@ -111,6 +111,31 @@ def initial_state_guess(t, positions, omega0: float, chart: int) -> np.ndarray:
     return state_from_axis(p0, v0, D, omega0 * D, chart)
 
 
+def _problems(flights, all_names: tuple, base: FullParameters, laminar: str) -> tuple[list, list]:
+    """The shooting problems of the flights (each in its heading's chart) and those charts."""
+    ith = STATE_NAMES.index("theta")
+    lower = np.full(12, -np.inf)
+    upper = np.full(12, np.inf)
+    # keep D well away from the chart's pole: |D_chart| = |cos theta| <= 0.95
+    lower[ith], upper[ith] = math.acos(0.95), math.acos(-0.95)
+    problems, charts = [], []
+    for fl in flights:
+        positions, omega0 = shooting.trajectory_data(fl, "full-model fit")
+        chart = heading_chart(shooting.start_of(np.asarray(fl.t, float), positions)[1])
+        x0 = initial_state_guess(fl.t, positions, omega0, chart)
+        charts.append(chart)
+        problems.append(shooting.ShootingFlight(fl.t, positions, rk4_step(all_names, chart, laminar), x0,
+                                                list(base.vector()), FREE_STATE, lower, upper))
+    return problems, charts
+
+
+def _bounds(all_names: tuple, c0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Search ranges: 1e-6 .. 1e3 times a coefficient's start (or 1), +-WIND_BOUND for the wind."""
+    typical = np.where(c0 > 0, c0, 1.0)
+    is_wind = np.array([n in WIND_NAMES for n in all_names])
+    return np.where(is_wind, -WIND_BOUND, 1e-6 * typical), np.where(is_wind, WIND_BOUND, 1e3 * typical)
+
+
 def fit_full(flights, names=DEFAULT_COEFFICIENTS, *, base: FullParameters | None = None,
              start: dict | None = None, laminar: str = "invariant", wind: bool = False) -> FullFit:
     """Fit the full model's coefficients ``names`` to flights (FlightData with x, y, z and meta omega0).
@@ -132,23 +157,8 @@ def fit_full(flights, names=DEFAULT_COEFFICIENTS, *, base: FullParameters | None
         raise ValueError("no flights to fit")
     all_names = names + (WIND_NAMES if wind else ())
     c0 = np.concatenate([c0, np.zeros(len(all_names) - len(names))])
-    ith = STATE_NAMES.index("theta")
-    lower = np.full(12, -np.inf)
-    upper = np.full(12, np.inf)
-    # keep D well away from the chart's pole: |D_chart| = |cos theta| <= 0.95
-    lower[ith], upper[ith] = math.acos(0.95), math.acos(-0.95)
-    problems, charts = [], []
-    for fl in flights:
-        positions, omega0 = shooting.trajectory_data(fl, "full-model fit")
-        chart = heading_chart(shooting.start_of(np.asarray(fl.t, float), positions)[1])
-        x0 = initial_state_guess(fl.t, positions, omega0, chart)
-        charts.append(chart)
-        problems.append(shooting.ShootingFlight(fl.t, positions, rk4_step(all_names, chart, laminar), x0,
-                                                list(base.vector()), FREE_STATE, lower, upper))
-    typical = np.where(c0 > 0, c0, 1.0)
-    is_wind = np.array([n in WIND_NAMES for n in all_names])
-    c_lower = np.where(is_wind, -WIND_BOUND, 1e-6 * typical)
-    c_upper = np.where(is_wind, WIND_BOUND, 1e3 * typical)
+    problems, charts = _problems(flights, all_names, base, laminar)
+    c_lower, c_upper = _bounds(all_names, c0)
     res = shooting.fit(problems, c0, c_lower, c_upper, np.ones(len(all_names), bool))
     k = len(names)
     coefficients = dict(zip(names, map(float, res.c[:k])))
@@ -159,6 +169,36 @@ def fit_full(flights, names=DEFAULT_COEFFICIENTS, *, base: FullParameters | None
     return FullFit(coefficients, dict(zip(names, map(float, res.errors[:k]))), res.correlation(), res.rms,
                    res.dof, charts[0], res.x0, res.iterations, base.replace(**coefficients), res.residuals, laminar,
                    charts, fitted_wind)
+
+
+def profile_interval(fit: FullFit, flights, name: str, steps: int = 8, bisections: int = 4) -> list:
+    """Profile-likelihood interval [lo, hi] of a fitted coefficient (or wind_x, wind_y): where the RSS, with
+    it held and everything else (the other coefficients, every flight's initial state) refitted, rises by
+    RSS/dof of the fit (Delta chi2 = 1 in the units the errors are scaled to). None: open within the
+    searched range (steps doublings of its Gauss-Newton error)."""
+    names = tuple(fit.coefficients)
+    all_names = names + (WIND_NAMES if fit.wind else ())
+    if name not in all_names:
+        raise ValueError(f"{name!r} was not fitted; fitted: {', '.join(all_names)}")
+    k = all_names.index(name)
+    c_hat = np.array([*fit.coefficients.values(), *[fit.wind[n] for n in WIND_NAMES if fit.wind]])
+    err = fit.errors[name] if name in fit.errors else fit.wind[name + "_err"]
+    problems, _ = _problems(flights, all_names, fit.parameters, fit.laminar)
+    lower, upper = _bounds(all_names, c_hat)
+    free = np.ones(len(all_names), bool)
+    free[k] = False
+    rss_hat = fit.rms ** 2 * fit.dof
+
+    def rss_at(v, start):
+        c = np.array(start, float)
+        c[k] = v
+        try:
+            res = shooting.fit(problems, c, lower, upper, free)
+        except RuntimeError:                  # no fit with it held there: outside
+            return math.inf, start
+        return res.rss, res.c
+    return profiles.interval(rss_at, float(c_hat[k]), err, float(lower[k]), float(upper[k]),
+                             rss_hat + fit.rms ** 2, c_hat, steps, bisections)
 
 
 def fmu_start_values(fit: FullFit, i: int) -> dict:

@@ -354,12 +354,17 @@ def test_identify_full_fits_a_wind_and_takes_the_laminar_form(fmus, tmp_path):
                                      wind=(0.0, 1.0, 0.0)), 2)
     files = [str(write_flight(tmp_path / f"w{i}.csv", f.t, f.y, x=f.x, z=f.z, meta=f.meta))
              for i, f in enumerate(flights)]
-    proc = run("identify", "full", *files, "--coefficients", "c_dyn", "--wind", "--json", cwd=tmp_path)
+    proc = run("identify", "full", *files, "--coefficients", "c_dyn", "--wind", "--profile", "c_dyn", "--json",
+               cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     out = json.loads(proc.stdout)
+    lo, hi = out["c_dyn_interval"]
+    assert lo < out["c_dyn"] < hi and hi - lo == pytest.approx(2 * out["c_dyn_err"], rel=0.3)
     assert abs(out["wind_y"] - 1.0) < 3.5 * out["wind_y_err"] and abs(out["wind_x"]) < 3.5 * out["wind_x_err"]
     assert out["charts"] == ["x", "y"] and out["laminar"] == "invariant"          # 60 degrees: nearer y
     paper = run("identify", "full", *files, "--coefficients", "c_dyn", "--wind", "--laminar", "paper", cwd=tmp_path)
     assert paper.returncode == 0 and "laminar paper" in paper.stdout and "wind = (" in paper.stdout
+    bad = run("identify", "full", *files, "--coefficients", "c_dyn", "--profile", "c_lever", cwd=tmp_path)
+    assert bad.returncode == 2 and "'c_lever' was not fitted" in bad.stderr
     bad = run("identify", "full", *files, "--laminar", "smooth", cwd=tmp_path)
     assert bad.returncode == 2 and "invalid choice: 'smooth'" in bad.stderr

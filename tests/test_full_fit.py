@@ -119,3 +119,18 @@ def test_any_heading_and_a_constant_wind(fmus, tmp_path):
     assert fit_full(windy, start=START).rms > 3 * SIGMA        # without the wind it does not fit
     with pytest.raises(ValueError, match="unknown laminar form 'smooth'"):
         fit_full(windy, laminar="smooth")
+
+
+@pytest.mark.slow
+def test_profile_interval_of_a_determined_coefficient_is_its_error(clean_flights, tmp_path):
+    """Where the problem is nearly linear in a coefficient, its profile-likelihood interval (everything
+    else refitted) is the Gauss-Newton value +- error."""
+    from beermat_fmi.full_fit import profile_interval
+    flights = _noisy(clean_flights, 3)
+    fit = fit_full(flights, ["c_drag0", "c_dyn"], start=START)
+    for name in ("c_drag0", "c_dyn"):
+        lo, hi = profile_interval(fit, flights, name)
+        value, err = fit.coefficients[name], fit.errors[name]
+        assert lo == pytest.approx(value - err, abs=0.2 * err) and hi == pytest.approx(value + err, abs=0.2 * err)
+    with pytest.raises(ValueError, match="'c_magnus' was not fitted; fitted: c_drag0, c_dyn"):
+        profile_interval(fit, flights, "c_magnus")
