@@ -366,7 +366,7 @@ def _identify_full(args: argparse.Namespace) -> int:
     if unknown:                                    # before the work
         raise ValueError(f"--profile: {', '.join(repr(n) for n in unknown)} was not fitted; fitted: {', '.join(fitted)}")
     with ipopt_iterations("identify full: IPOPT iterations"):
-        fit = fit_full(flights, names, base=base, laminar=args.laminar, wind=args.wind)
+        fit = fit_full(flights, names, base=base, laminar=args.laminar, wind=args.wind, wobble=args.wobble)
     out = fit.as_dict()
     intervals = {}
     with ipopt_iterations("identify full: profiles, IPOPT iterations"):
@@ -617,6 +617,9 @@ def build_parser() -> argparse.ArgumentParser:
                       help="the laminar damping form: invariant (default) or paper (chart-dependent: see README)")
     full.add_argument("--wind", action="store_true",
                       help="also fit a constant horizontal wind (wind_x, wind_y, m/s) common to all flights")
+    full.add_argument("--wobble", action="store_true",
+                      help="also fit each flight's initial tilt rates (a wobbling throw), the spin held at "
+                           "'# omega0' (then the spin omega.D itself)")
     full.add_argument("--profile", metavar="NAME,...|all",
                       help="profile-likelihood intervals of these fitted values (coefficients, wind_x, wind_y), "
                            "each refitting everything else (about a minute each)")

@@ -40,6 +40,10 @@ DEFAULT_COEFFICIENTS = ("c_magnus", "c_drag0", "c_dyn")
 #: singular values 1e-4 ... 1e-6 of the largest on 0.5 s flights) and the spin trades off
 #: against c_magnus
 FREE_STATE = np.array([name not in ("psi", "p_theta", "p_phi", "p_psi") for name in STATE_NAMES])
+#: wobble=True: all three angle rates fitted (a throw that starts wobbling), the spin omega.D held at
+#: omega0 by an equality constraint on the initial state ('# omega0' is then the spin omega.D itself)
+FREE_STATE_WOBBLE = np.array([name != "psi" for name in STATE_NAMES])
+WOBBLE_MAX_ITER = 600      # the free rates make the problem harder (the fast nutation): more iterations
 #: a constant horizontal wind (m/s), fitted with wind=True, within +- WIND_BOUND
 WIND_NAMES = ("wind_x", "wind_y")
 WIND_BOUND = 30.0
@@ -60,12 +64,14 @@ class FullFit:
     laminar: str = "invariant"  # the laminar damping form fitted
     charts: list = None         # per flight: the chart of its initial state (the heading's: see fit_full)
     wind: dict = None           # fitted constant wind (m/s) and its errors, if asked for
+    wobble: bool = False        # the initial tilt rates were fitted
 
     def as_dict(self) -> dict:
         out = dict(self.coefficients)
         out.update({f"{k}_err": v for k, v in self.errors.items()})
         out.update(rms=self.rms, dof=self.dof, iterations=self.iterations, chart="xyz"[self.chart],
                    charts=["xyz"[c] for c in (self.charts or [self.chart])], laminar=self.laminar,
+                   wobble=self.wobble,
                    correlation=self.correlation.tolist())
         if self.wind:
             out.update(self.wind)
@@ -87,6 +93,14 @@ def rk4_step(names: tuple, chart: int, laminar: str = "invariant") -> ca.Functio
     p = ca.vertcat(*[c[names.index(n)] if n in names else a[i] for i, n in enumerate(PARAMETER_NAMES)])
     wind = ca.vertcat(*[c[names.index(n)] if n in names else 0.0 for n in ("wind_x", "wind_y", "wind_z")])
     return ca.Function(f"rk4_full_{'xyz'[chart]}", [x, c, a, h], [shooting.rk4(lambda y: rhs(y, wind, p), x, h)])
+
+
+@functools.lru_cache(maxsize=None)
+def spin_function(chart: int) -> ca.Function:
+    """Function (x, a) -> the spin omega.D (rad/s) of a full-model state in chart (a: the parameters)."""
+    x, a = ca.SX.sym("x", 12), ca.SX.sym("a", len(PARAMETER_NAMES))
+    _, _, omega, D, _ = full_model(chart).invariants(x, a)
+    return ca.Function(f"spin_{'xyz'[chart]}", [x, a], [ca.dot(omega, D)])
 
 
 def heading_chart(velocity) -> int:
@@ -111,7 +125,7 @@ def initial_state_guess(t, positions, omega0: float, chart: int) -> np.ndarray:
     return state_from_axis(p0, v0, D, omega0 * D, chart)
 
 
-def _problems(flights, all_names: tuple, base: FullParameters, laminar: str) -> tuple[list, list]:
+def _problems(flights, all_names: tuple, base: FullParameters, laminar: str, wobble: bool = False) -> tuple[list, list]:
     """The shooting problems of the flights (each in its heading's chart) and those charts."""
     ith = STATE_NAMES.index("theta")
     lower = np.full(12, -np.inf)
@@ -124,8 +138,10 @@ def _problems(flights, all_names: tuple, base: FullParameters, laminar: str) -> 
         chart = heading_chart(shooting.start_of(np.asarray(fl.t, float), positions)[1])
         x0 = initial_state_guess(fl.t, positions, omega0, chart)
         charts.append(chart)
+        held_spin = dict(initial_constraint=spin_function(chart), initial_target=(omega0,)) if wobble else {}
         problems.append(shooting.ShootingFlight(fl.t, positions, rk4_step(all_names, chart, laminar), x0,
-                                                list(base.vector()), FREE_STATE, lower, upper))
+                                                list(base.vector()), FREE_STATE_WOBBLE if wobble else FREE_STATE,
+                                                lower, upper, **held_spin))
     return problems, charts
 
 
@@ -137,13 +153,14 @@ def _bounds(all_names: tuple, c0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def fit_full(flights, names=DEFAULT_COEFFICIENTS, *, base: FullParameters | None = None,
-             start: dict | None = None, laminar: str = "invariant", wind: bool = False) -> FullFit:
+             start: dict | None = None, laminar: str = "invariant", wind: bool = False,
+             wobble: bool = False) -> FullFit:
     """Fit the full model's coefficients ``names`` to flights (FlightData with x, y, z and meta omega0).
 
     ``base`` gives every other parameter (the paper's beer mat by default) and, unless ``start``
     overrides them, the starting values of the fitted ones. Each flight is fitted in the chart of its
     heading (heading_chart). wind: a constant horizontal wind common to all flights is fitted too
-    (FullFit.wind, m/s).
+    (FullFit.wind, m/s). wobble: each flight's initial tilt rates are fitted too (FREE_STATE_WOBBLE).
     """
     names = _check_names(names)
     if laminar not in ("invariant", "paper"):
@@ -157,9 +174,10 @@ def fit_full(flights, names=DEFAULT_COEFFICIENTS, *, base: FullParameters | None
         raise ValueError("no flights to fit")
     all_names = names + (WIND_NAMES if wind else ())
     c0 = np.concatenate([c0, np.zeros(len(all_names) - len(names))])
-    problems, charts = _problems(flights, all_names, base, laminar)
+    problems, charts = _problems(flights, all_names, base, laminar, wobble)
     c_lower, c_upper = _bounds(all_names, c0)
-    res = shooting.fit(problems, c0, c_lower, c_upper, np.ones(len(all_names), bool))
+    res = shooting.fit(problems, c0, c_lower, c_upper, np.ones(len(all_names), bool),
+                       max_iter=WOBBLE_MAX_ITER if wobble else 200)
     k = len(names)
     coefficients = dict(zip(names, map(float, res.c[:k])))
     fitted_wind = None
@@ -168,7 +186,7 @@ def fit_full(flights, names=DEFAULT_COEFFICIENTS, *, base: FullParameters | None
                        **{f"{n}_err": float(e) for n, e in zip(WIND_NAMES, res.errors[k:])}}
     return FullFit(coefficients, dict(zip(names, map(float, res.errors[:k]))), res.correlation(), res.rms,
                    res.dof, charts[0], res.x0, res.iterations, base.replace(**coefficients), res.residuals, laminar,
-                   charts, fitted_wind)
+                   charts, fitted_wind, wobble)
 
 
 def profile_interval(fit: FullFit, flights, name: str, steps: int = 8, bisections: int = 4) -> list:
@@ -183,7 +201,7 @@ def profile_interval(fit: FullFit, flights, name: str, steps: int = 8, bisection
     k = all_names.index(name)
     c_hat = np.array([*fit.coefficients.values(), *[fit.wind[n] for n in WIND_NAMES if fit.wind]])
     err = fit.errors[name] if name in fit.errors else fit.wind[name + "_err"]
-    problems, _ = _problems(flights, all_names, fit.parameters, fit.laminar)
+    problems, _ = _problems(flights, all_names, fit.parameters, fit.laminar, fit.wobble)
     lower, upper = _bounds(all_names, c_hat)
     free = np.ones(len(all_names), bool)
     free[k] = False

@@ -52,6 +52,9 @@ class ShootingFlight:
     lower: np.ndarray | None = None            # bounds of the state at the shooting nodes
     upper: np.ndarray | None = None
     substeps: int = SUBSTEPS                   # RK4 steps per sample interval
+    #: an equality on the initial state: initial_constraint(x0, a) == initial_target (e.g. its spin)
+    initial_constraint: ca.Function | None = None
+    initial_target: tuple = ()
 
     @property
     def dt(self) -> float:
@@ -243,7 +246,7 @@ class _Problem:
 
 
 def _structure(fl: ShootingFlight) -> tuple:
-    return (fl.step, fl.substeps, fl.t.size, fl.x0.size, len(fl.args))
+    return (fl.step, fl.substeps, fl.t.size, fl.x0.size, len(fl.args), fl.initial_constraint)
 
 
 #: called with 1 after every IPOPT iteration of a trajectory fit, if set (beermat_fmi.progress)
@@ -282,11 +285,12 @@ class _IterationTicker(ca.Callback):
 @functools.lru_cache(maxsize=16)
 def _problem(structure: tuple, nc: int, max_iter: int, tol: float) -> _Problem:
     """The NLP for flights of the given structures: p = (Levenberg term, scale of the constants, then per
-    flight its observed positions, known constants and sample interval)."""
+    flight its observed positions, known constants, sample interval and, with an initial constraint, its
+    target)."""
     cs, mu, scale = ca.MX.sym("cs", nc), ca.MX.sym("levenberg"), ca.MX.sym("scale", nc)
     c = cs * scale                                # constants relative to their scale
     w_vars, params, cons, residuals, starts = [cs], [mu, scale], [], [], []
-    for step, substeps, n, nx, na in structure:
+    for step, substeps, n, nx, na, initial_constraint in structure:
         observed, a, dt = ca.MX.sym("observed", 3 * n), ca.MX.sym("a", na), ca.MX.sym("dt")
         params += [observed, a, dt]
         # nodes at samples 0, NODE_EVERY, 2 NODE_EVERY, ... (all but the last sample); the segments
@@ -295,6 +299,10 @@ def _problem(structure: tuple, nc: int, max_iter: int, tol: float) -> _Problem:
         nodes = [ca.MX.sym(f"x{len(starts)}_{m}", nx) for m in node_at]
         starts.append(sum(v.numel() for v in w_vars))
         w_vars += nodes
+        if initial_constraint is not None:
+            target = ca.MX.sym("target", initial_constraint.size1_out(0))
+            params.append(target)
+            cons.append(initial_constraint(nodes[0], a) - target)
         full = len(node_at) - 1
         if full:
             seg = compiled(_segment_function(step, substeps)).map(full)
@@ -344,6 +352,8 @@ def fit(flights: list[ShootingFlight], c_start, c_lower, c_upper, c_free, *, max
         for m in range(NODE_EVERY, n - 1, NODE_EVERY):
             w0 += list(np.clip(guess[m], low, high)); lbw += list(low); ubw += list(high)
         p += [*np.asarray(fl.positions, float).ravel(), *fl.args, fl.dt]
+        if fl.initial_constraint is not None:
+            p += list(fl.initial_target)
     solver = problem.solver
     sol = solver(x0=w0, lbx=lbw, ubx=ubw, lbg=0, ubg=0, p=p)
     stats = solver.stats()

@@ -134,3 +134,41 @@ def test_profile_interval_of_a_determined_coefficient_is_its_error(clean_flights
         assert lo == pytest.approx(value - err, abs=0.2 * err) and hi == pytest.approx(value + err, abs=0.2 * err)
     with pytest.raises(ValueError, match="'c_magnus' was not fitted; fitted: c_drag0, c_dyn"):
         profile_interval(fit, flights, "c_magnus")
+
+
+@pytest.mark.slow
+def test_a_wobbling_start(fmus):
+    """Throws that start wobbling (tilt rates of 8 rad/s), fitted with wobble=True: the coefficients within
+    their errors, the spin held, the FMU flown from the fitted state matching the data to the noise; without
+    noise the angular velocity across the axis is recovered (with 2.5 mm noise 0.5 s of positions do not
+    determine it: the fitted one differs by about its own size, with the same flight)."""
+    import math
+    from flights import fmu_flights, heading_start
+    from beermat_fmi.model.charts import initial_state
+    from beermat_fmi.model.full import full_model
+    from beermat_fmi.model.parameters import InitialConditions
+    starts = [heading_start(5000, 0, 0, theta0=0.15, dtheta0=8.0, dphi0=-8.0),
+              heading_start(10000, 5000, 30, theta0=0.1, dtheta0=-8.0, dphi0=8.0)]
+    clean = fmu_flights(fmus["full", 3], starts)
+    for f, s in zip(clean, starts):                       # '# omega0' is the spin omega.D
+        f.meta["omega0"] = s["dpsi0"] + math.cos(s["theta0"]) * s["dphi0"]
+    flights = _noisy(clean, 0)
+    exact = fit_full(clean, start=START, wobble=True)
+    fit = fit_full(flights, start=START, wobble=True)
+    assert fit.wobble and fit.rms == pytest.approx(SIGMA, rel=0.05) and exact.rms < 1e-5
+    assert all(abs(fit.coefficients[n] - v) < 3.5 * fit.errors[n] for n, v in TRUE.items()), fit.coefficients
+    p = FullParameters().replace(**TRUE).vector()
+    for i, s in enumerate(starts):
+        ic = InitialConditions(**{k: s[k] for k in InitialConditions.field_names()})
+        chart, x = initial_state(ic)
+        _, _, w_true, d_true, _ = (np.array(v).ravel() for v in full_model(chart).invariants(x, p))
+        _, _, w_fit, d_fit, _ = (np.array(v).ravel()
+                                 for v in full_model(fit.chart_of(i)).invariants(fit.initial_states[i], p))
+        across = w_true - (w_true @ d_true) * d_true
+        assert np.linalg.norm(across) > 5                                          # it does wobble
+        _, _, w_ex, d_ex, _ = (np.array(v).ravel()
+                               for v in full_model(exact.chart_of(i)).invariants(exact.initial_states[i], p))
+        assert np.linalg.norm(w_ex - (w_ex @ d_ex) * d_ex - across) < 0.15 * np.linalg.norm(across)
+        assert w_fit @ d_fit == pytest.approx(w_true @ d_true, rel=1e-7)         # the spin, held
+    for check in fmu_forward_check(fit, flights, fmus["full", 3]):
+        assert check["rms_data"] == pytest.approx(SIGMA, rel=0.1) and check["max_from_fit"] < 1e-6
