@@ -14,7 +14,9 @@ takes them by forward differences of the whole chain -- compiled full model (rto
 coefficients comes from that Jacobian at the optimum (the inner fits' dependence included) and is scaled
 by chi2/dof, as the paper scaled its lambda0, lambda1 errors by RSS/dof. A start is picked on a coarse
 grid first: the chain is not convex, and flights far from the closed form's shape make the inner fit
-fail (such a row counts as a 100 % miss of its lambda and t_i).
+fail (such a row counts as a 100 % miss of its lambda and t_i). chi2 is rough at the level of 0.1 (a
+camera frame enters or leaves the filmed window as the landing moves), so the optimum is found to about
+0.1 of its error (benchmarks/bench_calibrate.py: Gauss-Newton and Nelder-Mead end 0.1 errors apart).
 """
 
 from __future__ import annotations

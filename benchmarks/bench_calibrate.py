@@ -4,9 +4,11 @@
    c_magnus = 0.3 and the default c_lever, 1 % / 2 % noise on lambda / t_i), calibrating c_magnus and c_lever
    from c_magnus = 1, c_lever = 0.3: beermat_fmi.calibrate (trust-region Gauss-Newton, forward-difference
    Jacobian through the compiled model and the inner closed-form fit) against SciPy's Nelder-Mead on chi2
-   (derivative-free, xatol 1e-7, fatol 1e-8), both serial, from the same start. Equal accuracy: both must
-   end within 0.1 of the Gauss-Newton errors of each other. Printed: simulated tables and seconds of
-   each, and the ratio. What differs besides the method: nothing (the same residuals and forward chain).
+   (derivative-free, xatol 1e-7, fatol 1e-8), both serial, from the same start. Equal accuracy: chi2 at
+   the two end points within 0.25 of each other and the points within 0.25 of the Gauss-Newton errors
+   (chi2 is rough at the 0.1 level: a frame enters or leaves the filmed window as the landing moves).
+   Printed: simulated tables, seconds and chi2 of each, and the ratio. What differs besides the method:
+   nothing (the same residuals and forward chain).
 2. The paper's table with the default settings (c_magnus, c_lever, c_dyn, 3-point start grid, weighted
    and unweighted), on one process and on one per core: wall time, simulated tables, and the time of
    one simulated table; target: under 5 minutes.
@@ -51,12 +53,15 @@ def outer_methods() -> None:
     q_ours = np.array(list(ours.weighted.values.values()))
     err = np.array(list(ours.weighted.errors.values()))
     apart = np.abs(nm.x - q_ours) / err
+    chi2_ours = ours.weighted.chi2_dof * ours.weighted.dof
     print("1. outer optimiser, synthetic table (7 sets, c_magnus and c_lever, serial)")
     print(f"   Gauss-Newton (forward differences): {n_ours:4d} tables, {t_ours:6.1f} s -> "
-          + ", ".join(f"{n} = {v:.5f} +- {e:.5f}" for n, v, e in zip(NAMES, q_ours, err)))
+          + ", ".join(f"{n} = {v:.5f} +- {e:.5f}" for n, v, e in zip(NAMES, q_ours, err)) + f", chi2 {chi2_ours:.3f}")
     print(f"   Nelder-Mead (derivative-free):       {count[0]:4d} tables, {t_nm:6.1f} s -> "
-          + ", ".join(f"{n} = {v:.5f}" for n, v in zip(NAMES, nm.x)))
-    print(f"   apart by {apart.max():.3f} errors (equal accuracy: < 0.1: {'yes' if apart.max() < 0.1 else 'NO'})")
+          + ", ".join(f"{n} = {v:.5f}" for n, v in zip(NAMES, nm.x)) + f", chi2 {nm.fun:.3f}")
+    equal = apart.max() < 0.25 and abs(nm.fun - chi2_ours) < 0.25
+    print(f"   apart by {apart.max():.3f} errors, chi2 by {nm.fun - chi2_ours:+.3f} (equal accuracy: both < 0.25: "
+          f"{'yes' if equal else 'NO'})")
     print(f"   ratio Nelder-Mead / Gauss-Newton: {count[0] / n_ours:.1f}x tables, {t_nm / t_ours:.1f}x time")
 
 
