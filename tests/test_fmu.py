@@ -361,4 +361,3 @@ def test_directional_derivative_in_initialization_mode_is_at_the_initial_state(f
     if version == 3:
         assert adjoint_during == pytest.approx(np.array(f.getAdjointDerivative(unknowns, knowns, seed,
                                                                                 nSensitivity=len(knowns))), rel=1e-14)
-
