@@ -248,10 +248,13 @@ def sweep(throws: list[dict], fmu: str | Path = "full", *, fmi_version: int = 3,
             rows += _numbered_rows(start, batch, run_batch(path, stop_time, output_interval, batch, backend))
         return rows
     from dask.distributed import Client, LocalCluster, progress as show_progress
-    cluster = None
-    if scheduler is None:
-        cluster = LocalCluster(n_workers=n_workers or os.cpu_count() or 1, threads_per_worker=1,
-                               processes=True, dashboard_address=None)
+    import dask
+    cluster = scratch = None
+    if scheduler is None:         # Dask's scratch folder of our own, removed after (its default one stays behind)
+        scratch = tempfile.mkdtemp(prefix="beermat-sweep-dask-")
+        with dask.config.set({"temporary-directory": scratch}):
+            cluster = LocalCluster(n_workers=n_workers or os.cpu_count() or 1, threads_per_worker=1,
+                                   processes=True, dashboard_address=None, local_directory=scratch)
         client = Client(cluster)
     else:
         client = Client(scheduler)
@@ -269,6 +272,8 @@ def sweep(throws: list[dict], fmu: str | Path = "full", *, fmi_version: int = 3,
         client.close()
         if cluster is not None:
             cluster.close()
+        if scratch is not None:
+            shutil.rmtree(scratch, ignore_errors=True)
 
 
 #: a throw "ends in backspin" when its final tilt is within this of the backspin orientation (rad)

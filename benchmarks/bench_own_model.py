@@ -71,7 +71,19 @@ def reference() -> np.ndarray:
 
 
 def flight(path, x_ref, **kw):
-    """(seconds, error, note) of one simulate_fmu flight, or (None, None, why) if it fails."""
+    """(seconds, error, note) of one simulate_fmu flight, or (None, None, why) if it fails. FMPy extracts
+    the FMU into the temp folder and leaves it there when the simulation raises: the temp folder is a
+    scratch folder of our own meanwhile, removed afterwards (the timed calls are unchanged)."""
+    scratch, previous = tempfile.mkdtemp(), tempfile.tempdir
+    tempfile.tempdir = scratch
+    try:
+        return _flight(path, x_ref, **kw)
+    finally:
+        tempfile.tempdir = previous
+        shutil.rmtree(scratch, ignore_errors=True)
+
+
+def _flight(path, x_ref, **kw):
     def run(interval):
         r = fmpy.simulate_fmu(str(path), stop_time=T_END, output_interval=interval, output=["x"], **kw)
         return r["x"][::int(round(DT / interval))]

@@ -22,7 +22,10 @@ Run: python3 benchmarks/bench_sweep.py   (about five minutes)
 
 from __future__ import annotations
 
+import atexit
 import os
+import shutil
+import tempfile
 import time
 
 import numpy as np
@@ -70,6 +73,7 @@ def machine_parallel_efficiency(n: int = 10000) -> float:
 
 
 def main():
+    import dask
     from dask.distributed import Client, LocalCluster
     path = fmu_path("full", 3)
     throws = orientation_throws(max(N.values()), seed=0)
@@ -88,9 +92,13 @@ def main():
     print(f"one throw, batch path (the FMU's core from C):          {per_batch * 1e3:8.3f} ms  "
           f"({per_batch / compiled:.2f}x the compiled flight; {per_fmpy / per_batch:.1f}x faster than FMPy)")
     efficiency = {}
+    scratch = tempfile.mkdtemp(prefix="beermat-bench-dask-")      # the workers' scratch, removed at exit
+    atexit.register(shutil.rmtree, scratch, True)
     for workers in (1, 2):
         t0 = time.perf_counter()
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
+        with dask.config.set({"temporary-directory": scratch}):
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
+                                   local_directory=scratch)
         client = Client(cluster)
         start = time.perf_counter() - t0
         try:

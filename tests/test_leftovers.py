@@ -5,22 +5,23 @@ import pytest
 
 @pytest.mark.slow
 def test_a_sweep_leaves_the_temporary_folder_as_it_found_it(build_dir, tmp_path):
-    import glob
+    import os
     import subprocess
     import sys
-    import tempfile
 
-    def ours():
-        tmp = tempfile.gettempdir()
-        return set(glob.glob(f"{tmp}/*/modelDescription.xml")) | set(glob.glob(f"{tmp}/beermat-sweep-*"))
-    before = ours()
+    scratch = tmp_path / "tmp"                     # the temp folder of the sweep's processes, to be left empty
+    scratch.mkdir()
     code = ("from beermat_fmi.sweep import sweep, orientation_throws\n"
-            "rows = sweep(orientation_throws(3), 'full', scheduler='serial', stop_time=0.5)\n"
-            "assert len(rows) == 3 and all(r['error'] is None for r in rows)\n")
+            "if __name__ == '__main__':\n"
+            "    for scheduler in ('serial', None):\n"
+            "        rows = sweep(orientation_throws(3), 'full', scheduler=scheduler, stop_time=0.5, n_workers=1)\n"
+            "        assert len(rows) == 3 and all(r['error'] is None for r in rows)\n")
     # run outside the source tree, so that the installed package is imported
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    (tmp_path / "sweep_twice.py").write_text(code)           # a LocalCluster's workers import the script
+    proc = subprocess.run([sys.executable, "sweep_twice.py"], capture_output=True, text=True, timeout=300,
+                          cwd=tmp_path, env={**os.environ, "TMPDIR": str(scratch)})
     assert proc.returncode == 0, proc.stderr[-2000:]
-    assert ours() - before == set()
+    assert list(scratch.iterdir()) == []     # no extracted FMU, no sweep folder, no Dask dask-scratch-space
 
 
 def test_the_tests_never_write_into_the_users_cache():
