@@ -51,8 +51,11 @@ def compile_program(platform, sources, out: Path, flags=(), libs=()) -> Path:
 
 
 def run_program(platform, exe: Path, args, cwd: Path, wine_prefix: Path, timeout=600):
-    """Run a program built for platform; stdout with Windows line ends made plain."""
-    env = {**os.environ, "WINEPREFIX": str(wine_prefix), "WINEDEBUG": "-all"}
+    """Run a program built for platform; stdout with Windows line ends made plain. Wine keeps its prefix
+    and its server folder (made in TMPDIR, otherwise left in /tmp) in the test session's folder."""
+    scratch = wine_prefix / "tmp"
+    scratch.mkdir(exist_ok=True)
+    env = {**os.environ, "WINEPREFIX": str(wine_prefix), "WINEDEBUG": "-all", "TMPDIR": str(scratch)}
     proc = subprocess.run([*platform.run_command(), str(exe), *args], capture_output=True, text=True,
                           cwd=cwd, timeout=timeout, env=env)
     return proc.returncode, proc.stdout.replace("\r\n", "\n"), proc.stderr

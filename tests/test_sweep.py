@@ -54,10 +54,13 @@ def test_thousand_random_orientations_end_in_backspin(build_dir):
 
 
 @pytest.mark.slow
-def test_sweep_on_an_existing_scheduler(build_dir):
+def test_sweep_on_an_existing_scheduler(build_dir, tmp_path):
+    import dask
     from dask.distributed import LocalCluster
     throws = orientation_throws(12, seed=7)
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+    with dask.config.set({"temporary-directory": str(tmp_path)}), \
+            LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
+                         local_directory=str(tmp_path)) as cluster:       # its scratch in pytest's folder
         remote = sweep(throws, stop_time=1.0, scheduler=cluster.scheduler_address, batch_size=5)
     assert cluster.scheduler_address.startswith("tcp://")
     assert remote == sweep(throws, stop_time=1.0, scheduler="serial")
