@@ -222,6 +222,8 @@ def test_the_readmes_calibration_numbers(paper_optimum):
     by_fit = {r.fit: s for r, s in zip(rows, sim)}
     shipped = fp.CalibratedCoefficients.shipped()
     full = fp.predict_full(Disk(), *rpm_to_throw(5000, 0), 0.98, shipped)
+    from beermat_fmi.predict import Lambdas, prediction
+    effective = prediction(Disk(), "beer_mat", *rpm_to_throw(5000, 0), lambdas=Lambdas.paper())
     quoted = [
         f"c_lever = {q[kl]:.3f} ± {err[0]:.3f}", f"c_dyn = {q[kd]:.3f} ± {err[1]:.3f}",
         f"correlation {cov[0, 1] / (err[0] * err[1]):.2f}".replace("-", "−"),
@@ -233,7 +235,8 @@ def test_the_readmes_calibration_numbers(paper_optimum):
         f"{dfit.n} flights".replace("-", "−"),
         f"{off} of 13 rows are off by more than 3 errors (up to {np.nanmax(np.abs(pulls)):.0f}σ)",
         ", ".join(f"{by_fit[k][0]:.2f}" for k in ("1", "2", "9")) + " s⁻¹",
-        f"τ = {full['tau']:.3f} ± {full['tau_err']:.3f} s",
+        f"τ = {full['tau']:.3f} ± {full['tau_err']:.3f} s against the effective theory's "
+        f"{effective['tau']:.3f} ± {effective['tau_err']:.3f} s",
     ]
     missing = [s for s in quoted if s not in text]
     assert missing == [], missing
