@@ -34,6 +34,7 @@ import numpy as np
 from beermat_fmi import profiles
 from beermat_fmi.flightdata import FlightData
 from beermat_fmi.flight_tables import CalibrationError, TableRow, paper_rows
+from beermat_fmi.full_fit import FITTABLE
 from beermat_fmi.identify import fit_flight, fit_lambda
 from beermat_fmi.model import FullParameters, InitialConditions
 from beermat_fmi.throws import LAUNCH_HEIGHT, rpm_to_throw
@@ -149,15 +150,20 @@ def synthetic_rows(params: FullParameters, treadmills, *, lam_rel_err: float = 0
     return rows
 
 
+def _pulls(sim: np.ndarray, rows: list[TableRow]) -> np.ndarray:
+    """(simulated - measured) / error of lambda and t_i per row, shape (rows, 2)."""
+    measured = np.array([(r.lam, r.t_i) for r in rows])
+    errors = np.array([(r.lam_err, r.t_i_err) for r in rows])
+    return (sim - measured) / errors
+
+
 def _residuals(sim: np.ndarray, rows: list[TableRow], weighted: bool) -> np.ndarray:
     """Residuals of the simulated (lambda, t_i) against the rows; a row whose inner fit failed counts as
     a 100 % miss (simulated 0): worse than any row that keeps the closed form's shape within a factor 2."""
     sim = np.where(np.isfinite(sim), sim, 0.0)
-    lam = np.array([r.lam for r in rows])
     if weighted:
-        return np.concatenate([(sim[:, 0] - lam) / np.array([r.lam_err for r in rows]),
-                               (sim[:, 1] - np.array([r.t_i for r in rows])) / np.array([r.t_i_err for r in rows])])
-    return sim[:, 0] - lam                  # the paper's lambda fit: the lambda residuals alone, in 1/s
+        return _pulls(sim, rows).T.ravel()          # the lambda pulls, then the t_i pulls
+    return sim[:, 0] - np.array([r.lam for r in rows])   # the paper's lambda fit: lambda alone, in 1/s
 
 
 @dataclass
@@ -277,8 +283,7 @@ class Calibration:
     def verdict(self) -> list[str]:
         """What the calibration can and cannot do, in numbers: the rows off by more than 3 errors."""
         w = self.weighted
-        pulls = np.column_stack([(w.simulated[:, 0] - [r.lam for r in self.rows]) / [r.lam_err for r in self.rows],
-                                 (w.simulated[:, 1] - [r.t_i for r in self.rows]) / [r.t_i_err for r in self.rows]])
+        pulls = _pulls(w.simulated, self.rows)
         off = [f"{r.fit} (lambda {p[0]:+.0f} sigma, t_i {p[1]:+.0f} sigma)" for r, p in zip(self.rows, pulls)
                if np.all(np.isfinite(p)) and not np.all(np.abs(p) <= 3)]
         out = []
@@ -357,7 +362,8 @@ class Calibration:
                 "lambda_fit_measured": fits["measured"], "lambda_fit_default": fits["default"],
                 "launch": {"height": self.launch.height, "theta0": self.launch.theta0, "fps": self.launch.fps,
                            "window": self.launch.window},
-                "evaluations": w.evaluations + (0 if u is None else u.evaluations), "verdict": self.verdict(), "sets": sets}
+                "evaluations": w.evaluations + (0 if u is None else u.evaluations), "verdict": self.verdict(),
+                "sets": sets}
 
 
 def _correlation(cov: np.ndarray) -> list:
@@ -377,13 +383,13 @@ def calibrate(rows: list[TableRow] | None = None, names=DEFAULT_COEFFICIENTS, *,
     The start is the best point of a grid of grid_points values per coefficient (0.1x .. 2x the base's
     value, or 0 .. 1 where it is 0); progress(1) is called after every simulated table. unweighted=False
     skips the unweighted calibration. profile: 'auto' gives profile-likelihood intervals for the
-    coefficients on a bound or not determined, 'all' for every one, 'none' for none. The sets of a table are flown on ``workers`` processes (default: one
-    per core; 1: in this process).
+    coefficients on a bound or not determined, 'all' for every one, 'none' for none. The sets of a table
+    are flown on ``workers`` processes (default: one per core; 1: in this process).
     """
     rows = paper_rows() if rows is None else list(rows)
     base = FullParameters() if base is None else base
     names = tuple(names)
-    valid = set(FullParameters().aerodynamics.field_names())
+    valid = set(FITTABLE)
     unknown = [n for n in names if n not in valid]
     if unknown or not names or len(set(names)) != len(names):
         raise CalibrationError(f"coefficients must be distinct names of {', '.join(sorted(valid))}; "
@@ -400,7 +406,7 @@ def calibrate(rows: list[TableRow] | None = None, names=DEFAULT_COEFFICIENTS, *,
     axes = [[flat[n]] if grid_points == 1 else
             (list(np.geomspace(0.1 * flat[n], 2 * flat[n], grid_points)) if flat[n] > 0
              else list(np.linspace(0, 1, grid_points))) for n in names]
-    grid = [np.minimum(q, np.where(np.isfinite(upper), upper, np.inf)) for q in itertools.product(*axes)]
+    grid = [np.minimum(q, upper) for q in itertools.product(*axes)]
     throws = np.array([rpm_to_throw(r.u_l, r.u_r, disk_radius=base.disk.r) for r in rows])
     ratios = throws[:, 0] / throws[:, 1]
     workers = (os.cpu_count() or 1) if workers is None else int(workers)

@@ -148,6 +148,7 @@ def _interval(values) -> str:
 
 def _predict(args: argparse.Namespace) -> int:
     from beermat_fmi.model import Disk, preset
+    from beermat_fmi.throws import LAUNCH_HEIGHT
     from beermat_fmi.predict import PAPER_LAMBDA0, PAPER_LAMBDA1, Lambdas, fitted_lambdas, prediction, prediction_table
     if (args.v0 is None) != (args.omega0 is None):
         raise ValueError("give --v0 and --omega0 together (a throw), or neither (tau_max only)")
@@ -178,15 +179,16 @@ def _predict(args: argparse.Namespace) -> int:
             raise ValueError("give both --mass and --radius (or a --preset)")
         disk, name = Disk(m=args.mass, r=args.radius, **({} if args.thickness is None else {"d": args.thickness})), \
             "custom"
+        height = LAUNCH_HEIGHT
     else:
         chosen = preset(args.preset)
-        disk, name = chosen.disk, args.preset
+        disk, name, height = chosen.disk, args.preset, chosen.throw.h
         if args.v0 is None:                       # the preset's typical throw
             args.v0, args.omega0 = chosen.throw.v0, chosen.throw.omega0
         _warn("predict", [f"preset {name}: {w}" for w in chosen.validity()])
     out = prediction(disk, name, args.v0, args.omega0, lambdas, args.rho)
     if args.model == "full":
-        return _predict_full(args, disk, name, out)
+        return _predict_full(args, disk, name, height if args.height is None else args.height, out)
     if args.json:
         print(json.dumps(out))
         return 0
@@ -200,15 +202,12 @@ def _predict(args: argparse.Namespace) -> int:
     return 0
 
 
-def _predict_full(args: argparse.Namespace, disk, name: str, effective: dict) -> int:
-    """predict --model full: the throw flown by the calibrated full model, next to the effective theory."""
+def _predict_full(args: argparse.Namespace, disk, name: str, height: float, effective: dict) -> int:
+    """predict --model full: the throw (launched from height, m) flown by the calibrated full model, next to
+    the effective theory."""
     from beermat_fmi.full_predict import CalibratedCoefficients, predict_full
-    from beermat_fmi.model import preset
     coefficients = (CalibratedCoefficients.from_json(args.calibration) if args.calibration
                     else CalibratedCoefficients.shipped())
-    from beermat_fmi.throws import LAUNCH_HEIGHT
-    height = args.height if args.height is not None else (
-        preset(args.preset).throw.h if args.mass is None else LAUNCH_HEIGHT)
     full = predict_full(disk, args.v0, args.omega0, height, coefficients)
     out = {**full, "disk": name, "m": disk.m, "r": disk.r, "d": disk.d, "effective": effective}
     if args.json:
@@ -248,7 +247,7 @@ def _sweep(args: argparse.Namespace) -> int:
         check_table_path(args.out)                 # before the work: a table that cannot be written
     rows = sweep(throws, args.fmu, fmi_version=int(args.fmi_version), stop_time=args.stop_time,
                  output_interval=args.output_interval, common=common, scheduler=args.scheduler,
-                 n_workers=args.workers, progress=not (args.json or args.quiet), backend=args.backend)
+                 n_workers=args.workers, progress=not args.json, backend=args.backend)
     if args.out:
         write_table(rows, args.out)
     report = {**summary(rows), "out": args.out}
@@ -352,19 +351,20 @@ def _profiled(interval) -> str:
 
 
 def _identify_full(args: argparse.Namespace) -> int:
-    from beermat_fmi.full_fit import fit_full, fmu_forward_check, profile_interval
+    from beermat_fmi.full_fit import WIND_NAMES, fit_full, fmu_forward_check, profile_interval
     from beermat_fmi.progress import ipopt_iterations
     from beermat_fmi.model import FullParameters
     flights, dropped = _read_flights("identify full", args.files)
     names = [n.strip() for n in args.coefficients.split(",") if n.strip()]
     disk = _disk(args)
     base = FullParameters().replace(m=disk.m, r=disk.r)
-    fitted = names + (["wind_x", "wind_y"] if args.wind else [])
+    fitted = names + (list(WIND_NAMES) if args.wind else [])
     chosen = [] if not args.profile else fitted if args.profile == "all" else \
         [n.strip() for n in args.profile.split(",") if n.strip()]
     unknown = [n for n in chosen if n not in fitted]
     if unknown:                                    # before the work
-        raise ValueError(f"--profile: {', '.join(repr(n) for n in unknown)} was not fitted; fitted: {', '.join(fitted)}")
+        raise ValueError(f"--profile: {', '.join(repr(n) for n in unknown)} was not fitted; "
+                         f"fitted: {', '.join(fitted)}")
     with ipopt_iterations("identify full: IPOPT iterations"):
         fit = fit_full(flights, names, base=base, laminar=args.laminar, wind=args.wind, wobble=args.wobble)
     out = fit.as_dict()
@@ -380,8 +380,8 @@ def _identify_full(args: argparse.Namespace) -> int:
     for name, value in fit.coefficients.items():
         print(f"{name:>13} = {value:.5g} +- {fit.errors[name]:.2g}" + _profiled(intervals.get(name)))
     if fit.wind:
-        print("         wind = (" + ", ".join(f"{fit.wind[n]:.3g} +- {fit.wind[n + '_err']:.2g}" for n in ("wind_x", "wind_y"))
-              + ", 0) m/s" + "".join(f"; {n}{_profiled(intervals[n])}" for n in ("wind_x", "wind_y") if n in intervals))
+        print("         wind = (" + ", ".join(f"{fit.wind[n]:.3g} +- {fit.wind[n + '_err']:.2g}" for n in WIND_NAMES)
+              + ", 0) m/s" + "".join(f"; {n}{_profiled(intervals[n])}" for n in WIND_NAMES if n in intervals))
     print(f"sqrt(RSS/dof) = {1e3 * fit.rms:.2f} mm ({fit.iterations} iterations; charts "
           f"{', '.join('xyz'[c] for c in fit.charts)} by heading; laminar {fit.laminar})")
     for i, check in enumerate(out.get("fmu_check", [])):
@@ -427,7 +427,7 @@ def _calibrate(args: argparse.Namespace) -> int:
         print(f"  {n:>12} = {v:.4g} {pm(out['coefficients_err'][n])}   (default "
               f"{out['default_coefficients'][n]:.4g})" + _profiled(out["coefficients_interval"].get(n)))
     print(f"  chi2/dof = {out['chi2_dof']:.3g} ({out['dof']} dof)")
-    u = out["unweighted"] or {"coefficients": {}, "coefficients_err": {}, "rss_dof": math.nan, "lambda_fit": None}
+    u = out["unweighted"]                                 # calibrate() above runs the unweighted fit too
     print("calibrated (unweighted lambda, as the paper fitted lambda0, lambda1): "
           + ", ".join(f"{n} = {v:.4g} {pm(u['coefficients_err'][n])}" for n, v in u["coefficients"].items())
           + f"; rms {math.sqrt(u['rss_dof']):.3g} 1/s")
@@ -457,6 +457,12 @@ def _figures(args: argparse.Namespace) -> int:
     else:
         print("\n".join(map(str, paths)))
     return 0
+
+
+def _json_option(parser: argparse.ArgumentParser) -> None:
+    """--json: the result as one JSON object, the last line of stdout."""
+    parser.add_argument("--json", action="store_true",
+                        help="print the result as one JSON object (the last line of stdout)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -546,7 +552,7 @@ def build_parser() -> argparse.ArgumentParser:
                       "(--model full)")
     pred.add_argument("--thickness", type=float, help="m (with --mass, --radius; default the beer mat's)")
     pred.add_argument("--height", type=float, help="launch height, m (--model full; default the preset's)")
-    pred.add_argument("--json", action="store_true", help="print the result as one JSON object (the last line of stdout)")
+    _json_option(pred)
     pred.set_defaults(func=_predict)
 
     sw = sub.add_parser("sweep", help="many throws in parallel (Dask), one row per throw",
@@ -567,7 +573,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="batch: the FMU's own core, one C call per task (FMUs made by beermat-fmi); "
                          "fmpy: through FMPy (any FMU); auto: batch where possible")
     sw.add_argument("--out", metavar="FILE", help="results table, .csv or .parquet")
-    sw.add_argument("--json", action="store_true", help="print the result as one JSON object (the last line of stdout)")
+    _json_option(sw)
     sw.set_defaults(func=_sweep)
 
     ident = sub.add_parser("identify", help="identify constants from flight data",
@@ -581,14 +587,14 @@ def build_parser() -> argparse.ArgumentParser:
     lam.add_argument("--v0-source", choices=("rpm", "table"), default="rpm",
                      help="v0, omega0 from the treadmill rpm (default; reproduces the paper) or the rounded table")
     lam.add_argument("--weighted", action="store_true", help="weight by the per-flight errors")
-    lam.add_argument("--json", action="store_true", help="print the result as one JSON object (the last line of stdout)")
+    _json_option(lam)
     lam.set_defaults(func=_identify_lambda)
     flight = isub.add_parser("flight", help="tau, t_i, c2 eps of one filmed flight (closed-form y(t))",
                              description="Fit y(t) = -c2 g eps tau t_i log(1 + exp((t - tau)/t_i)) to a flight "
                                          "file (CSV t,x,y[,z] with '# key: value' metadata, or Tracker's text "
                                          "export) by least squares (CasADi/IPOPT); errors scaled by RSS/dof.")
     flight.add_argument("file", help="the flight file")
-    flight.add_argument("--json", action="store_true", help="print the result as one JSON object (the last line of stdout)")
+    _json_option(flight)
     flight.set_defaults(func=_identify_flight)
     effective = isub.add_parser("effective", help="the effective ODE's constants from several flights",
                                 description="Fit c_pot, c_rot, c_damp_theta, eps, c_damp_x of the effective ODE "
@@ -602,7 +608,7 @@ def build_parser() -> argparse.ArgumentParser:
                                 "comes from the profile likelihood)")
     effective.add_argument("--fix", metavar="NAME,...",
                            help="also hold these constants at their defaults (e.g. c_pot for a single flight)")
-    effective.add_argument("--json", action="store_true", help="print the result as one JSON object (the last line of stdout)")
+    _json_option(effective)
     effective.set_defaults(func=_identify_effective)
     full = isub.add_parser("full", help="chosen coefficients of the full model from several flights",
                            description="Fit aerodynamic coefficients of the full 12-state model (default "
@@ -625,7 +631,7 @@ def build_parser() -> argparse.ArgumentParser:
                            "each refitting everything else (about a minute each)")
     full.add_argument("--check-fmu", action="store_true",
                       help="fly the result through the full-model FMU as an independent check")
-    full.add_argument("--json", action="store_true", help="print the result as one JSON object (the last line of stdout)")
+    _json_option(full)
     full.set_defaults(func=_identify_full)
 
     cal = sub.add_parser("calibrate", help="calibrate full-model coefficients to a per-flight table (lambda, t_i)",
@@ -654,7 +660,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="profile-likelihood intervals: auto (default) for coefficients on a bound or not "
                           "determined, all, or none")
     cal.add_argument("--plot", metavar="FILE.png", help="lambda against (v0/omega0)^2: table, default, calibrated")
-    cal.add_argument("--json", action="store_true", help="print the result as one JSON object (the last line of stdout)")
+    _json_option(cal)
     cal.set_defaults(func=_calibrate)
 
     demo = sub.add_parser("demo", help="the main job: build, fly the paper's beer mat (ME and CS), fit, plot",
@@ -662,7 +668,7 @@ def build_parser() -> argparse.ArgumentParser:
                                       "lambda0 and lambda1 from the paper's tables, write plots into --out.")
     demo.add_argument("--out", default="out", help="folder for the plots (default: out)")
     demo.add_argument("--build", default="build", help="folder of the FMUs (default: build)")
-    demo.add_argument("--json", action="store_true", help="print the result as one JSON object (the last line of stdout)")
+    _json_option(demo)
     demo.set_defaults(func=_demo)
 
     figs = sub.add_parser("figures", help="write the paper's figures (orientation experiments, lambda fit, y(t))",

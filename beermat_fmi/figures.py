@@ -111,15 +111,16 @@ def calibration_figure(cal):
     lam = np.array([r.lam for r in cal.rows])
     ax.errorbar(x2, lam, yerr=[r.lam_err for r in cal.rows], fmt="o", ms=4, color="k", capsize=3,
                 label="the table (measured)", zorder=3)
-    ax.plot(x2, cal.default[:, 0], "x", color="C3", ms=7,
-            label="full model, default coefficients (" + ", ".join(f"{n} = {v:.3g}" for n, v in cal.base.items()) + ")")
+    default = ", ".join(f"{n} = {v:.3g}" for n, v in cal.base.items())
+    calibrated = ", ".join(f"{n} = {0 if abs(v) < 1e-12 else v:.3g}" for n, v in cal.weighted.values.items())
+    ax.plot(x2, cal.default[:, 0], "x", color="C3", ms=7, label=f"full model, default coefficients ({default})")
     ax.plot(x2, cal.weighted.simulated[:, 0], "s", mfc="none", color="C0", ms=7,
-            label="full model, calibrated (" + ", ".join(f"{n} = {0 if abs(v) < 1e-12 else v:.3g}" for n, v in cal.weighted.values.items())
-            + f"; χ²/dof = {cal.weighted.chi2_dof:.3g})")
+            label=f"full model, calibrated ({calibrated}; χ²/dof = {cal.weighted.chi2_dof:.3g})")
     grid = np.linspace(0, 1.05 * x2.max(), 200)
     disk = Disk()
+    fits = cal.lambda_fits()
     for key, color, what in (("measured", "k", "table"), ("calibrated", "C0", "calibrated model")):
-        fit = cal.lambda_fits()[key]
+        fit = fits[key]
         if fit:
             line = decay_rate_approx(fit["lambda0"], fit["lambda1"], disk.m, disk.r, 1.25, np.sqrt(grid), 1.0)
             ax.plot(grid, np.asarray(line).ravel(), "-" if key == "measured" else "--", color=color, lw=1,

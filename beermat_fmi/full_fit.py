@@ -29,7 +29,7 @@ import numpy as np
 
 from beermat_fmi import profiles, shooting
 from beermat_fmi.model.charts import state_from_axis, z_chart_initial_conditions
-from beermat_fmi.model.full import PARAMETER_NAMES, STATE_NAMES, full_model
+from beermat_fmi.model.full import INPUT_NAMES, PARAMETER_NAMES, STATE_NAMES, full_model, laminar_form
 from beermat_fmi.model.parameters import Aerodynamics, FullParameters
 
 FITTABLE = Aerodynamics.field_names()
@@ -91,7 +91,7 @@ def rk4_step(names: tuple, chart: int, laminar: str = "invariant") -> ca.Functio
     x, c, a, h = (ca.SX.sym("x", 12), ca.SX.sym("c", len(names)), ca.SX.sym("a", len(PARAMETER_NAMES)),
                   ca.SX.sym("h"))
     p = ca.vertcat(*[c[names.index(n)] if n in names else a[i] for i, n in enumerate(PARAMETER_NAMES)])
-    wind = ca.vertcat(*[c[names.index(n)] if n in names else 0.0 for n in ("wind_x", "wind_y", "wind_z")])
+    wind = ca.vertcat(*[c[names.index(n)] if n in names else 0.0 for n in INPUT_NAMES])
     return ca.Function(f"rk4_full_{'xyz'[chart]}", [x, c, a, h], [shooting.rk4(lambda y: rhs(y, wind, p), x, h)])
 
 
@@ -163,8 +163,7 @@ def fit_full(flights, names=DEFAULT_COEFFICIENTS, *, base: FullParameters | None
     (FullFit.wind, m/s). wobble: each flight's initial tilt rates are fitted too (FREE_STATE_WOBBLE).
     """
     names = _check_names(names)
-    if laminar not in ("invariant", "paper"):
-        raise ValueError(f"unknown laminar form {laminar!r}; valid: invariant, paper")
+    laminar_form(laminar)                      # an unknown form: ValueError naming the valid ones
     base = base or FullParameters()
     flat = base.flat()
     c0 = np.array([float((start or {}).get(n, flat[n])) for n in names])

@@ -11,6 +11,7 @@ import numpy as np
 
 from beermat_fmi.calibrate import DIFF_STEP, Launch, throw_fit
 from beermat_fmi.flight_tables import CalibrationError
+from beermat_fmi.full_fit import FITTABLE
 from beermat_fmi.model import FullParameters
 
 
@@ -49,9 +50,8 @@ class CalibratedCoefficients:
                                    "(the output of 'beermat-fmi calibrate --json')")
         values, errors = data["coefficients"], data["coefficients_err"]
         names = list(values)
-        valid = set(FullParameters().aerodynamics.field_names())
         for n in names:
-            if n not in valid:
+            if n not in FITTABLE:
                 raise CalibrationError(f"{path}: {n!r} is not an aerodynamic coefficient")
             if errors.get(n, 0.0) is None:          # held on a bound: no error
                 errors[n] = 0.0

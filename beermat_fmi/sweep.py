@@ -247,8 +247,10 @@ def sweep(throws: list[dict], fmu: str | Path = "full", *, fmi_version: int = 3,
         for start, batch in _batches(merged, batch_size, 1, backend):
             rows += _numbered_rows(start, batch, run_batch(path, stop_time, output_interval, batch, backend))
         return rows
-    from dask.distributed import Client, LocalCluster, progress as show_progress
     import dask
+    from dask.distributed import Client, LocalCluster, progress as show_progress
+
+    from beermat_fmi.progress import shown
     cluster = scratch = None
     if scheduler is None:         # Dask's scratch folder of our own, removed after (its default one stays behind)
         scratch = tempfile.mkdtemp(prefix="beermat-sweep-dask-")
@@ -264,7 +266,7 @@ def sweep(throws: list[dict], fmu: str | Path = "full", *, fmi_version: int = 3,
         futures = [client.submit(run_batch_packed, shared, stop_time, output_interval, start, _Throws(b), backend,
                                  pure=False)
                    for start, b in _batches(merged, batch_size, max(workers, 1), backend)]
-        if progress and sys.stderr.isatty():          # Dask's bar, on the terminal's stderr (stdout stays data)
+        if progress and shown():                      # Dask's bar, on the terminal's stderr (stdout stays data)
             with contextlib.redirect_stdout(sys.stderr):
                 show_progress(futures)
         return [row for packed in client.gather(futures) for row in pickle.loads(packed)]
