@@ -382,8 +382,12 @@ def _identify_full(args: argparse.Namespace) -> int:
     if fit.wind:
         print("         wind = (" + ", ".join(f"{fit.wind[n]:.3g} +- {fit.wind[n + '_err']:.2g}" for n in WIND_NAMES)
               + ", 0) m/s" + "".join(f"; {n}{_profiled(intervals[n])}" for n in WIND_NAMES if n in intervals))
-    print(f"sqrt(RSS/dof) = {1e3 * fit.rms:.2f} mm ({fit.iterations} iterations; charts "
-          f"{', '.join('xyz'[c] for c in fit.charts)} by heading; laminar {fit.laminar})")
+    print(f"sqrt(RSS/dof) = {1e3 * fit.rms:.2f} mm ({fit.iterations} iterations in {fit.chart_rounds} fit(s); "
+          f"starting charts {', '.join('xyz'[c] for c in fit.charts)} by heading; laminar {fit.laminar})")
+    for i, changes in enumerate(fit.chart_changes()):
+        if changes:
+            print(f"flight {i + 1} changes chart: "
+                  + ", ".join(f"to {chart} at t = {flights[i].t[k]:.3f} s" for k, chart in changes))
     for i, check in enumerate(out.get("fmu_check", [])):
         print(f"FMU flight {i + 1}: rms against the data {1e3 * check['rms_data']:.2f} mm, "
               f"largest distance from the fit {check['max_from_fit']:.2g} m")

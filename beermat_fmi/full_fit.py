@@ -7,10 +7,19 @@ z) samples of several flights, each flight with its own initial state
 started as a horizontal throw with spin omega0 (from the
 metadata) about the vertical axis; optionally with a constant horizontal wind
 common to all flights. The same engine as the effective theory's fit
-(:mod:`beermat_fmi.shooting`): RK4 steps of the CasADi model, each flight in
-the chart of its heading (x chart for a flight along +-x: D stays far from e_x
-while it tilts to backspin; y chart along +-y), Gauss-Newton covariance
+(:mod:`beermat_fmi.shooting`): RK4 steps of the CasADi model, Gauss-Newton covariance
 scaled by RSS/dof.
+
+Charts: each flight starts in the chart of its heading (x chart for a flight
+along +-x: D stays far from e_x while it tilts to backspin; y chart along +-y)
+and changes chart inside the fit as the FMU does, by the one chart rule
+(``model.charts.select_chart``, hysteresis at SWITCH_THRESHOLD) applied at the
+shooting nodes: every node carries its own chart, the continuity into a node of
+another chart goes through the chart-change Function. The charts come from the
+start guess flown forward, and after each fit from the fitted flight; the fit is
+repeated from its result until they agree (at most CHART_ROUNDS fits). A
+tumbling disk (the axis swinging through its heading) is thus fitted in
+regular coordinates all the way.
 
 :func:`fmu_forward_check` flies the fitted coefficients and initial states
 through the full-model FMU (FMPy, its own embedded solver) as an independent
@@ -28,7 +37,8 @@ import casadi as ca
 import numpy as np
 
 from beermat_fmi import profiles, shooting
-from beermat_fmi.model.charts import state_from_axis, z_chart_initial_conditions
+from beermat_fmi.model.charts import (axis_of, change_chart, chart_change, select_chart, state_from_axis,
+                                      z_chart_initial_conditions)
 from beermat_fmi.model.full import INPUT_NAMES, PARAMETER_NAMES, STATE_NAMES, full_model, laminar_form
 from beermat_fmi.model.parameters import Aerodynamics, FullParameters
 
@@ -47,6 +57,11 @@ WOBBLE_MAX_ITER = 600      # the free rates make the problem harder (the fast nu
 #: a constant horizontal wind (m/s), fitted with wind=True, within +- WIND_BOUND
 WIND_NAMES = ("wind_x", "wind_y")
 WIND_BOUND = 30.0
+#: fits at most, each from the last one's result, until the charts along the fitted flights are the rule's
+CHART_ROUNDS = 4
+#: the nodes keep D away from their chart's pole: |D_chart| = |cos theta| <= POLE_BOUND (the rule leaves a
+#: chart at SWITCH_THRESHOLD, so only a node the rule would move reaches it)
+POLE_BOUND = 0.95
 
 
 @dataclass
@@ -58,20 +73,22 @@ class FullFit:
     dof: int
     chart: int
     initial_states: list        # per flight, in ``chart``
-    iterations: int
+    iterations: int             # IPOPT's, summed over the fits (chart_rounds)
     parameters: FullParameters  # the base parameters with the fitted coefficients
     residuals: list = None      # per flight (n, 3): fitted minus observed positions, m
     laminar: str = "invariant"  # the laminar damping form fitted
     charts: list = None         # per flight: the chart of its initial state (the heading's: see fit_full)
     wind: dict = None           # fitted constant wind (m/s) and its errors, if asked for
     wobble: bool = False        # the initial tilt rates were fitted
+    node_charts: list = None    # per flight: the chart of each shooting node (shooting.node_samples)
+    chart_rounds: int = 1       # fits run until the charts along the fitted flights were the rule's
 
     def as_dict(self) -> dict:
         out = dict(self.coefficients)
         out.update({f"{k}_err": v for k, v in self.errors.items()})
         out.update(rms=self.rms, dof=self.dof, iterations=self.iterations, chart="xyz"[self.chart],
                    charts=["xyz"[c] for c in (self.charts or [self.chart])], laminar=self.laminar,
-                   wobble=self.wobble,
+                   wobble=self.wobble, chart_changes=self.chart_changes(), chart_rounds=self.chart_rounds,
                    correlation=self.correlation.tolist())
         if self.wind:
             out.update(self.wind)
@@ -80,6 +97,14 @@ class FullFit:
     def chart_of(self, i: int) -> int:
         """The chart of flight i's initial state."""
         return self.charts[i] if self.charts else self.chart
+
+    def chart_changes(self) -> list:
+        """Per flight, its chart changes inside the fit: [[sample index, new chart], ...]."""
+        out = []
+        for charts in self.node_charts or []:
+            samples = shooting.node_samples(shooting.NODE_EVERY * len(charts) + 1)
+            out.append([[k, "xyz"[b]] for k, a, b in zip(samples[1:], charts, charts[1:]) if a != b])
+        return out
 
 
 @functools.lru_cache(maxsize=None)
@@ -125,24 +150,63 @@ def initial_state_guess(t, positions, omega0: float, chart: int) -> np.ndarray:
     return state_from_axis(p0, v0, D, omega0 * D, chart)
 
 
-def _problems(flights, all_names: tuple, base: FullParameters, laminar: str, wobble: bool = False) -> tuple[list, list]:
-    """The shooting problems of the flights (each in its heading's chart) and those charts."""
+def _flight_problem(fl, all_names: tuple, base: FullParameters, laminar: str, wobble: bool, x0: np.ndarray,
+                    node_charts: tuple) -> shooting.ShootingFlight:
+    """The shooting problem of one flight with the given chart per node, x0 in the first node's chart."""
+    positions, omega0 = shooting.trajectory_data(fl, "full-model fit")
     ith = STATE_NAMES.index("theta")
-    lower = np.full(12, -np.inf)
-    upper = np.full(12, np.inf)
-    # keep D well away from the chart's pole: |D_chart| = |cos theta| <= 0.95
-    lower[ith], upper[ith] = math.acos(0.95), math.acos(-0.95)
-    problems, charts = [], []
-    for fl in flights:
+    lower, upper = np.full(12, -np.inf), np.full(12, np.inf)
+    lower[ith], upper[ith] = math.acos(POLE_BOUND), math.acos(-POLE_BOUND)
+    held_spin = dict(initial_constraint=spin_function(node_charts[0]), initial_target=(omega0,)) if wobble else {}
+    steps = tuple(rk4_step(all_names, k, laminar) for k in node_charts)
+    changes = (None,) + tuple(None if a == b else chart_change(a, b) for a, b in zip(node_charts, node_charts[1:]))
+    return shooting.ShootingFlight(fl.t, positions, steps[0], np.asarray(x0, float), list(base.vector()),
+                                   FREE_STATE_WOBBLE if wobble else FREE_STATE, lower, upper,
+                                   node_steps=steps, node_changes=changes, **held_spin)
+
+
+def rule_charts(problem: shooting.ShootingFlight, step_of, x0, chart: int, c) -> tuple[tuple, np.ndarray]:
+    """The charts the chart rule picks at the shooting nodes of a flight (problem's samples and constants)
+    flown from x0 (in ``chart``) with the coefficients c, node to node as the fit flies it, and x0 in
+    the first of them. step_of(chart): the RK4 step Function in that chart."""
+    a, n_nodes = ca.DM(list(problem.args)), len(shooting.node_samples(problem.t.size))
+    charts, x, k, start = [], np.asarray(x0, float), chart, None
+    for m in range(n_nodes):
+        if m:
+            x = shooting.rk4_trajectory(step_of(k), x, c, a, problem.dt, shooting.NODE_EVERY + 1,
+                                        problem.substeps)[-1]
+        if not np.all(np.isfinite(x)):
+            break                               # a diverging flight: the last chart for the rest
+        new = select_chart(axis_of(x, k), k)
+        if new != k:
+            x, k = change_chart(x, k, new), new
+        start = x if start is None else start
+        charts.append(k)
+    return tuple(charts + [k] * (n_nodes - len(charts))), start
+
+
+def _problems(flights, all_names: tuple, c, base: FullParameters, laminar: str, wobble: bool = False,
+              starts=None, node_charts=None) -> tuple[list, list]:
+    """The shooting problems of the flights and their node charts: each from starts[i] = (x0, its chart)
+    or else the heading's guess, with the charts node_charts[i] or else those of the chart rule along
+    that start flown with the coefficients c (values of all_names)."""
+    problems, used = [], []
+    for i, fl in enumerate(flights):
         positions, omega0 = shooting.trajectory_data(fl, "full-model fit")
-        chart = heading_chart(shooting.start_of(np.asarray(fl.t, float), positions)[1])
-        x0 = initial_state_guess(fl.t, positions, omega0, chart)
-        charts.append(chart)
-        held_spin = dict(initial_constraint=spin_function(chart), initial_target=(omega0,)) if wobble else {}
-        problems.append(shooting.ShootingFlight(fl.t, positions, rk4_step(all_names, chart, laminar), x0,
-                                                list(base.vector()), FREE_STATE_WOBBLE if wobble else FREE_STATE,
-                                                lower, upper, **held_spin))
-    return problems, charts
+        if starts is None:
+            chart = heading_chart(shooting.start_of(np.asarray(fl.t, float), positions)[1])
+            x0 = initial_state_guess(fl.t, positions, omega0, chart)
+        else:
+            x0, chart = starts[i]
+        n_nodes = len(shooting.node_samples(len(fl.t)))
+        if node_charts is None:
+            single = _flight_problem(fl, all_names, base, laminar, False, x0, (chart,) * n_nodes)
+            charts, x0 = rule_charts(single, lambda k: rk4_step(all_names, k, laminar), x0, chart, c)
+        else:
+            charts, x0 = node_charts[i], change_chart(x0, chart, node_charts[i][0])
+        problems.append(_flight_problem(fl, all_names, base, laminar, wobble, x0, charts))
+        used.append(charts)
+    return problems, used
 
 
 def _bounds(all_names: tuple, c0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -158,8 +222,8 @@ def fit_full(flights, names=DEFAULT_COEFFICIENTS, *, base: FullParameters | None
     """Fit the full model's coefficients ``names`` to flights (FlightData with x, y, z and meta omega0).
 
     ``base`` gives every other parameter (the paper's beer mat by default) and, unless ``start``
-    overrides them, the starting values of the fitted ones. Each flight is fitted in the chart of its
-    heading (heading_chart). wind: a constant horizontal wind common to all flights is fitted too
+    overrides them, the starting values of the fitted ones. Each flight starts in the chart of its
+    heading (heading_chart) and changes chart at the shooting nodes by the chart rule (see the module). wind: a constant horizontal wind common to all flights is fitted too
     (FullFit.wind, m/s). wobble: each flight's initial tilt rates are fitted too (FREE_STATE_WOBBLE).
     """
     names = _check_names(names)
@@ -173,19 +237,31 @@ def fit_full(flights, names=DEFAULT_COEFFICIENTS, *, base: FullParameters | None
         raise ValueError("no flights to fit")
     all_names = names + (WIND_NAMES if wind else ())
     c0 = np.concatenate([c0, np.zeros(len(all_names) - len(names))])
-    problems, charts = _problems(flights, all_names, base, laminar, wobble)
     c_lower, c_upper = _bounds(all_names, c0)
-    res = shooting.fit(problems, c0, c_lower, c_upper, np.ones(len(all_names), bool),
-                       max_iter=WOBBLE_MAX_ITER if wobble else 200)
+    c, starts, node_charts, iterations = c0, None, None, 0
+    for rounds in range(1, CHART_ROUNDS + 1):
+        problems, used = _problems(flights, all_names, c, base, laminar, wobble, starts, node_charts)
+        res = shooting.fit(problems, c, c_lower, c_upper, np.ones(len(all_names), bool),
+                           max_iter=WOBBLE_MAX_ITER if wobble else 200, warm=rounds > 1)
+        iterations += res.iterations
+        c, starts = res.c, [(x, charts[0]) for x, charts in zip(res.x0, used)]
+        node_charts = [rule_charts(p, lambda k: rk4_step(all_names, k, laminar), x, charts[0], c)[0]
+                       for p, x, charts in zip(problems, res.x0, used)]
+        if node_charts == used:
+            break
+    else:
+        raise RuntimeError(f"the charts along the fitted flights still moved after {CHART_ROUNDS} fits "
+                           f"(the chart rule and the fit disagree); rms {1e3 * math.sqrt(res.rss / res.dof):.3g} mm")
     k = len(names)
     coefficients = dict(zip(names, map(float, res.c[:k])))
     fitted_wind = None
     if wind:
         fitted_wind = {**dict(zip(WIND_NAMES, map(float, res.c[k:]))),
                        **{f"{n}_err": float(e) for n, e in zip(WIND_NAMES, res.errors[k:])}}
+    charts = [nodes[0] for nodes in used]
     return FullFit(coefficients, dict(zip(names, map(float, res.errors[:k]))), res.correlation(), res.rms,
-                   res.dof, charts[0], res.x0, res.iterations, base.replace(**coefficients), res.residuals, laminar,
-                   charts, fitted_wind, wobble)
+                   res.dof, charts[0], res.x0, iterations, base.replace(**coefficients), res.residuals, laminar,
+                   charts, fitted_wind, wobble, used, rounds)
 
 
 def profile_interval(fit: FullFit, flights, name: str, steps: int = 8, bisections: int = 4) -> list:
@@ -200,7 +276,9 @@ def profile_interval(fit: FullFit, flights, name: str, steps: int = 8, bisection
     k = all_names.index(name)
     c_hat = np.array([*fit.coefficients.values(), *[fit.wind[n] for n in WIND_NAMES if fit.wind]])
     err = fit.errors[name] if name in fit.errors else fit.wind[name + "_err"]
-    problems, _ = _problems(flights, all_names, fit.parameters, fit.laminar, fit.wobble)
+    starts = [(x, fit.chart_of(i)) for i, x in enumerate(fit.initial_states)]
+    problems, _ = _problems(flights, all_names, c_hat, fit.parameters, fit.laminar, fit.wobble, starts,
+                            fit.node_charts)
     lower, upper = _bounds(all_names, c_hat)
     free = np.ones(len(all_names), bool)
     free[k] = False
@@ -210,7 +288,7 @@ def profile_interval(fit: FullFit, flights, name: str, steps: int = 8, bisection
         c = np.array(start, float)
         c[k] = v
         try:
-            res = shooting.fit(problems, c, lower, upper, free)
+            res = shooting.fit(problems, c, lower, upper, free, warm=True)
         except RuntimeError:                  # no fit with it held there: outside
             return math.inf, start
         return res.rss, res.c

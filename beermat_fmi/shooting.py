@@ -4,8 +4,11 @@ The engine behind the trajectory-level fits of the effective theory and of
 the full model. Each flight has its own initial state (nuisance parameters,
 some components may be held fixed) and a step Function
 ``step(x, c, a, h) -> x(t + h)`` (one RK4 step, ``c`` the fitted constants,
-``a`` the flight's own known constants). Shooting nodes every ``node_every``
-samples, continuity as equality constraints, the Gauss-Newton Hessian
+``a`` the flight's own known constants). Shooting nodes every NODE_EVERY
+samples (:func:`node_samples`), continuity as equality constraints; each node may
+carry its own coordinates (a chart of the full model: ``node_steps`` and, where
+they change, ``node_changes`` mapping the previous segment's end into the
+node's coordinates), the Gauss-Newton Hessian
 J^T J of the residuals (constraint curvature dropped; a small Levenberg term
 on the diagonal), so no second derivatives of the model are ever built.
 
@@ -38,6 +41,10 @@ SUBSTEPS = 2            # RK4 steps per sample interval (2 ms samples -> 1 ms st
 #: added to the diagonal of the Gauss-Newton Hessian (m^2 per unit of a scaled variable): damps the
 #: steps along the nearly unobservable directions; changes the path, not the optimum
 LEVENBERG = 1e-6
+#: IPOPT's initial barrier parameter for a start at (or next to) a converged fit (fit(warm=True)): the
+#: default 0.1 is large against an RSS of ~1e-2 m^2, so its barrier first pushes such a start far off
+#: (the fit then may not come back: measured on full-model profiles); cold starts keep the default
+WARM_MU_INIT = 1e-5
 
 
 @dataclass
@@ -55,10 +62,28 @@ class ShootingFlight:
     #: an equality on the initial state: initial_constraint(x0, a) == initial_target (e.g. its spin)
     initial_constraint: ca.Function | None = None
     initial_target: tuple = ()
+    #: per shooting node (node_samples): the step flying its segment (empty: ``step`` for all) and the
+    #: Function mapping the previous segment's end into the node's coordinates (None: the same ones)
+    node_steps: tuple = ()
+    node_changes: tuple = ()
 
     @property
     def dt(self) -> float:
         return float(np.mean(np.diff(self.t)))
+
+    def steps(self) -> tuple:
+        """The step of each shooting node's segment."""
+        n_nodes = len(node_samples(self.t.size))
+        if not self.node_steps:
+            return (self.step,) * n_nodes
+        if len(self.node_steps) != n_nodes or (self.node_changes and len(self.node_changes) != n_nodes):
+            raise ValueError(f"{len(self.node_steps)} node steps and {len(self.node_changes)} node changes for "
+                             f"{n_nodes} shooting nodes")
+        return tuple(self.node_steps)
+
+    def changes(self) -> tuple:
+        """Per shooting node, the Function into its coordinates from the previous node's, or None."""
+        return tuple(self.node_changes) or (None,) * len(node_samples(self.t.size))
 
 
 @dataclass
@@ -100,6 +125,27 @@ class ShootingResult:
             corr = self.cov / np.outer(err, err)
         corr[~np.isfinite(corr)] = 0.0
         return corr
+
+
+def node_samples(n: int) -> range:
+    """The sample indices of the shooting nodes of a flight of n samples: 0, NODE_EVERY, ... (all but
+    the last sample)."""
+    return range(0, n - 1, NODE_EVERY)
+
+
+def node_states(fl: ShootingFlight, x0, c) -> list:
+    """The states at the shooting nodes of fl flown from x0 with constants c, each in its node's
+    coordinates (NumPy; the multiple-shooting start and a fitted flight's nodes)."""
+    samples, steps, changes = node_samples(fl.t.size), fl.steps(), fl.changes()
+    a = ca.DM(list(fl.args))
+    x, out = np.asarray(x0, float), []
+    for m, k in enumerate(samples):
+        if m:
+            x = rk4_trajectory(steps[m - 1], x, c, a, fl.dt, NODE_EVERY + 1, fl.substeps)[-1]
+            if changes[m] is not None:
+                x = np.array(changes[m](x)).ravel()
+        out.append(x)
+    return out
 
 
 def rk4(f, x, h):
@@ -185,12 +231,15 @@ def positions_for_constants(fl: ShootingFlight, candidates) -> np.ndarray:
     candidates): all m at once, segment by segment, through the compiled segment Function."""
     C = np.asarray(candidates, float)
     m, n = C.shape[0], fl.t.size
-    seg = compiled(_segment_function(fl.step, fl.substeps)).map(m)
     X, Cm = np.tile(np.asarray(fl.x0, float)[:, None], (1, m)), C.T
     a = np.tile(np.asarray(fl.args, float)[:, None], (1, m))
+    steps, changes = fl.steps(), fl.changes()
     out = []
-    for _ in range(-(-n // NODE_EVERY)):
-        positions, X = seg(X, Cm, a, fl.dt)
+    for node in range(-(-n // NODE_EVERY)):
+        k = min(node, len(steps) - 1)           # the last node's segment runs on to the end
+        if node and k == node and changes[k] is not None:
+            X = np.array(changes[k].map(m)(X))
+        positions, X = compiled(_segment_function(steps[k], fl.substeps)).map(m)(X, Cm, a, fl.dt)
         out.append(np.array(positions).reshape(NODE_EVERY, 3, m))
         X = np.array(X)
     return np.concatenate(out)[:n].transpose(2, 0, 1)
@@ -246,7 +295,7 @@ class _Problem:
 
 
 def _structure(fl: ShootingFlight) -> tuple:
-    return (fl.step, fl.substeps, fl.t.size, fl.x0.size, len(fl.args), fl.initial_constraint)
+    return (fl.steps(), fl.changes(), fl.substeps, fl.t.size, fl.x0.size, len(fl.args), fl.initial_constraint)
 
 
 #: called with 1 after every IPOPT iteration of a trajectory fit, if set (beermat_fmi.progress)
@@ -282,38 +331,49 @@ class _IterationTicker(ca.Callback):
         return [0]
 
 
+def _runs(items) -> list[tuple[int, int]]:
+    """[first, last) index ranges of the runs of equal consecutive items."""
+    runs, first = [], 0
+    for k in range(1, len(items) + 1):
+        if k == len(items) or items[k] is not items[first]:
+            runs.append((first, k))
+            first = k
+    return [r for r in runs if r[1] > r[0]]
+
+
 @functools.lru_cache(maxsize=16)
-def _problem(structure: tuple, nc: int, max_iter: int, tol: float) -> _Problem:
+def _problem(structure: tuple, nc: int, max_iter: int, tol: float, mu_init: float | None = None) -> _Problem:
     """The NLP for flights of the given structures: p = (Levenberg term, scale of the constants, then per
     flight its observed positions, known constants, sample interval and, with an initial constraint, its
     target)."""
     cs, mu, scale = ca.MX.sym("cs", nc), ca.MX.sym("levenberg"), ca.MX.sym("scale", nc)
     c = cs * scale                                # constants relative to their scale
     w_vars, params, cons, residuals, starts = [cs], [mu, scale], [], [], []
-    for step, substeps, n, nx, na, initial_constraint in structure:
+    for steps, changes, substeps, n, nx, na, initial_constraint in structure:
         observed, a, dt = ca.MX.sym("observed", 3 * n), ca.MX.sym("a", na), ca.MX.sym("dt")
         params += [observed, a, dt]
-        # nodes at samples 0, NODE_EVERY, 2 NODE_EVERY, ... (all but the last sample); the segments
-        # between nodes go through one mapped Function, the last one is integrated sample by sample
-        node_at = list(range(0, n - 1, NODE_EVERY))
-        nodes = [ca.MX.sym(f"x{len(starts)}_{m}", nx) for m in node_at]
+        # the segments between nodes go through one mapped Function per run of nodes with the same
+        # step; the last node's segment is integrated sample by sample to the last sample
+        node_at = node_samples(n)
+        nodes = [ca.MX.sym(f"x{len(starts)}_{m}", nx) for m in range(len(node_at))]
         starts.append(sum(v.numel() for v in w_vars))
         w_vars += nodes
         if initial_constraint is not None:
             target = ca.MX.sym("target", initial_constraint.size1_out(0))
             params.append(target)
             cons.append(initial_constraint(nodes[0], a) - target)
-        full = len(node_at) - 1
-        if full:
-            seg = compiled(_segment_function(step, substeps)).map(full)
-            positions, ends = seg(ca.horzcat(*nodes[:-1]), c, a, dt)
-            residuals.append(ca.vec(positions) - observed[:3 * full * NODE_EVERY])
-            cons.append(ca.vec(ends - ca.horzcat(*nodes[1:])))
+        for first, last in _runs(steps[:-1]):
+            seg = compiled(_segment_function(steps[first], substeps)).map(last - first)
+            positions, ends = seg(ca.horzcat(*nodes[first:last]), c, a, dt)
+            residuals.append(ca.vec(positions) - observed[3 * NODE_EVERY * first:3 * NODE_EVERY * last])
+            ends = [ends[:, j] if changes[first + 1 + j] is None else changes[first + 1 + j](ends[:, j])
+                    for j in range(last - first)]
+            cons.append(ca.vec(ca.horzcat(*ends) - ca.horzcat(*nodes[first + 1:last + 1])))
         state = nodes[-1]
         for k in range(node_at[-1], n):
             residuals.append(state[0:3] - observed[3 * k:3 * k + 3])
             if k < n - 1:
-                state = propagate(step, state, c, a, dt, substeps)
+                state = propagate(steps[-1], state, c, a, dt, substeps)
     w, res, p = ca.vertcat(*w_vars), ca.vertcat(*residuals), ca.vertcat(*params)
     g = ca.vertcat(*cons) if cons else ca.MX(0, 1)
     lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g.numel())
@@ -324,33 +384,37 @@ def _problem(structure: tuple, nc: int, max_iter: int, tol: float) -> _Problem:
     ticker = _IterationTicker(w.numel(), g.numel(), p.numel())
     options = {"hess_lag": hess, "print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes",
                "ipopt.max_iter": max_iter, "ipopt.tol": tol, "iteration_callback": ticker}
+    if mu_init is not None:
+        options["ipopt.mu_init"] = mu_init
     solver = ca.nlpsol("shooting_fit", "ipopt", {"x": w, "p": p, "f": 0.5 * ca.sumsqr(res), "g": g}, options)
     return _Problem(solver, ca.Function("residuals", [w, p], [res]),
                     ca.Function("kkt_parts", [w, p], [Jr, ca.jacobian(g, w)]), starts, res.numel(), ticker)
 
 
 def fit(flights: list[ShootingFlight], c_start, c_lower, c_upper, c_free, *, max_iter: int = 200,
-        tol: float = 1e-10) -> ShootingResult:
-    """Least-squares constants c (and each flight's free initial state) by multiple shooting."""
+        tol: float = 1e-10, warm: bool = False) -> ShootingResult:
+    """Least-squares constants c (and each flight's free initial state) by multiple shooting. warm: the
+    start (c_start, the flights' x0) is a converged fit or next to one (a refit, a profile point): IPOPT
+    starts with the barrier parameter WARM_MU_INIT."""
     check_flights(flights)
     c_start = np.asarray(c_start, float)
     nc = c_start.size
     scale = np.where(np.abs(c_start) > 0, np.abs(c_start), 1.0)
     c_free = np.asarray(c_free, bool)
-    problem = _problem(tuple(_structure(fl) for fl in flights), nc, max_iter, tol)
+    problem = _problem(tuple(_structure(fl) for fl in flights), nc, max_iter, tol, WARM_MU_INIT if warm else None)
     lbw = list(np.where(c_free, np.asarray(c_lower, float) / scale, c_start / scale))
     ubw = list(np.where(c_free, np.asarray(c_upper, float) / scale, c_start / scale))
     w0, p = list(c_start / scale), [LEVENBERG, *scale]
     for fl in flights:
-        nx, n = fl.x0.size, fl.t.size
-        guess = rk4_trajectory(fl.step, fl.x0, c_start, ca.DM(list(fl.args)), fl.dt, n, fl.substeps)
+        nx = fl.x0.size
+        guess = node_states(fl, fl.x0, c_start)
         free = np.ones(nx, bool) if fl.free_state is None else np.asarray(fl.free_state, bool)
         low = np.full(nx, -np.inf) if fl.lower is None else np.asarray(fl.lower, float)
         high = np.full(nx, np.inf) if fl.upper is None else np.asarray(fl.upper, float)
         w0 += list(fl.x0)
         lbw += list(np.where(free, low, fl.x0)); ubw += list(np.where(free, high, fl.x0))
-        for m in range(NODE_EVERY, n - 1, NODE_EVERY):
-            w0 += list(np.clip(guess[m], low, high)); lbw += list(low); ubw += list(high)
+        for x in guess[1:]:
+            w0 += list(np.clip(x, low, high)); lbw += list(low); ubw += list(high)
         p += [*np.asarray(fl.positions, float).ravel(), *fl.args, fl.dt]
         if fl.initial_constraint is not None:
             p += list(fl.initial_target)
@@ -411,10 +475,14 @@ def _single_shooting_statistics(flights, c_hat, x0_hat, c_free, iterations: int 
         xs = ca.MX.sym("x0", x0.size)
         a = ca.DM(list(fl.args))
         state, preds = xs, []
+        steps, changes, node_at = fl.steps(), fl.changes(), node_samples(fl.t.size)
         for k in range(fl.t.size):
+            m = min(k // NODE_EVERY, len(node_at) - 1)
+            if k and k == node_at[m] and changes[m] is not None:
+                state = changes[m](state)
             preds.append(state[0:3])
             if k < fl.t.size - 1:
-                state = propagate(fl.step, state, cc, a, fl.dt, fl.substeps)
+                state = propagate(steps[m], state, cc, a, fl.dt, fl.substeps)
         pred = ca.vertcat(*preds)
         F = ca.Function("single_shooting", [cc, xs], [pred, ca.jacobian(pred, cc), ca.jacobian(pred, xs)])
         p, Jc, Jx = (np.array(v) for v in F(c_hat, x0))

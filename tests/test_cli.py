@@ -2,6 +2,7 @@
 
 import json
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -362,8 +363,14 @@ def test_identify_full_fits_a_wind_and_takes_the_laminar_form(fmus, tmp_path):
     assert lo < out["c_dyn"] < hi and hi - lo == pytest.approx(2 * out["c_dyn_err"], rel=0.3)
     assert abs(out["wind_y"] - 1.0) < 3.5 * out["wind_y_err"] and abs(out["wind_x"]) < 3.5 * out["wind_x_err"]
     assert out["charts"] == ["x", "y"] and out["laminar"] == "invariant"          # 60 degrees: nearer y
+    assert out["chart_changes"] == [[], []] and out["chart_rounds"] == 1
+    tumbling = with_noise(fmu_flights(fmus["full", 3], [heading_start(5000, 4000, 0)], wind=(0.0, 1.0, 0.0)), 3)[0]
+    files.append(str(write_flight(tmp_path / "tumbling.csv", tumbling.t, tumbling.y, x=tumbling.x, z=tumbling.z,
+                                  meta=tumbling.meta)))
     paper = run("identify", "full", *files, "--coefficients", "c_dyn", "--wind", "--laminar", "paper", cwd=tmp_path)
     assert paper.returncode == 0 and "laminar paper" in paper.stdout and "wind = (" in paper.stdout
+    changes = re.findall(r"flight (\d) changes chart: to [xyz] at t = 0\.\d{3} s", paper.stdout)
+    assert changes == ["3"], paper.stdout                              # the tumbling flight (see test_full_fit)
     bad = run("identify", "full", *files, "--coefficients", "c_dyn", "--profile", "c_lever", cwd=tmp_path)
     assert bad.returncode == 2 and "'c_lever' was not fitted" in bad.stderr
     bad = run("identify", "full", *files, "--laminar", "smooth", cwd=tmp_path)

@@ -6,7 +6,7 @@ import pytest
 
 from beermat_fmi.flightdata import FlightData
 from beermat_fmi.full_fit import fit_full, fmu_forward_check, fmu_start_values
-from beermat_fmi.model import FullParameters
+from beermat_fmi.model import SWITCH_THRESHOLD as SWITCH, FullParameters
 from beermat_fmi.simulate import simulate
 from beermat_fmi.throws import rpm_to_throw, throw_start_values
 
@@ -172,3 +172,47 @@ def test_a_wobbling_start(fmus):
         assert w_fit @ d_fit == pytest.approx(w_true @ d_true, rel=1e-7)         # the spin, held
     for check in fmu_forward_check(fit, flights, fmus["full", 3]):
         assert check["rms_data"] == pytest.approx(SIGMA, rel=0.1) and check["max_from_fit"] < 1e-6
+
+
+@pytest.mark.slow
+def test_a_tumbling_flight_changes_chart_inside_the_fit(fmus, monkeypatch):
+    """A slowly spinning throw (5000/4000 rpm: spin 9.9 rad/s) pitches over: its axis swings through the
+    heading, past the x chart's pole (|D_x| up to 0.997 in 0.5 s). The fit starts in the heading's x chart
+    and changes chart at the shooting nodes by the chart rule, where the FMU does: the coefficients within
+    their errors, the rms at the noise, the FMU flown from the fitted start on the data, the profile
+    interval of c_dyn its +- error (refitted in those charts). With the charts
+    held (the rule never moving), the x chart's bound |D_x| <= 0.95 stops it: the rms ~3x the noise."""
+    from flights import fmu_flights, heading_start
+    from beermat_fmi import full_fit, shooting
+    fmu = fmus["full", 3]
+    starts = [heading_start(5000, 4000, 0), heading_start(10000, 5000, 0)]
+    fmu_run = simulate(fmu, values={"rtol": 1e-10, "floor": False, **TRUE, **starts[0]}, stop_time=0.5,
+                       output_interval=0.002, outputs=["Dx", "chart"])
+    assert np.max(np.abs(fmu_run["Dx"])) > 0.99                          # it does tumble through e_x
+    flights = _noisy(fmu_flights(fmu, starts), 0)
+    fit = fit_full(flights, start=START)
+    assert fit.rms == pytest.approx(SIGMA, rel=0.05) and fit.chart_rounds > 1
+    assert all(abs(fit.coefficients[n] - v) < 3.5 * fit.errors[n] for n, v in TRUE.items()), fit.coefficients
+    (change,), none = fit.chart_changes()
+    assert none == [] and fit.charts == [0, 0]
+    crossing = int(np.argmax(np.abs(fmu_run["Dx"]) > SWITCH))             # the first sample past the rule's
+    fmu_change = int(np.argmax(np.asarray(fmu_run["chart"]) != 0))         # threshold; the FMU's next chart
+    assert change[1] == "xyz"[int(fmu_run["chart"][fmu_change])] and fmu_change - crossing <= 2
+    assert crossing <= change[0] < crossing + shooting.NODE_EVERY          # the fit's: at the next node
+    for check in fmu_forward_check(fit, flights, fmu):
+        assert check["rms_data"] == pytest.approx(SIGMA, rel=0.1) and check["max_from_fit"] < 1e-6
+    # the fitted flight re-flown through the chart-changing shooting helpers: on the fit's positions
+    problems, _ = full_fit._problems(flights, tuple(TRUE), list(fit.coefficients.values()), fit.parameters,
+                                     "invariant", starts=list(zip(fit.initial_states, fit.charts)),
+                                     node_charts=fit.node_charts)
+    for p, r in zip(problems, fit.residuals):
+        flown = shooting.positions_for_constants(p, [list(fit.coefficients.values())])[0]
+        assert np.max(np.abs(flown - (p.positions + r))) < 1e-7
+    single = shooting._single_shooting_statistics(problems, np.array(list(fit.coefficients.values())),
+                                                  fit.initial_states, [True] * 3)
+    assert np.sqrt(np.diag(single.cov)) == pytest.approx(list(fit.errors.values()), rel=1e-3)
+    lo, hi = full_fit.profile_interval(fit, flights, "c_dyn")           # refits in the fit's node charts
+    assert hi - lo == pytest.approx(2 * fit.errors["c_dyn"], rel=0.2) and lo < fit.coefficients["c_dyn"] < hi
+    monkeypatch.setattr(full_fit, "select_chart", lambda D, chart: chart)
+    held = fit_full(flights, start=START)
+    assert held.chart_changes() == [[], []] and held.rms > 2 * SIGMA
