@@ -111,7 +111,7 @@ def _simulate(args: argparse.Namespace) -> int:
                       values=_parse_set(args.set), stop_time=args.stop_time, output_interval=interval,
                       wind=_triple(args.wind, "--wind") if args.wind else None,
                       rpm=parse_rpm(args.rpm) if args.rpm else None, until_landing=not args.after_landing,
-                      log_events=args.verbose)
+                      log_events=args.verbose, relative_tolerance=args.tolerance)
     for _status, category, message in result.log:
         _note(f"beermat-fmi simulate: FMU [{category}] {message}")
     if args.preset:
@@ -518,6 +518,9 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--set", action="append", metavar="NAME=VALUE", help="a parameter or start value (repeatable)")
     sim.add_argument("--stop-time", type=float, default=2.0, help="s (default 2)")
     sim.add_argument("--output-interval", type=float, default=0.002, help="s (default 0.002: 500 fps)")
+    sim.add_argument("--tolerance", type=float, metavar="RTOL",
+                     help="the importer's relative tolerance (default the FMU's 1e-4): FMPy's CVode in Model "
+                          "Exchange; the embedded solver's rtol in Co-Simulation unless --set rtol=...")
     sim.add_argument("--fps", type=float, help="sample at a camera's frame rate, 1/s (sets --output-interval)")
     sim.add_argument("--wind", metavar="WX,WY,WZ", help="constant wind, m/s")
     sim.add_argument("--rpm", metavar="UL,UR", help="treadmill settings of the shooting apparatus, rpm")

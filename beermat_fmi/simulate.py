@@ -255,7 +255,7 @@ def wind_input(wind, stop_time: float):
 def simulate(fmu: str | Path = "full", *, interface: str = "cs", fmi_version: int = 3, preset: str | None = None,
              values: dict | None = None, stop_time: float = 2.0, output_interval: float = 0.002, wind=None,
              rpm=None, outputs=None, output_times=None, until_landing: bool = True,
-             log_events: bool = False) -> SimulationResult:
+             log_events: bool = False, relative_tolerance: float | None = None) -> SimulationResult:
     """Fly an FMU (a path, or 'full' / 'effective', built on demand) through FMPy.
 
     until_landing: the recording (every output_interval) ends at the landing (the FMU's
@@ -264,6 +264,10 @@ def simulate(fmu: str | Path = "full", *, interface: str = "cs", fmi_version: in
 
     log_events: switch the FMU's logging on and keep its messages (initialisation, chart changes,
     events) in the result's log.
+
+    relative_tolerance: the importer's relative tolerance (default: the FMU's DefaultExperiment, 1e-4
+    for beermat-fmi's FMUs): in Model Exchange FMPy's CVode integrates at it; in Co-Simulation FMPy
+    passes it to the FMU, whose embedded solver takes it as rtol unless values set rtol.
 
     output_times: the times (s, ascending, from 0) to sample instead of every output_interval up
     to stop_time; Co-Simulation of an FMU made by beermat-fmi only, flown by its own core in one
@@ -274,6 +278,9 @@ def simulate(fmu: str | Path = "full", *, interface: str = "cs", fmi_version: in
     for name, v in (("stop_time", stop_time), ("output_interval", output_interval)):
         if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
             raise ValueError(f"{name} must be a positive time in s, got {v!r}")
+    if relative_tolerance is not None and not (isinstance(relative_tolerance, (int, float))
+                                               and 0 < relative_tolerance < 1):
+        raise ValueError(f"relative_tolerance must be a number in (0, 1), got {relative_tolerance!r}")
     path = fmu_path(fmu, fmi_version)
     md = read_model_description(str(path))
     variables = variables_by_name(md)
@@ -286,6 +293,8 @@ def simulate(fmu: str | Path = "full", *, interface: str = "cs", fmi_version: in
         raise ValueError(f"unknown output(s) {', '.join(unknown)}; valid: {', '.join(variables)}")
     fmi_type = INTERFACES[interface.lower()]
     if output_times is not None:
+        if relative_tolerance is not None and "rtol" in variables:    # as the FMU takes an importer's tolerance
+            sv = {"rtol": float(relative_tolerance), **sv}
         return _simulate_at(path, fmi_type, sv, names, output_times, wind, {n: variables[n] for n in names})
     run_values = dict(sv)
     if until_landing and "terminate_on_landing" in variables and "terminate_on_landing" not in sv:
@@ -299,7 +308,8 @@ def simulate(fmu: str | Path = "full", *, interface: str = "cs", fmi_version: in
         try:
             result = simulate_fmu(unzipdir, model_description=md, fmu_instance=instance, fmi_type=fmi_type,
                                   start_values=run_values, stop_time=stop_time, output_interval=output_interval,
-                                  input=wind_input(wind, stop_time), output=names, step_finished=bounded)
+                                  input=wind_input(wind, stop_time), output=names, step_finished=bounded,
+                                  relative_tolerance=relative_tolerance)
         except FMICallException as err:
             errors = [message for status, _, message in log if status >= 3] or [str(err)]
             raise SimulationError(f"{path.name}: {'; '.join(errors)}") from None

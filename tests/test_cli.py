@@ -274,6 +274,19 @@ def test_simulate_tells_a_person_what_it_did(build_dir, tmp_path):
     assert "did not land by t = 0.5 s" in calm.stdout and "(the stop time)" in calm.stdout
 
 
+def test_simulate_takes_the_importers_tolerance(build_dir, capsys):
+    """--tolerance reaches FMPy's CVode (Model Exchange): at 1e-9 its landing time equals the embedded
+    solver's at rtol 1e-10 to 1e-8 s, at the default 1e-4 it does not to 1e-7 s."""
+    def landing(*args):
+        assert cli.main(["simulate", "--set", "floor=true", "--json", *args]) == 0
+        return json.loads(capsys.readouterr().out.splitlines()[-1])["landing_time"]
+    exact = landing("--set", "rtol=1e-10")
+    assert landing("--interface", "me", "--tolerance", "1e-9") == pytest.approx(exact, abs=1e-8)
+    assert abs(landing("--interface", "me") - exact) > 1e-7
+    assert cli.main(["simulate", "--tolerance", "2"]) == 2
+    assert "relative_tolerance must be a number in (0, 1), got 2.0" in capsys.readouterr().err
+
+
 def test_quiet_keeps_only_errors_on_stderr(tmp_path, capsys):
     write_flight(tmp_path / "f.csv", T, closed_form_y(3), z=np.concatenate([np.linspace(1, 0.01, T.size - 50),
                                                                              np.zeros(50)]))

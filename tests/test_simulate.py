@@ -19,6 +19,29 @@ def test_simulate_matches_the_toolkit_and_reports_the_landing(build_dir):
     assert r["time"][1] == pytest.approx(0.002)            # the paper's 500 fps by default
 
 
+def test_relative_tolerance_reaches_cvode_and_the_embedded_solver(build_dir):
+    """relative_tolerance: FMPy's CVode in Model Exchange, the FMU's rtol in Co-Simulation (FMPy's path and
+    the output_times path alike), unless rtol is set; checked against SciPy's DOP853 on the CasADi model."""
+    import numpy as np
+    from beermat_fmi.model.scipy_flight import fly_scipy
+    times = np.arange(0, 0.8, 0.002)
+    reference = fly_scipy(FullParameters(), 0.8, t_eval=times).position
+
+    def distance(**kwargs):
+        r = simulate("full", stop_time=0.8, outputs=["x", "y", "z"], **kwargs)
+        n = min(r["x"].size, times.size)
+        return np.max(np.abs(np.stack([r[c][:n] for c in "xyz"], 1) - reference[:n]))
+    assert distance(interface="me") > 1e-6                     # CVode at the DefaultExperiment's 1e-4
+    assert distance(interface="me", relative_tolerance=1e-9) < 5e-9
+    assert distance(interface="cs") > 5e-8
+    assert distance(interface="cs", relative_tolerance=1e-9) < 1e-9
+    assert distance(output_times=times, relative_tolerance=1e-9) < 1e-9
+    assert distance(interface="cs", relative_tolerance=1e-9, values={"rtol": 1e-4}) > 5e-8   # rtol set: it wins
+    for bad in (0.0, 1.0, float("nan"), "tight"):
+        with pytest.raises(ValueError, match="relative_tolerance must be a number in"):
+            simulate("full", relative_tolerance=bad)
+
+
 @pytest.mark.slow
 def test_simulate_with_preset_rpm_wind_and_me(build_dir, tmp_path):
     r = simulate("full", interface="me", preset="cd", rpm=(10000, 5000), wind=(1.0, 0.0, 0.0), stop_time=1.0)
