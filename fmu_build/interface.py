@@ -210,9 +210,11 @@ def full_interface() -> FmuInterface:
         Variable("laminar", "String", "parameter", "fixed", "option", spec.n_p - 1, "invariant", "",
                  "laminar damping: invariant (torque, chart-free; default) or paper (the appendix literally; not a "
                  "torque, so its flight depends on where the charts switch: 0.6 deg in the axis and 5 cm "
-                 "over 6 s between two valid switching thresholds, see 'beermat-fmi check'; in Model Exchange "
-                 "the chart changes only at the importer's events and communication points, so there it also "
-                 "depends on the importer's step)",
+                 "over 6 s between two valid switching thresholds, see 'beermat-fmi check'; it also depends on "
+                 "where the importer changes chart: Model Exchange changes it at chart_indicator's state event "
+                 "(where the importer locates it; at its steps if it handles none), Co-Simulation after the "
+                 "embedded solver's step past the boundary, not located: 1.4 mm from the located flight "
+                 "within 1 s of a tumbling throw at rtol 1e-10)",
                  initial="exact", options=LAMINAR),
         Variable("chart", "Int32", "output", "discrete", "chart", 0, None, "",
                  "coordinate chart of the angles: 0 x, 1 y, 2 z", initial="calculated")]

@@ -80,9 +80,12 @@ def chart_boundary(theta, threshold=SWITCH_THRESHOLD):
 def chart_rule() -> ca.Function:
     """CasADi Function (D, chart, threshold) -> the chart to use next.
 
-    Keep ``chart`` while |D_chart| <= threshold, else take the chart whose
+    Keep ``chart`` while |D_chart| < threshold, else take the chart whose
     axis is most nearly perpendicular to D (argmin |D_k|, lowest index on
-    ties). The hysteresis band between 1/sqrt(3) and ``threshold`` means a
+    ties). Strict, so the rule moves exactly where the chart-boundary
+    indicator (chart_boundary) reaches 0: a state event an importer locates
+    with the indicator at 0.0 changes chart there (with <= it was kept, and
+    Model Exchange changed chart only at the next communication point). The hysteresis band between 1/sqrt(3) and ``threshold`` means a
     freshly selected chart is kept for a finite time: no chattering.
     """
     D, k, threshold = ca.SX.sym("D", 3), ca.SX.sym("chart"), ca.SX.sym("threshold")
@@ -90,7 +93,7 @@ def chart_rule() -> ca.Function:
     best01 = ca.if_else(a[1] < a[0], 1, 0)
     best = ca.if_else(a[2] < ca.fmin(a[0], a[1]), 2, best01)
     current = ca.if_else(k == 0, a[0], ca.if_else(k == 1, a[1], a[2]))
-    return ca.Function("chart_rule", [D, k, threshold], [ca.if_else(current <= threshold, k, best)],
+    return ca.Function("chart_rule", [D, k, threshold], [ca.if_else(current < threshold, k, best)],
                        ["D", "chart", "threshold"], ["next"])
 
 
@@ -101,7 +104,7 @@ def best_chart(D: np.ndarray) -> int:
 
 def select_chart(D: np.ndarray, current: int | str,
                  threshold: float = SWITCH_THRESHOLD) -> int:
-    """Chart to use next by :func:`chart_rule`: keep ``current`` while |D_current| <= threshold."""
+    """Chart to use next by :func:`chart_rule`: keep ``current`` while |D_current| < threshold."""
     k = chart_index(current)
     if not 1 / math.sqrt(3) < threshold < 1:
         raise ValueError(f"threshold must lie in (1/sqrt(3), 1), got {threshold!r}")

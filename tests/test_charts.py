@@ -11,7 +11,9 @@ from beermat_fmi.model.checks import random_states
 
 def test_selection_keeps_chart_inside_band_and_leaves_it_outside():
     D = np.array([0.79, 0.6, math.sqrt(1 - 0.79 ** 2 - 0.36)])
-    assert select_chart(D, "x") == 0                    # |D_x| = 0.79 <= 0.8: stay
+    assert select_chart(D, "x") == 0                    # |D_x| = 0.79 < 0.8: stay
+    D = np.array([SWITCH_THRESHOLD, 0.6, 0.0])          # on the boundary: the indicator 0.8 - |D_x| is 0.0
+    assert select_chart(D, "x") == best_chart(D) == 2    # as at a located state event: leave
     D = np.array([0.81, 0.55, math.sqrt(1 - 0.81 ** 2 - 0.55 ** 2)])
     assert select_chart(D, "x") == best_chart(D) == 2
     with pytest.raises(ValueError, match="threshold must lie in"):

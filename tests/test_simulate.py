@@ -42,6 +42,37 @@ def test_relative_tolerance_reaches_cvode_and_the_embedded_solver(build_dir):
             simulate("full", relative_tolerance=bad)
 
 
+def test_model_exchange_changes_chart_where_the_importer_locates_the_crossing(build_dir):
+    """A tumbling throw in the chart-dependent laminar = paper form, through FMPy's CVode (Model Exchange,
+    tolerance 1e-10): the chart changes at the chart indicator's located root whatever the communication
+    step, so 2 ms and 20 ms steps fly the same flight as SciPy's (its own event location). The rule kept
+    the chart at the root where the indicator is exactly 0.0 and changed it at the next communication
+    point: 2 cm and 3.7 degrees apart after 1 s at 20 ms. Co-Simulation changes chart after the embedded
+    solver's step past the boundary (not located): 1.4 mm off within the second."""
+    import re
+    import numpy as np
+    from beermat_fmi.model import InitialConditions
+    from beermat_fmi.model.scipy_flight import fly_scipy
+    from flights import heading_start
+    start = heading_start(5000, 4000, 0)
+    times = np.arange(0, 1.0 + 1e-9, 0.02)
+    initial = InitialConditions(**{k: start[k] for k in InitialConditions.field_names()})
+    reference = fly_scipy(FullParameters(), 1.0, initial, laminar="paper", t_eval=times)
+    (switch_time, _, _), = reference.switches
+    for step in (0.002, 0.02):
+        r = simulate("full", interface="me", relative_tolerance=1e-10, stop_time=1.0, output_interval=step,
+                     values={**start, "laminar": "paper", "floor": False}, outputs=["x", "y", "z"], log_events=True)
+        (changed,) = [float(m) for _, _, text in r.log for m in re.findall(r"chart changed .* at t = (\S+) s", text)]
+        assert changed == pytest.approx(switch_time, abs=1e-7)
+        at = np.searchsorted(r["time"], times - 1e-9)          # the sample times (events add rows)
+        flown = np.stack([r[c][at] for c in "xyz"], 1)
+        assert np.max(np.abs(flown - reference.position)) < 1e-7
+    cs = simulate("full", relative_tolerance=1e-10, stop_time=1.0, output_interval=0.02,
+                  values={**start, "laminar": "paper", "floor": False}, outputs=["x", "y", "z"])
+    off = np.max(np.abs(np.stack([cs[c] for c in "xyz"], 1) - reference.position))
+    assert off == pytest.approx(1.4e-3, rel=0.15)   # the README's number: CS changes chart after its step
+
+
 @pytest.mark.slow
 def test_simulate_with_preset_rpm_wind_and_me(build_dir, tmp_path):
     r = simulate("full", interface="me", preset="cd", rpm=(10000, 5000), wind=(1.0, 0.0, 0.0), stop_time=1.0)
