@@ -313,6 +313,13 @@ def simulate(fmu: str | Path = "full", *, interface: str = "cs", fmi_version: in
         except FMICallException as err:
             errors = [message for status, _, message in log if status >= 3] or [str(err)]
             raise SimulationError(f"{path.name}: {'; '.join(errors)}") from None
+        except RuntimeError as err:                # FMPy's CVode (Model Exchange) gave up
+            if not str(err).startswith("CVode error"):
+                raise
+            reason = str(err).rsplit(": ", 1)[-1].rstrip(".")
+            hint = ("it takes at most 500 steps between output points: give a smaller output_interval or a looser "
+                    "relative_tolerance, or use interface cs") if "mxstep" in reason else "try interface cs"
+            raise SimulationError(f"{path.name}: FMPy's CVode failed in Model Exchange: {reason} ({hint})") from None
     if samples[0] >= MAX_SAMPLES:
         raise SimulationError(f"{path.name}: stopped after {MAX_SAMPLES} samples at t = {result['time'][-1]:.6g} s "
                               f"without landing: give a larger output_interval or a shorter stop_time "

@@ -37,6 +37,10 @@ def test_relative_tolerance_reaches_cvode_and_the_embedded_solver(build_dir):
     assert distance(interface="cs", relative_tolerance=1e-9) < 1e-9
     assert distance(output_times=times, relative_tolerance=1e-9) < 1e-9
     assert distance(interface="cs", relative_tolerance=1e-9, values={"rtol": 1e-4}) > 5e-8   # rtol set: it wins
+    from beermat_fmi.simulate import SimulationError
+    with pytest.raises(SimulationError, match=r"FMPy's CVode failed in Model Exchange: At t = 0\.\d+, mxstep steps "
+                                              r"taken .* give a smaller output_interval"):
+        simulate("full", interface="me", relative_tolerance=1e-10, output_interval=0.5, stop_time=1.0)
     for bad in (0.0, 1.0, float("nan"), "tight"):
         with pytest.raises(ValueError, match="relative_tolerance must be a number in"):
             simulate("full", relative_tolerance=bad)
