@@ -223,8 +223,9 @@ def fit_full(flights, names=DEFAULT_COEFFICIENTS, *, base: FullParameters | None
 
     ``base`` gives every other parameter (the paper's beer mat by default) and, unless ``start``
     overrides them, the starting values of the fitted ones. Each flight starts in the chart of its
-    heading (heading_chart) and changes chart at the shooting nodes by the chart rule (see the module). wind: a constant horizontal wind common to all flights is fitted too
-    (FullFit.wind, m/s). wobble: each flight's initial tilt rates are fitted too (FREE_STATE_WOBBLE).
+    heading (heading_chart) and changes chart at the shooting nodes by the chart rule (see the module).
+    wind: a constant horizontal wind common to all flights is fitted too (FullFit.wind, m/s). wobble:
+    each flight's initial tilt rates are fitted too (FREE_STATE_WOBBLE).
     """
     names = _check_names(names)
     laminar_form(laminar)                      # an unknown form: ValueError naming the valid ones
