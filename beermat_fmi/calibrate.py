@@ -188,13 +188,19 @@ class _Outer:
         self.rows, self.names, self.base, self.launch, self.weighted = rows, names, base, launch, weighted
         self.lower, self.upper, self.pool, self.progress = lower, upper, pool, progress
         self.count = 0
+        self._tables = {}            # coefficient values -> their simulated table: each is simulated once
 
     def simulate(self, q) -> np.ndarray:
-        self.count += 1
-        if self.progress is not None:
-            self.progress(1)
-        return simulate_table(self.base.replace(**dict(zip(self.names, map(float, q)))), self.rows, self.launch,
-                              self.pool)
+        """The table simulated with coefficient values q (once per distinct q: the grid's best start, the
+        least squares' first point and its optimum are the same tables)."""
+        key = tuple(map(float, q))
+        if key not in self._tables:
+            self.count += 1
+            if self.progress is not None:
+                self.progress(1)
+            self._tables[key] = simulate_table(self.base.replace(**dict(zip(self.names, key))), self.rows,
+                                               self.launch, self.pool)
+        return self._tables[key].copy()
 
     def residuals(self, q) -> np.ndarray:
         return _residuals(self.simulate(q), self.rows, self.weighted)
