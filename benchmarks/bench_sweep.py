@@ -110,14 +110,14 @@ def main():
                 for _ in range(REPEATS):     # paired: each repetition times both, under the same load
                     serial = median(lambda: sweep(sample, path, stop_time=2.0, scheduler="serial",
                                                   backend=backend), 1)
-                    dask = median(lambda: sweep(sample, path, stop_time=2.0, scheduler=cluster.scheduler_address,
-                                                backend=backend), 1)
-                    pairs.append((serial, dask))
-                serial, dask = (float(np.median(v)) for v in zip(*pairs))
+                    parallel = median(lambda: sweep(sample, path, stop_time=2.0,
+                                                    scheduler=cluster.scheduler_address, backend=backend), 1)
+                    pairs.append((serial, parallel))
+                serial, parallel = (float(np.median(v)) for v in zip(*pairs))
                 eff = float(np.median([s_ / (workers * d_) for s_, d_ in pairs]))
                 efficiency[(backend, workers)] = eff
                 print(f"sweep of {n:6d} throws, {backend:5s}: in process {n / serial:7.0f} throws/s, "
-                      f"{workers} Dask worker(s) {n / dask:7.0f} throws/s: per-core efficiency {eff:.2f}")
+                      f"{workers} Dask worker(s) {n / parallel:7.0f} throws/s: per-core efficiency {eff:.2f}")
         finally:
             client.close()
             cluster.close()
