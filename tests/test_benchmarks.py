@@ -36,3 +36,18 @@ def test_the_readme_quotes_one_run_of_every_benchmark():
     for name in run_all.BENCHMARKS:
         assert f"== benchmarks/{name}.py (" in section, name
     assert all((ROOT / "benchmarks" / f"{name}.py").is_file() for name in run_all.BENCHMARKS)
+
+
+@pytest.mark.slow
+def test_the_sweep_benchmark_runs_through_at_a_small_size(build_dir, monkeypatch, capsys):
+    """bench_sweep end to end with small sweeps (a smoke test: its figures are the README's, from run_all;
+    a local name that shadowed the dask module once broke its second cluster unnoticed)."""
+    spec = importlib.util.spec_from_file_location("bench_sweep", ROOT / "benchmarks" / "bench_sweep.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    monkeypatch.setattr(bench, "N", {"batch": 200, "fmpy": 40})
+    monkeypatch.setattr(bench, "REPEATS", 1)
+    monkeypatch.setattr(bench, "machine_parallel_efficiency", lambda n=0: 1.0)
+    bench.main()
+    out = capsys.readouterr().out
+    assert out.count("Dask worker(s)") == 4 and "target: batch per-core efficiency with 2 workers" in out
