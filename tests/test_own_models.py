@@ -380,3 +380,28 @@ def test_the_readme_shows_the_complete_van_der_pol_example():
     source = (EXAMPLES / MODELS["VanDerPol"]).read_text()
     code = source.split('"""', 2)[2].split('\n\nif __name__ == "__main__":', 1)[0].strip()
     assert shown.strip() == code and len(shown.splitlines()) <= 30
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("version", [2, 3])
+def test_events_beyond_the_cap_of_one_communication_step_end_in_the_error_state(tmp_path, version):
+    """A sawtooth (x' = 1, reset to 0 at x = 1e-5: an event every 1e-5 s, never Zeno) asked for one 2 s
+    step: after 100000 events the step fails naming them and the instance is in the Error state (a
+    further step is refused, not continued from where the events left it); fmiXReset recovers it."""
+    m = OdeModel("Sawtooth", "x rises at 1/s and drops to 0 at 1e-5", stop_time=2.0)
+    x = m.state("x", start=0.0, unit="1", description="the sawtooth")
+    m.derivative(x, 1.0)
+    m.event("wrap", 1e-5 - x, unit="1", description="1e-5 - x", reset={x: 0.0})
+    path = {p.name: p for p in build_fmus(m, tmp_path)}[f"Sawtooth-fmi{version}.fmu"]
+    with Opened(path, version, "cs") as o:
+        o.init()
+        with pytest.raises(FMICallException):
+            o.do_step(0.0, 2.0)
+        assert "more than 100000 events in one communication step" in o.messages()
+        with pytest.raises(FMICallException):
+            o.do_step(0.0, 0.1)
+        assert f"fmi{version}DoStep must not be called in Error" in o.messages()
+        o.fmu.reset()
+        o.init()
+        o.do_step(0.0, 1.0035e-3)                     # 100 events, each located to 1e-10 s
+        assert o.get("x")[0] == pytest.approx(0.35e-5, abs=1e-8)

@@ -806,9 +806,11 @@ int fmu_do_step(Instance *inst, double t, double h, int *terminate, int *returne
         return ST_OK;
     }
     for (long events = 0;; events++) {
-        if (events > MAX_EVENTS_PER_STEP)
+        if (events > MAX_EVENTS_PER_STEP) {        /* the state has moved on: the instance is in error */
+            inst->mode = MODE_ERROR;
             return error(inst, "%s: more than %d events in one communication step at t = %.17g s (events accumulate?)",
                          fn, MAX_EVENTS_PER_STEP, inst->time);
+        }
         SolverStatus st = solver_advance(&inst->solver, target);
         if (st == SOLVER_ERROR) {                  /* where it failed */
             inst->chart = inst->ctx.chart;
