@@ -77,7 +77,6 @@ class FullFit:
     parameters: FullParameters  # the base parameters with the fitted coefficients
     residuals: list = None      # per flight (n, 3): fitted minus observed positions, m
     laminar: str = "invariant"  # the laminar damping form fitted
-    charts: list = None         # per flight: the chart of its initial state (the heading's: see fit_full)
     wind: dict = None           # fitted constant wind (m/s) and its errors, if asked for
     wobble: bool = False        # the initial tilt rates were fitted
     node_charts: list = None    # per flight: the chart of each shooting node (shooting.node_samples)
@@ -94,17 +93,19 @@ class FullFit:
             out.update(self.wind)
         return out
 
+    @property
+    def charts(self) -> list | None:
+        """Per flight, the chart of its initial state (the heading's: see fit_full)."""
+        return [nodes[0] for nodes in self.node_charts] if self.node_charts else None
+
     def chart_of(self, i: int) -> int:
         """The chart of flight i's initial state."""
-        return self.charts[i] if self.charts else self.chart
+        return self.node_charts[i][0] if self.node_charts else self.chart
 
     def chart_changes(self) -> list:
         """Per flight, its chart changes inside the fit: [[sample index, new chart], ...]."""
-        out = []
-        for charts in self.node_charts or []:
-            samples = shooting.node_samples(shooting.NODE_EVERY * len(charts) + 1)
-            out.append([[k, "xyz"[b]] for k, a, b in zip(samples[1:], charts, charts[1:]) if a != b])
-        return out
+        return [[[m * shooting.NODE_EVERY, "xyz"[b]] for m, (a, b) in enumerate(zip(nodes, nodes[1:]), 1) if a != b]
+                for nodes in self.node_charts or []]
 
 
 @functools.lru_cache(maxsize=None)
@@ -150,10 +151,10 @@ def initial_state_guess(t, positions, omega0: float, chart: int) -> np.ndarray:
     return state_from_axis(p0, v0, D, omega0 * D, chart)
 
 
-def _flight_problem(fl, all_names: tuple, base: FullParameters, laminar: str, wobble: bool, x0: np.ndarray,
-                    node_charts: tuple) -> shooting.ShootingFlight:
-    """The shooting problem of one flight with the given chart per node, x0 in the first node's chart."""
-    positions, omega0 = shooting.trajectory_data(fl, "full-model fit")
+def _flight_problem(fl, positions: np.ndarray, omega0: float, all_names: tuple, base: FullParameters, laminar: str,
+                    wobble: bool, x0: np.ndarray, node_charts: tuple) -> shooting.ShootingFlight:
+    """The shooting problem of one flight (its positions and omega0 from shooting.trajectory_data) with the
+    given chart per node, x0 in the first node's chart."""
     ith = STATE_NAMES.index("theta")
     lower, upper = np.full(12, -np.inf), np.full(12, np.inf)
     lower[ith], upper[ith] = math.acos(POLE_BOUND), math.acos(-POLE_BOUND)
@@ -165,16 +166,15 @@ def _flight_problem(fl, all_names: tuple, base: FullParameters, laminar: str, wo
                                    node_steps=steps, node_changes=changes, **held_spin)
 
 
-def rule_charts(problem: shooting.ShootingFlight, step_of, x0, chart: int, c) -> tuple[tuple, np.ndarray]:
-    """The charts the chart rule picks at the shooting nodes of a flight (problem's samples and constants)
-    flown from x0 (in ``chart``) with the coefficients c, node to node as the fit flies it, and x0 in
-    the first of them. step_of(chart): the RK4 step Function in that chart."""
-    a, n_nodes = ca.DM(list(problem.args)), len(shooting.node_samples(problem.t.size))
+def rule_charts(t, args, all_names: tuple, laminar: str, x0, chart: int, c) -> tuple[tuple, np.ndarray]:
+    """The charts the chart rule picks at the shooting nodes of a flight sampled at t (s), flown from x0
+    (in ``chart``) with the coefficients c (values of all_names) and the parameters args, node to node as
+    the fit flies it (RK4, shooting.SUBSTEPS per sample), and x0 in the first of them."""
+    a, n_nodes, dt = ca.DM(list(args)), len(shooting.node_samples(len(t))), float(np.mean(np.diff(t)))
     charts, x, k, start = [], np.asarray(x0, float), chart, None
     for m in range(n_nodes):
         if m:
-            x = shooting.rk4_trajectory(step_of(k), x, c, a, problem.dt, shooting.NODE_EVERY + 1,
-                                        problem.substeps)[-1]
+            x = shooting.rk4_trajectory(rk4_step(all_names, k, laminar), x, c, a, dt, shooting.NODE_EVERY + 1)[-1]
         if not np.all(np.isfinite(x)):
             break                               # a diverging flight: the last chart for the rest
         new = select_chart(axis_of(x, k), k)
@@ -198,13 +198,11 @@ def _problems(flights, all_names: tuple, c, base: FullParameters, laminar: str, 
             x0 = initial_state_guess(fl.t, positions, omega0, chart)
         else:
             x0, chart = starts[i]
-        n_nodes = len(shooting.node_samples(len(fl.t)))
         if node_charts is None:
-            single = _flight_problem(fl, all_names, base, laminar, False, x0, (chart,) * n_nodes)
-            charts, x0 = rule_charts(single, lambda k: rk4_step(all_names, k, laminar), x0, chart, c)
+            charts, x0 = rule_charts(fl.t, base.vector(), all_names, laminar, x0, chart, c)
         else:
             charts, x0 = node_charts[i], change_chart(x0, chart, node_charts[i][0])
-        problems.append(_flight_problem(fl, all_names, base, laminar, wobble, x0, charts))
+        problems.append(_flight_problem(fl, positions, omega0, all_names, base, laminar, wobble, x0, charts))
         used.append(charts)
     return problems, used
 
@@ -246,7 +244,7 @@ def fit_full(flights, names=DEFAULT_COEFFICIENTS, *, base: FullParameters | None
                            max_iter=WOBBLE_MAX_ITER if wobble else 200, warm=rounds > 1)
         iterations += res.iterations
         c, starts = res.c, [(x, charts[0]) for x, charts in zip(res.x0, used)]
-        node_charts = [rule_charts(p, lambda k: rk4_step(all_names, k, laminar), x, charts[0], c)[0]
+        node_charts = [rule_charts(p.t, p.args, all_names, laminar, x, charts[0], c)[0]
                        for p, x, charts in zip(problems, res.x0, used)]
         if node_charts == used:
             break
@@ -259,10 +257,9 @@ def fit_full(flights, names=DEFAULT_COEFFICIENTS, *, base: FullParameters | None
     if wind:
         fitted_wind = {**dict(zip(WIND_NAMES, map(float, res.c[k:]))),
                        **{f"{n}_err": float(e) for n, e in zip(WIND_NAMES, res.errors[k:])}}
-    charts = [nodes[0] for nodes in used]
     return FullFit(coefficients, dict(zip(names, map(float, res.errors[:k]))), res.correlation(), res.rms,
-                   res.dof, charts[0], res.x0, iterations, base.replace(**coefficients), res.residuals, laminar,
-                   charts, fitted_wind, wobble, used, rounds)
+                   res.dof, used[0][0], res.x0, iterations, base.replace(**coefficients), res.residuals, laminar,
+                   fitted_wind, wobble, used, rounds)
 
 
 def profile_interval(fit: FullFit, flights, name: str, steps: int = 8, bisections: int = 4) -> list:

@@ -338,7 +338,7 @@ def _runs(items) -> list[tuple[int, int]]:
         if k == len(items) or items[k] is not items[first]:
             runs.append((first, k))
             first = k
-    return [r for r in runs if r[1] > r[0]]
+    return runs
 
 
 @functools.lru_cache(maxsize=16)
