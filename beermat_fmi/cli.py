@@ -43,7 +43,8 @@ def _build(args: argparse.Namespace) -> int:
     for p in skipped:
         _note(f"beermat-fmi build: skipped {p.name}: {p.missing()}")
     chosen = [p.name for p in targets]
-    units = [(load_interface(model), version) for model in models for version in versions]
+    from beermat_fmi.fmu_files import model_reference
+    units = [(load_interface(model_reference(model)), version) for model in models for version in versions]
     paths = [build_fmu(itf, version, args.out, platforms=chosen)
              for itf, version in bar(units, desc="beermat-fmi build", unit="FMU")]
     if args.json:

@@ -70,12 +70,12 @@ def _span(interval) -> str:
 
 def run_demo(out: str | Path = "out", build_dir: str | Path = "build") -> dict:
     """Run the main job; returns the numbers and a printable summary."""
-    from beermat_fmi.fmu_build.fmu import build_all, fmu_filename, load_interface
+    from beermat_fmi.fmu_files import MODELS, build_disk_fmus
     out, build_dir = Path(out), Path(build_dir)
     out.mkdir(parents=True, exist_ok=True)
-    wanted = [build_dir / fmu_filename(load_interface(m), v) for m in ("full", "effective") for v in (2, 3)]
+    wanted = [build_dir / f"{identifier}-fmi{v}.fmu" for identifier in MODELS.values() for v in (2, 3)]
     if not all(p.exists() for p in wanted):
-        build_all(build_dir)
+        build_disk_fmus(build_dir)
     fmu = build_dir / "BeerMat-fmi3.fmu"
     flights = {name: simulate(fmu, interface=name.lower(), values=SET1, stop_time=1.5) for name in ("CS", "ME")}
     fit = fit_paper_lambda()

@@ -7,7 +7,26 @@ from pathlib import Path
 
 from beermat_fmi.fmu_build import compiler
 
+#: the disk models' names and their FMUs' model identifiers
 MODELS = {"full": "BeerMat", "effective": "BeerMatEffective"}
+
+
+def model_reference(model):
+    """What fmu_build.load_interface takes for ``model``: a disk model's name ('full', 'effective') becomes
+    its 'package.module:function' reference; anything else (a reference, an OdeModel) is returned as is."""
+    if isinstance(model, str) and model in MODELS:
+        from beermat_fmi.model import MODELS as REFERENCES
+        return REFERENCES[model]
+    if isinstance(model, str) and ":" not in model:
+        raise ValueError(f"unknown model {model!r}; valid: {', '.join(MODELS)}, path/to/file.py:function or "
+                         "package.module:function")
+    return model
+
+
+def build_disk_fmus(out_dir, models=("full", "effective"), versions=(2, 3), platforms=None) -> list[Path]:
+    """Build the FMUs of the named models (default: all four disk FMUs) into out_dir."""
+    from beermat_fmi.fmu_build.fmu import build_fmu
+    return [build_fmu(model_reference(m), v, out_dir, platforms=platforms) for m in models for v in versions]
 
 
 def default_build_dir() -> Path:
@@ -27,7 +46,7 @@ def fmu_path(fmu: str | Path = "full", fmi_version: int = 3, build_dir: Path | N
         path = folder / f"{MODELS[str(fmu)]}-fmi{fmi_version}.fmu"
         if not path.exists():
             from beermat_fmi.fmu_build.fmu import build_fmu
-            build_fmu(str(fmu), fmi_version, folder, platforms=["native"])   # for this machine's use
+            build_fmu(model_reference(str(fmu)), fmi_version, folder, platforms=["native"])   # for this machine's use
         return path
     path = Path(fmu)
     if not path.is_file():

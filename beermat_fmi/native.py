@@ -220,7 +220,7 @@ def native_model(key: str, make_spec: Callable[[], codegen.ModelSpec]) -> Native
 
 def full_native(laminar: str = "invariant") -> NativeModel:
     """The full model with the embedded solvers."""
-    from beermat_fmi.fmu_build.specs import full_spec
-    _model_pkg.full.laminar_form(laminar)
-    return native_model(f"BeerMat-{laminar}", lambda: full_spec(laminar))
+    from beermat_fmi.model import full
+    full.laminar_form(laminar)
+    return native_model(f"BeerMat-{laminar}", lambda: full.model(laminar).spec())
 

@@ -20,7 +20,7 @@ import casadi as ca
 import numpy as np
 
 from beermat_fmi.fmu_build import compiler
-from beermat_fmi.fmu_build.interface import LAMINAR, full_spec_with_laminar_option
+from beermat_fmi.model.full import LAMINAR_FORMS as LAMINAR, model as full_model_description
 from beermat_fmi.model import FullParameters, InitialConditions, initial_state
 from beermat_fmi.native import build_native
 
@@ -50,13 +50,13 @@ int main(int argc, char **argv) {
 
 def if_else_spec():
     """The full model with both laminar forms in one function per chart (CasADi if_else on p[-1])."""
-    spec = full_spec_with_laminar_option()
+    spec = full_model_description().spec()
     rhs = []
     for k in range(spec.n_chart):
         t, x, u, p = ca.SX.sym("t"), ca.SX.sym("x", spec.n_x), ca.SX.sym("u", spec.n_u), ca.SX.sym("p", spec.n_p)
         forms = [spec.rhs[k * spec.n_variant + v](t, x, u, p) for v in range(len(LAMINAR))]
         rhs.append(ca.Function(f"BeerMat_rhs{k}", [t, x, u, p], [ca.if_else(p[-1] == 0, forms[0], forms[1])]))
-    spec.rhs, spec.n_variant, spec.variant_param = rhs, 1, None
+    spec.rhs, spec.variant_params = rhs, ()
     return spec
 
 
@@ -86,7 +86,7 @@ def main():
     p = np.append(FullParameters().vector(), 0.0)          # laminar: invariant (code 0)
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        libs = {"one function per form (now)": build_native(full_spec_with_laminar_option(),
+        libs = {"one function per form (now)": build_native(full_model_description().spec(),
                                                            tmp / f"dispatch{compiler.shared_library_suffix()}"),
                 "both forms behind if_else (before)": build_native(if_else_spec(),
                                                                  tmp / f"ifelse{compiler.shared_library_suffix()}")}

@@ -3,8 +3,10 @@
     beermat-fmi build --model examples/own_model_cart_pendulum.py:model --out build
 
 A cart of mass M on a frictionless rail, a point mass m on a massless rod of length l;
-the force F on the cart is an input a master may change every communication step. A step
-event keeps the angle in (-pi, pi] (a pendulum driven over the top wraps around).
+the force F on the cart is an input a master may change every communication step. The angle
+stays in (-pi, pi]: the model has two charts, alike but for the wrap of theta between them,
+so a pendulum driven over the top changes chart there (charts are a builder feature: see
+own_model_two_charts.py for charts that differ).
 """
 
 import casadi as ca
@@ -13,7 +15,8 @@ from beermat_fmi.fmu_build import OdeModel
 
 
 def model() -> OdeModel:
-    m = OdeModel("CartPendulum", "Pendulum on a cart pushed by a force F", stop_time=10.0, step_size=0.01)
+    m = OdeModel("CartPendulum", "Pendulum on a cart pushed by a force F", stop_time=10.0, step_size=0.01,
+                 charts=("a", "b"))
     M = m.parameter("M", 1.0, "kg", "mass of the cart", low=0.0, low_open=True)
     mp = m.parameter("m", 0.2, "kg", "mass of the pendulum bob", low=0.0, low_open=True)
     l = m.parameter("l", 0.5, "m", "length of the rod", low=0.0, low_open=True)
@@ -31,8 +34,11 @@ def model() -> OdeModel:
     m.derivative(w, -(a * c + g * s) / l)
     m.output("energy", 0.5 * (M + mp) * v**2 + mp * l * v * w * c + 0.5 * mp * l**2 * w**2 - mp * g * l * c,
              "J", "kinetic plus potential energy (changes only by the work of F)")
-    m.step_event("theta_wrap", ca.pi - ca.fabs(th), reset={th: th - 2 * ca.pi * ca.sign(th)},
-                 unit="rad", description="pi - |theta|: theta is wrapped into (-pi, pi] where it falls through 0")
+    m.chart_rule(ca.pi - ca.fabs(th), {"a": 1, "b": 0}, "theta_wrap",
+                 "pi - |theta|: theta is wrapped into (-pi, pi] (a change of chart) where it falls through 0")
+    wrapped = {th: th - 2 * ca.pi * ca.sign(th)}
+    m.chart_change("a", "b", wrapped)
+    m.chart_change("b", "a", wrapped)
     return m
 
 

@@ -1,10 +1,9 @@
 """Any CasADi ODE to FMI 2.0 / 3.0 units with Model Exchange and Co-Simulation (embedded solvers).
 
-Public API: OdeModel (describe states, parameters, inputs, outputs and events with CasADi
-symbols), build_fmus / build_fmu (generate C, compile, pack), load_model
-('path/file.py:function'). The disk models use the same build path through their
-FmuInterface (interface.py), which adds coordinate charts and start values computed from
-parameters.
+Public API: OdeModel (describe states, parameters, inputs, outputs, events, charts, options and
+computed start values with CasADi symbols), build_fmus / build_fmu (generate C, compile, pack),
+load_model ('path/file.py:function' or 'package.module:function'). This package knows no model:
+the disk models of beermat_fmi.model are OdeModel descriptions like any user's.
 """
 
 from .fmu import BuildError, build_fmu, build_fmus, load_interface

@@ -32,8 +32,9 @@ class ModelSpec:
     """A model as CasADi Functions, per chart, all with inputs (t, x, u, p).
 
     rhs[m] -> xdot for mode m = chart * n_variant + variant (variant: the
-    integer code in p[variant_param], e.g. a String option choosing a form
-    of the equations; one generated function each, dispatched in C),
+    mixed-radix number of the option codes in p[i] for (i, n_values) in
+    variant_params, the last fastest -- String options choosing a form of
+    the equations; one generated function each, dispatched in C),
     outputs[k] -> y, events[k] -> g (the event indicators, a
     state event where one falls through 0; none if empty). stop_event: the
     index in g of the terminal event (the motion stops there), or None. For
@@ -54,8 +55,7 @@ class ModelSpec:
     chart_next: list = field(default_factory=list)
     chart_change: dict = field(default_factory=dict)
     chart_event: int | None = None
-    n_variant: int = 1
-    variant_param: int | None = None
+    variant_params: tuple = ()                  # ((index in p, number of values), ...) of the options
     state_names: tuple = ()
     output_names: tuple = ()
     resets: dict = field(default_factory=dict)
@@ -70,6 +70,13 @@ class ModelSpec:
     @property
     def n_chart(self) -> int:
         return len(self.outputs)
+
+    @property
+    def n_variant(self) -> int:
+        n = 1
+        for _, count in self.variant_params:
+            n *= count
+        return n
 
     @property
     def n_mode(self) -> int:
@@ -241,16 +248,16 @@ def generate(spec: ModelSpec, out_dir: Path) -> list[Path]:
         sp = J.sparsity_out(0)
         glue.append(_int_array(f"jac_colind{k}", sp.colind()))
         glue.append(_int_array(f"jac_row{k}", sp.row()))
-    if spec.n_variant > 1:
-        glue.append(f"""
+    checks = "".join(f"    c = (int)p[{i}];\n    if (c < 0 || c >= {n}) return -1;\n    v = v * {n} + c;\n"
+                     for i, n in spec.variant_params)
+    glue.append(f"""
 int model_mode(int chart, const double *p) {{
-    int v = (int)p[{spec.variant_param}];
-    if (chart < 0 || chart >= MODEL_NCHART || v < 0 || v >= {spec.n_variant}) return -1;
+    int v = 0{", c" if checks else ""};
+    (void)p;
+{checks}    if (chart < 0 || chart >= MODEL_NCHART) return -1;
     return chart * {spec.n_variant} + v;
 }}
 """)
-    else:
-        glue.append("\nint model_mode(int chart, const double *p) { (void)p; return chart; }\n")
     glue.append(_events_c(events))
     glue.append(_resets_c(spec))
     glue.append(f"""

@@ -21,7 +21,7 @@ import math
 import casadi as ca
 import numpy as np
 
-from .full import STATE_NAMES, Symbols, kinematics
+from .rigid_body import STATE_NAMES, Symbols, kinematics
 from .geometry import angles_of_axis, axis_frame, chart_index
 
 #: switch away from chart k once |D_k| exceeds this (sin theta >= 0.6 in the chart

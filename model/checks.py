@@ -18,7 +18,7 @@ from scipy.integrate import solve_ivp
 from . import effective
 from .charts import (chart_change, change_chart, paper_chart_change, select_chart,
                      state_from_axis)
-from .full import full_model
+from .rigid_body import full_model
 from .lagrangian import euler_lagrange
 from .paper_reference import paper_eom, paper_rhs
 from .parameters import (EffectiveInitialConditions, EffectiveParameters, FullParameters,

@@ -19,7 +19,12 @@ import casadi as ca
 import numpy as np
 from scipy.special import sici
 
-from .parameters import EffectiveParameters, in_plane_inertia
+from beermat_fmi.fmu_build.ode import OdeModel
+
+from .floor import FLOOR_NOTES, declare_floor
+from .icon import icon_png
+from .parameters import (Disk, EffectiveConstants, EffectiveInitialConditions, EffectiveParameters, Environment,
+                         declare, in_plane_inertia)
 
 STATE_NAMES = ("x", "y", "z", "vx", "vy", "vz", "vartheta", "dvartheta")
 OUTPUT_NAMES = ("x", "y", "z", "vx", "vy", "vz", "vartheta", "lambda")
@@ -129,3 +134,35 @@ def z_closed_form(t, h: float, eps: float, tau_z: float, c_rel: float, tau: floa
     t = np.asarray(t, dtype=float)
     return (h - g * (1 - eps) * tau_z * (t + tau_z * np.expm1(-t / tau_z))
             - g * (c_rel - 1 + eps) * tau_z * t_i * np.logaddexp(0.0, (t - tau) / t_i))
+
+
+# ---- the FMU BeerMatEffective ----------------------------------------------
+
+DESCRIPTION = ("Effective theory of a flying spinning thin disk "
+               "(Ostmeyer, Schuermann, Urbach, Eur. Phys. J. Plus 136, 769 (2021))")
+#: (unit, description) of each state
+STATES = {"x": ("m", "position x (initial flight direction)"), "y": ("m", "position y (sideways)"),
+          "z": ("m", "height"), "vx": ("m/s", "velocity x"), "vy": ("m/s", "velocity y"), "vz": ("m/s", "velocity z"),
+          "vartheta": ("rad", "tilt: 0 sidespin, -pi/2 backspin, +pi/2 topspin"), "dvartheta": ("rad/s", "tilt rate")}
+NOMINALS = {"vx": 5.0, "vy": 1.0, "vz": 1.0}
+LAMBDA_DESCRIPTION = ("slow decay rate of the tilt linearised about backspin at the current speed (minus the largest "
+                      "real part of its eigenvalues; defined in every regime)")
+
+
+def model() -> OdeModel:
+    """The effective theory as an OdeModel (the FMU BeerMatEffective): 8 states, the floor z = 0 as a
+    switchable stop event, the output lambda."""
+    m = OdeModel("BeerMatEffective", DESCRIPTION, stop_time=2.0, step_size=0.002, icon=icon_png(), notes=FLOOR_NOTES)
+    physical = declare(m, (Disk, Environment), names=("m", "r", "rho", "g"))
+    w0 = EffectiveParameters.OMEGA0
+    omega0 = m.parameter("omega0", EffectiveParameters().omega0, w0["unit"], w0["description"], low=w0["low"],
+                         low_open=w0["low_open"])
+    p = ca.vertcat(*physical, omega0, *declare(m, (EffectiveConstants,)))
+    starts = declare(m, (EffectiveInitialConditions,), initial=True)
+    x = ca.vertcat(*(m.state(n, 0.0, unit, text, NOMINALS.get(n), n != "dvartheta") for n, (unit, text) in STATES.items()))
+    m.start(x, ca.vertcat(*starts))
+    rhs, _, outputs = effective_model()
+    m.derivative(x, rhs(x, p))
+    m.output("lambda", outputs(x, p)[7], "1/s", LAMBDA_DESCRIPTION)
+    declare_floor(m, x[2])
+    return m

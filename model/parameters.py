@@ -276,3 +276,20 @@ class EffectiveParameters:
 
     def vector(self) -> list[float]:
         return list(self.flat().values())
+
+
+def declare(model, groups, initial: bool = False, names=None) -> list:
+    """Declare the fields of the parameter classes `groups` on an OdeModel (as initial parameters if
+    `initial`; only `names`, in that order, if given), with their defaults, units, descriptions and
+    ranges. Returns their CasADi symbols."""
+    fields = [(cls, name) for cls in groups for name in cls.field_names()]
+    if names is not None:
+        fields = [next(f for f in fields if f[1] == name) for name in names]
+    add = model.initial_parameter if initial else model.parameter
+    symbols = []
+    for cls, name in fields:
+        info = cls.field_info(name)
+        symbols.append(add(name, getattr(cls(), name), "" if info["unit"] == "1" else info["unit"],
+                           info["description"], low=info.get("low"), high=info.get("high"),
+                           low_open=bool(info.get("low_open"))))
+    return symbols

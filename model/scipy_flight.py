@@ -15,7 +15,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from .charts import SWITCH_THRESHOLD, axis_of, best_chart, change_chart, chart_boundary, initial_state
-from .full import OUTPUT_NAMES, full_model
+from .rigid_body import OUTPUT_NAMES, full_model
 from .parameters import FullParameters, InitialConditions
 
 

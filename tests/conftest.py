@@ -21,10 +21,11 @@ def fmus(tmp_path_factory):
     from concurrent.futures import ProcessPoolExecutor
 
     from beermat_fmi.fmu_build.fmu import build_fmu
+    from beermat_fmi.model import MODELS
     out = tmp_path_factory.mktemp("fmus")
     keys = [(m, v) for m in ("full", "effective") for v in (2, 3)]
     with ProcessPoolExecutor(max_workers=min(4, os.cpu_count() or 1)) as pool:   # code generation and compiler
-        paths = list(pool.map(build_fmu, [m for m, _ in keys], [v for _, v in keys], [out] * len(keys),
+        paths = list(pool.map(build_fmu, [MODELS[m] for m, _ in keys], [v for _, v in keys], [out] * len(keys),
                               [None] * len(keys), [["native"]] * len(keys)))   # test_platforms builds the others
     return dict(zip(keys, paths))
 

@@ -2,12 +2,26 @@
 
 import casadi as ca
 
-from beermat_fmi.fmu_build.specs import ode_spec
+from beermat_fmi.fmu_build import OdeModel
 from beermat_fmi.native import native_model
 
 
 def _sym(n_x, n_p):
     return ca.SX.sym("t"), ca.SX.sym("x", n_x), ca.SX.sym("p", n_p)
+
+
+def ode_spec(identifier, t, x, p, xdot, event_index=None):
+    """The ModelSpec of dx/dt = xdot(t, x, p) written as an OdeModel (outputs: the states; x[event_index]
+    falling through 0 stops the motion)."""
+    m = OdeModel(identifier)
+    states = [m.state(f"x{i}") for i in range(x.numel())]
+    params = [m.parameter(f"p{i}", 0.0) for i in range(p.numel())]
+    old = ca.vertcat(t, x, p)
+    new = ca.vertcat(m.time, *states, *params)
+    m.derivative(states, ca.substitute(xdot, old, new))
+    if event_index is not None:
+        m.event("stop", states[event_index], stop=True)
+    return m.spec()
 
 
 def van_der_pol():

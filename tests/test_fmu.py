@@ -165,8 +165,9 @@ def test_directional_and_adjoint_derivatives_equal_finite_differences(fmus, vers
 @pytest.mark.parametrize("model", ["full", "effective"])
 def test_declared_dependencies_match_the_jacobian_sparsity(fmus, model):
     from beermat_fmi.fmu_build.fmu import load_interface
+    from beermat_fmi.model import MODELS
     md = read_model_description(str(fmus[(model, 3)]))
-    itf = load_interface(model)
+    itf = load_interface(MODELS[model])
     spec = itf.spec
     import casadi as ca
     t, x, u, p = ca.SX.sym("t"), ca.SX.sym("x", spec.n_x), ca.SX.sym("u", spec.n_u), ca.SX.sym("p", spec.n_p)

@@ -207,8 +207,7 @@ def test_a_crossing_the_importer_stepped_past_is_reset_where_it_happened(own):
 def test_the_solver_finds_a_bounce_inside_one_step_that_starts_on_the_floor():
     """A step that starts on the event surface (as after a reset) and ends beyond it: the bounce in
     between is located in the step's dense output (fixed steps of 0.5 s, bounce 0.204 s)."""
-    from solver_problems import _sym
-    from beermat_fmi.fmu_build.specs import ode_spec
+    from solver_problems import _sym, ode_spec
     from beermat_fmi.native import native_model
     t, x, p = _sym(2, 1)
     drop = native_model("test-bounce-in-a-step", lambda: ode_spec("bounce", t, x, p, ca.vertcat(x[1], -p[0]),
@@ -280,7 +279,7 @@ def test_cart_pendulum_conserves_energy_without_force_in_model_exchange(own, ver
 @pytest.mark.slow
 @pytest.mark.parametrize("version", [2, 3])
 @pytest.mark.parametrize("interface", ["CoSimulation", "ModelExchange"])
-def test_a_pendulum_over_the_top_is_wrapped_into_minus_pi_pi_by_the_step_event(own, version, interface):
+def test_a_pendulum_over_the_top_is_wrapped_into_minus_pi_pi_by_its_chart_change(own, version, interface):
     _, f = _casadi_rhs("CartPendulum")
     x0, grid = [0.0, 0.0, 0.0, 12.0], np.linspace(0.0, 3.0, 301)            # 12 rad/s: it goes round
     ref = solve_ivp(lambda t, x: np.array(f(t, x, 0.0, [1.0, 0.2, 0.5, 9.81])).ravel(), (0, 3), x0,

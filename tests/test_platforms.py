@@ -17,6 +17,7 @@ from fmpy.validation import validate_fmu
 
 from beermat_fmi.fmu_build import platforms
 from beermat_fmi.fmu_build.fmu import build_fmu
+from beermat_fmi.model import MODELS
 
 import cross
 
@@ -34,7 +35,7 @@ def cross_fmus(tmp_path_factory):
     out = tmp_path_factory.mktemp("cross-fmus")
     names = list(platforms.PLATFORMS)
     with ProcessPoolExecutor(max_workers=2) as pool:
-        paths = list(pool.map(build_fmu, [m for m, _ in KEYS], [v for _, v in KEYS], [out] * 4, [None] * 4,
+        paths = list(pool.map(build_fmu, [MODELS[m] for m, _ in KEYS], [v for _, v in KEYS], [out] * 4, [None] * 4,
                               [names] * 4))
     return dict(zip(KEYS, paths))
 
@@ -251,16 +252,16 @@ def test_the_icon_and_the_generation_fields(fmus, version, tmp_path):
 def test_building_twice_gives_the_same_bytes_and_the_source_date(tmp_path, monkeypatch):
     monkeypatch.setenv("SOURCE_DATE_EPOCH", "1700000000")          # 2023-11-14T22:13:20Z
     names = [p.name for p in cross.all_platforms() if p.compiler()]
-    first = build_fmu("effective", 3, tmp_path / "a", platforms=names)
-    second = build_fmu("effective", 3, tmp_path / "b", platforms=names)
+    first = build_fmu(MODELS["effective"], 3, tmp_path / "a", platforms=names)
+    second = build_fmu(MODELS["effective"], 3, tmp_path / "b", platforms=names)
     assert first.read_bytes() == second.read_bytes()
     with zipfile.ZipFile(first) as z:
         assert {i.date_time for i in z.infolist()} == {(2023, 11, 14, 22, 13, 20)}
     assert read_model_description(str(first)).generationDateAndTime == "2023-11-14T22:13:20Z"
     monkeypatch.setenv("SOURCE_DATE_EPOCH", "1700000001")
-    third = build_fmu("effective", 3, tmp_path / "c", platforms=names)
+    third = build_fmu(MODELS["effective"], 3, tmp_path / "c", platforms=names)
     assert third.read_bytes() != first.read_bytes()               # the date is in it, and only the date
     monkeypatch.setenv("SOURCE_DATE_EPOCH", "yesterday")
     with pytest.raises(ValueError, match="SOURCE_DATE_EPOCH must be whole seconds since 1970, got 'yesterday'"):
-        build_fmu("effective", 3, tmp_path / "d", platforms=names)
+        build_fmu(MODELS["effective"], 3, tmp_path / "d", platforms=names)
     shutil.rmtree(tmp_path)

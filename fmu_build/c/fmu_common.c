@@ -239,7 +239,7 @@ static int initial_state(Instance *inst) {
     fill_parameters(inst);
     inst->stopped = 0;
     inst->t_stop = 0.0;
-    if (fmu_model_initial_state(ic, &inst->chart, inst->x) != 0) return error(inst, "initial state failed");
+    if (fmu_model_initial_state(ic, inst->p, &inst->chart, inst->x) != 0) return error(inst, "initial state failed");
     for (int i = 0; i < MODEL_NX; i++)
         if (!isfinite(inst->x[i])) return error(inst, "the initial state is not finite (state %d)", i);
     inst->derived_valid = 0;

@@ -1,8 +1,7 @@
-"""The FMU icon: the model's disk seen obliquely, tilted, with its spin axis D and the spin arrow.
+"""The disk FMUs' icon: a disk seen obliquely, tilted, with its spin axis D and the spin arrow.
 
-FMI 2 tools show ``model.png`` from the archive root; FMI 3 tools ``terminalsAndIcons/icon.png``
-(described by ``terminalsAndIcons.xml``). The PNG is drawn the same every time (no timestamps or
-software tags in it), so the FMU archive stays reproducible.
+The PNG is drawn the same every time (no timestamps or software tags in it), so the FMU archive
+stays reproducible; the models give it to OdeModel.icon.
 """
 
 from __future__ import annotations
@@ -52,12 +51,3 @@ def icon_png() -> bytes:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=ICON_PIXELS, transparent=True, metadata={"Software": None})
     return buf.getvalue()
-
-
-def terminals_and_icons_xml() -> str:
-    """FMI 3 terminalsAndIcons.xml: the icon's place in a 200 x 200 coordinate system (no terminals)."""
-    return ('<?xml version="1.0" encoding="UTF-8"?>\n<fmiTerminalsAndIcons fmiVersion="3.0">\n'
-            '  <GraphicalRepresentation>\n'
-            '    <CoordinateSystem x1="-100" y1="-100" x2="100" y2="100" suggestedScalingFactorTo_mm="0.1"/>\n'
-            '    <Icon x1="-100" y1="-100" x2="100" y2="100"/>\n'
-            '  </GraphicalRepresentation>\n</fmiTerminalsAndIcons>\n')
