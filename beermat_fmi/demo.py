@@ -6,14 +6,17 @@ from pathlib import Path
 
 import numpy as np
 
-from beermat_fmi.identify import fit_paper_lambda, paper_flights
+from beermat_fmi.fits.identify import fit_paper_lambda, paper_flights
+from beermat_fmi.model import paper
 from beermat_fmi.model.effective import decay_rate_approx
 from beermat_fmi.model.parameters import Disk, Environment
-from beermat_fmi.predict import Lambdas, prediction_table
-from beermat_fmi.simulate import simulate
+from beermat_fmi.model.throws import SET1_START
+from beermat_fmi.fits.predict import Lambdas, prediction_table
+from beermat_fmi.runtime.simulate import simulate
 
-#: the paper's set 1 (Tab. "sets"): v0 = 2.6 m/s, omega0 = 49.4 rad/s from h = 0.98 m
-SET1 = {"z0": 0.98, "vx0": 2.6, "vz0": 0.0, "dpsi0": 49.4}
+SET1 = SET1_START
+#: the throw as the plots and the summary name it
+SET1_TEXT = f"set 1 (v0 = {SET1['vx0']:g} m/s, omega0 = {SET1['dpsi0']:g} rad/s, h = {SET1['z0']:g} m)"
 
 
 def _plot_flights(results: dict, path: Path) -> Path:
@@ -35,7 +38,7 @@ def _plot_flights(results: dict, path: Path) -> Path:
     for ax in axes[1]:
         ax.set_xlabel("t / s")
     axes.flat[0].legend(fontsize=8)
-    fig.suptitle("The paper's beer mat, set 1 (v0 = 2.6 m/s, omega0 = 49.4 rad/s, h = 0.98 m)")
+    fig.suptitle(f"The paper's beer mat, {SET1_TEXT}")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -70,7 +73,7 @@ def _span(interval) -> str:
 
 def run_demo(out: str | Path = "out", build_dir: str | Path = "build") -> dict:
     """Run the main job; returns the numbers and a printable summary."""
-    from beermat_fmi.fmu_files import MODELS, build_disk_fmus
+    from beermat_fmi.runtime.fmu_files import MODELS, build_disk_fmus
     out, build_dir = Path(out), Path(build_dir)
     out.mkdir(parents=True, exist_ok=True)
     wanted = [build_dir / f"{identifier}-fmi{v}.fmu" for identifier in MODELS.values() for v in (2, 3)]
@@ -85,13 +88,14 @@ def run_demo(out: str | Path = "out", build_dir: str | Path = "build") -> dict:
     table = prediction_table(Lambdas(fit.lambda0, fit.lambda1, fit.lambda0_err, fit.lambda1_err, fit.correlation,
                                      "the paper's fit"))
     summary = {name: r.summary() for name, r in flights.items()}
-    lines = ["beermat-fmi demo: the paper's beer mat, set 1 (v0 = 2.6 m/s, omega0 = 49.4 rad/s, h = 0.98 m)",
+    lines = [f"beermat-fmi demo: the paper's beer mat, {SET1_TEXT}",
              f"  FMUs: {', '.join(p.name for p in wanted)} in {build_dir}/"]
     for name, s in summary.items():
         lines.append(f"  {name}: lands at t = {s['landing_time']:.4f} s, (x, y) = ({s['landing_x']:.3f}, "
                      f"{s['landing_y']:.3f}) m; backspin angle halved at {s['tau']:.3f} s")
     lines.append(f"  lambda0 = {fit.lambda0:.1f} +- {fit.lambda0_err:.1f} /s, lambda1 = {fit.lambda1:.1f} +- "
-                 f"{fit.lambda1_err:.1f} /s from the paper's 13 flights (paper: 12.4 +- 1.5, 10.7 +- 0.7)")
+                 f"{fit.lambda1_err:.1f} /s from the paper's 13 flights (paper: {paper.LAMBDA0:g} +- {paper.LAMBDA0_ERR:g}, "
+                 f"{paper.LAMBDA1:g} +- {paper.LAMBDA1_ERR:g})")
     lines.append("  longest stable flights tau_max (1 sigma): " + ", ".join(
         f"{r['disk']} {r['tau_max']:.2f} s ({_span(r['tau_max_interval'])})" for r in table))
     lines.append(f"  plots: {', '.join(plots)}")

@@ -47,7 +47,7 @@ def section(readme: Path) -> str:
 
 
 if __name__ == "__main__":
-    from beermat_fmi.fmu_files import fmu_path
+    from beermat_fmi.runtime.fmu_files import fmu_path
     target = Path(sys.argv[1] if len(sys.argv) > 1 else "README.md")
     changed = refresh(target, [fmu_path("full", 3), fmu_path("effective", 3)])
     print(f"{target}: {'updated' if changed else 'up to date'}")

@@ -48,7 +48,7 @@ def orientation_figure():
 
 def lambda_figure(fit=None):
     """The paper's 13 per-flight decay rates against (v0/omega0)^2 with the fitted line and its formula."""
-    from beermat_fmi.identify import fit_paper_lambda, paper_flights
+    from beermat_fmi.fits.identify import fit_paper_lambda, paper_flights
     from beermat_fmi.model import Disk, Environment
     from beermat_fmi.model.effective import decay_rate_approx
     fit = fit or fit_paper_lambda()
@@ -74,11 +74,11 @@ def lambda_figure(fit=None):
 
 def y_of_t_figure(noise: float = 0.0025, seed: int = 1):
     """A filmed flight of set 1 (the effective ODE, 500 fps, Gaussian noise) and the closed form y(t) fitted to it."""
-    from beermat_fmi.flightdata import FlightData
-    from beermat_fmi.identify import fit_flight
+    from beermat_fmi.fits.flightdata import FlightData
+    from beermat_fmi.fits.identify import fit_flight
     from beermat_fmi.model.effective import y_closed_form
-    from beermat_fmi.synthetic import effective_flights
-    from beermat_fmi.throws import rpm_to_throw
+    from beermat_fmi.fits.synthetic import effective_flights
+    from beermat_fmi.model.throws import rpm_to_throw
     v0, omega0 = rpm_to_throw(5000, 0)
     flight, = effective_flights([(v0, omega0)], t_end=0.7, noise=noise, seed=seed)
     fit = fit_flight(FlightData(flight.t, None, flight.y, None))

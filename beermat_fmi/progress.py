@@ -28,8 +28,8 @@ def bar(iterable=None, *, desc: str, total: int | None = None, unit: str = "it")
 
 @contextlib.contextmanager
 def ipopt_iterations(desc: str):
-    """Count the IPOPT iterations of the trajectory fits (beermat_fmi.shooting) run inside the block."""
-    from beermat_fmi import shooting
+    """Count the IPOPT iterations of the trajectory fits (beermat_fmi.fits.shooting) run inside the block."""
+    from beermat_fmi.fits import shooting
     with bar(desc=desc, unit="iter") as b:
         shooting.ON_ITERATION[0] = b.update
         try:

@@ -2,7 +2,7 @@
 
 1. The outer optimiser on one synthetic table (7 sets of the paper, made by the full model with
    c_magnus = 0.3 and the default c_lever, 1 % / 2 % noise on lambda / t_i), calibrating c_magnus and c_lever
-   from c_magnus = 1, c_lever = 0.3: beermat_fmi.calibrate (trust-region Gauss-Newton, forward-difference
+   from c_magnus = 1, c_lever = 0.3: beermat_fmi.fits.calibrate (trust-region Gauss-Newton, forward-difference
    Jacobian through the compiled model and the inner closed-form fit) against SciPy's Nelder-Mead on chi2
    (derivative-free, xatol 1e-7, fatol 1e-8), both serial, from the same start. Equal accuracy: chi2 at
    the two end points within 0.25 of each other and the points within 0.25 of the Gauss-Newton errors
@@ -22,8 +22,8 @@ import time
 import numpy as np
 from scipy.optimize import minimize
 
-from beermat_fmi import calibrate as cal
-from beermat_fmi.flight_tables import paper_rows
+from beermat_fmi.fits import calibrate as cal
+from beermat_fmi.fits.flight_tables import paper_rows
 from beermat_fmi.model import FullParameters
 
 TRUTH = FullParameters().replace(c_magnus=0.3)

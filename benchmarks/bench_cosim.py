@@ -26,7 +26,7 @@ import numpy as np
 from fmpy import extract, instantiate_fmu, read_model_description, simulate_fmu
 
 from beermat_fmi.fmu_build.interface import DEFAULT_RTOL
-from beermat_fmi.fmu_files import fmu_path
+from beermat_fmi.runtime.fmu_files import fmu_path
 from beermat_fmi.model import FullParameters, InitialConditions
 from beermat_fmi.model.scipy_flight import fly_scipy
 

@@ -1,9 +1,9 @@
 """Identification benchmark: the CasADi fits against SciPy on the same problems and data.
 
-1. One flight, closed-form y(t): beermat_fmi.identify.fit_flight (CasADi/IPOPT from two starts)
+1. One flight, closed-form y(t): beermat_fmi.fits.identify.fit_flight (CasADi/IPOPT from two starts)
    against scipy.optimize.least_squares (one start, LM).
 2. Trajectory-level fit of the effective ODE, one flight and five flights (c_pot, c_rot, eps,
-   c_damp_x and each flight's initial state; c_damp_theta fixed): beermat_fmi.trajectory_fit
+   c_damp_x and each flight's initial state; c_damp_theta fixed): beermat_fmi.fits.trajectory_fit
    (multiple shooting, Gauss-Newton, IPOPT) against single shooting with scipy least_squares over
    solve_ivp (DOP853, rtol 1e-9, finite-difference Jacobian), from the same start (one flight:
    c_pot fixed too, a single decay rate cannot separate it from c_rot). Both sides are timed warm
@@ -29,15 +29,15 @@ import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.optimize import least_squares
 
-from beermat_fmi.flightdata import FlightData
-from beermat_fmi.identify import fit_flight, y_start_values
+from beermat_fmi.fits.flightdata import FlightData
+from beermat_fmi.fits.identify import fit_flight, y_start_values
 from beermat_fmi.model import Disk, EffectiveConstants, EffectiveParameters, Environment
 from beermat_fmi.model.parameters import in_plane_inertia
 from beermat_fmi.model import effective as eff
 from beermat_fmi.model.effective import y_closed_form
-from beermat_fmi.synthetic import effective_flights
-from beermat_fmi.throws import rpm_to_throw
-from beermat_fmi import trajectory_fit as tf
+from beermat_fmi.fits.synthetic import effective_flights
+from beermat_fmi.model.throws import rpm_to_throw
+from beermat_fmi.fits import trajectory_fit as tf
 
 THROWS = ((5000, 0), (10000, 5000), (15000, 0), (13000, 5000), (8000, 2000))
 M, R, RHO, G = Disk().m, Disk().r, Environment().rho, Environment().g     # the beer mat in air
@@ -109,7 +109,7 @@ _COLD = """
 import sys, time
 sys.path.insert(0, {bench!r})
 from bench_identify import flights, FREE
-from beermat_fmi import trajectory_fit as tf
+from beermat_fmi.fits import trajectory_fit as tf
 from beermat_fmi.model import EffectiveConstants
 start = EffectiveConstants(c_pot=0.9 * EffectiveConstants().c_pot, c_rot=1.1 * EffectiveConstants().c_rot,
                            eps=0.45, c_damp_x=0.55)
@@ -170,7 +170,7 @@ def main():
               f"({nfev} residual evaluations): warm ratio {ratio:5.1f}x, cold {cold_ss / cold_ms:5.1f}x "
               f"(target >= 10); lambda0 {ms.lambda0:.3f} vs {l0:.3f} ({same:.2g} sigma), "
               f"lambda1 {ms.lambda1:.3f} vs {l1:.3f}; error of lambda0 {ms.lambda0_err:.3f} vs {l0_err:.3f}")
-    from beermat_fmi import identify
+    from beermat_fmi.fits import identify
     seven = flights(7, seed=7, t_end=[0.30, 0.34, 0.38, 0.42, 0.46, 0.50, 0.54],
                     throws=THROWS + ((6000, 1000), (9000, 3000)))
     identify._fit_functions.cache_clear()

@@ -22,7 +22,7 @@ import numpy as np
 from beermat_fmi.model import FullParameters, InitialConditions, full_model, initial_state
 from beermat_fmi.model.charts import axis_of, change_chart, select_chart
 from beermat_fmi.model.scipy_flight import fly_scipy
-from beermat_fmi.native import full_native
+from beermat_fmi.runtime.native import full_native
 
 TARGET = 1e-6        # m: position error at the end, against the reference (set per problem in main)
 RTOLS = [10.0 ** (-k / 2) for k in range(6, 27)]      # 1e-3 ... 1e-13, half decades

@@ -1,6 +1,6 @@
 """Right-hand-side benchmark: the full model's generated rhs with one function per laminar form,
 dispatched in C (as the FMUs have it), against one function holding both forms behind CasADi's
-if_else (the earlier design: the generated C evaluates both branches).
+if_else (the generated C then evaluates both branches).
 
 Both are compiled the same way into native libraries from the same CasADi expressions; measured
 per evaluation at the paper's initial state: the time (median of 5 batches of 2e5 calls) and, with
@@ -22,7 +22,7 @@ import numpy as np
 from beermat_fmi.fmu_build import compiler
 from beermat_fmi.model.full import LAMINAR_FORMS as LAMINAR, model as full_model_description
 from beermat_fmi.model import FullParameters, InitialConditions, initial_state
-from beermat_fmi.native import build_native
+from beermat_fmi.runtime.native import build_native
 
 DRIVER = r"""
 #include <dlfcn.h>
@@ -86,22 +86,22 @@ def main():
     p = np.append(FullParameters().vector(), 0.0)          # laminar: invariant (code 0)
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        libs = {"one function per form (now)": build_native(full_model_description().spec(),
+        libs = {"one function per form (the FMUs)": build_native(full_model_description().spec(),
                                                            tmp / f"dispatch{compiler.shared_library_suffix()}"),
-                "both forms behind if_else (before)": build_native(if_else_spec(),
+                "both forms behind if_else": build_native(if_else_spec(),
                                                                  tmp / f"ifelse{compiler.shared_library_suffix()}")}
         results = {}
         for name, lib in libs.items():
             rhs = lib.rhs(x0, p, chart=chart)
             times = [lib.time_functions(x0, p, chart=chart, repeats=200000)[0] for _ in range(5)]
             results[name] = (float(np.median(times)), instructions(lib.path, chart, x0, p, tmp), rhs)
-        (now, before) = results.values()
-        assert np.array_equal(now[2], before[2]), "the two builds must compute the same derivatives"
+        (dispatch, if_else) = results.values()
+        assert np.array_equal(dispatch[2], if_else[2]), "the two builds must compute the same derivatives"
         for name, (sec, ins, _) in results.items():
             print(f"{name:36s} {sec * 1e9:7.1f} ns per evaluation, "
                   f"{'n/a' if ins is None else f'{ins:6.0f}'} instructions")
-        print(f"before / now: time {before[0] / now[0]:.2f}x"
-              + ("" if now[1] is None else f", instructions {before[1] / now[1]:.2f}x")
+        print(f"if_else / one function per form: time {if_else[0] / dispatch[0]:.2f}x"
+              + ("" if dispatch[1] is None else f", instructions {if_else[1] / dispatch[1]:.2f}x")
               + " (same derivatives, bit for bit)")
 
 

@@ -4,7 +4,7 @@ each flown to the landing or 2 s), and how well Dask workers use their cores.
 1. The paper's throw, flown the same way three ways: compiled alone (C, no FMI; the FMU's
    default tolerances), through the FMU with FMPy's low-level API (reset, set, initialise,
    doStep, get), and by the batch path (the FMU's own core driven from C for a whole batch,
-   `beermat_fmi.batch`).
+   `beermat_fmi.runtime.batch`).
 2. Sweeps of N throws in this process and on a running LocalCluster of 1 and 2 worker processes
    (one thread each; the cluster's start is timed apart), for both backends. Per-core efficiency
    = throughput / (workers x the in-process throughput of the same backend), measured in pairs
@@ -30,12 +30,12 @@ import time
 
 import numpy as np
 
-from beermat_fmi.batch import batch_library
+from beermat_fmi.runtime.batch import batch_library
 from beermat_fmi.fmu_build.interface import DEFAULT_ATOL, DEFAULT_RTOL
-from beermat_fmi.fmu_files import fmu_path
+from beermat_fmi.runtime.fmu_files import fmu_path
 from beermat_fmi.model import FullParameters, InitialConditions, initial_state
-from beermat_fmi.native import full_native
-from beermat_fmi.sweep import ThrowRunner, orientation_throws, sweep
+from beermat_fmi.runtime.native import full_native
+from beermat_fmi.runtime.sweep import ThrowRunner, orientation_throws, sweep
 
 N = {"batch": 100000, "fmpy": 4000}
 REPEATS = 5

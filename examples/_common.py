@@ -10,7 +10,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 OUT = Path(sys.argv[1] if len(sys.argv) > 1 else "out/examples")
 OUT.mkdir(parents=True, exist_ok=True)
-SET1 = {"z0": 0.98, "vx0": 2.6, "vz0": 0.0, "dpsi0": 49.4}
+from beermat_fmi.model.throws import SET1_START as SET1  # noqa: E402,F401  (set 1 as the paper's table prints it)
 
 
 def save(fig, name: str) -> Path:

@@ -6,7 +6,7 @@ from importlib import resources
 import numpy as np
 from _common import plt, save
 
-from beermat_fmi.identify import paper_flights
+from beermat_fmi.fits.identify import paper_flights
 
 ratio, lam, err = paper_flights("rpm")
 with resources.files("beermat_fmi").joinpath("data", "paper_fit_results.csv").open() as f:

@@ -8,11 +8,11 @@ Writes the data and fits as a figure: the effective theory misses part of the fu
 import numpy as np
 from _common import OUT, plt, save
 
-from beermat_fmi.flightdata import read_flight, write_flight
-from beermat_fmi.full_fit import fit_full, fmu_forward_check
-from beermat_fmi.simulate import simulate
-from beermat_fmi.throws import rpm_to_throw, throw_start_values
-from beermat_fmi.trajectory_fit import fit_effective
+from beermat_fmi.fits.flightdata import read_flight, write_flight
+from beermat_fmi.fits.full_fit import fit_full, fmu_forward_check
+from beermat_fmi.runtime.simulate import simulate
+from beermat_fmi.model.throws import rpm_to_throw, throw_start_values
+from beermat_fmi.fits.trajectory_fit import fit_effective
 
 rng = np.random.default_rng(1)
 files = []

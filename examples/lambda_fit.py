@@ -3,7 +3,7 @@
 import numpy as np
 from _common import plt, save
 
-from beermat_fmi.identify import fit_paper_lambda, paper_flights
+from beermat_fmi.fits.identify import fit_paper_lambda, paper_flights
 from beermat_fmi.model.effective import decay_rate_approx
 from beermat_fmi.model.parameters import Disk, Environment
 

@@ -7,7 +7,7 @@ c_magnus = c_drag0 = 0: it oscillates about backspin without converging. 6 s, fl
 import numpy as np
 from _common import plt, save
 
-from beermat_fmi.simulate import simulate
+from beermat_fmi.runtime.simulate import simulate
 
 START = {"z0": 1.0, "vx0": 2.62, "vz0": 0.05, "dpsi0": 49.0, "floor": False}
 CASES = {"all forces": {}, "no lift torque (c_lever = 0)": {"c_lever": 0.0},

@@ -17,7 +17,7 @@ unzipdir = extract(path)
 fmu = FMU3Slave(guid=md.guid, unzipDirectory=unzipdir, modelIdentifier=md.coSimulation.modelIdentifier,
                 instanceName="beer_mat")
 fmu.instantiate()
-fmu.setFloat64([vr["vx0"], vr["dpsi0"], vr["z0"]], [2.6, 49.4, 0.98])
+fmu.setFloat64([vr["vx0"], vr["vz0"], vr["dpsi0"], vr["z0"]], [2.6, 0.0, 49.4, 0.98])   # set 1, as its table prints it
 fmu.setString([vr["solver"]], ["auto"])
 fmu.enterInitializationMode(startTime=0.0)
 fmu.exitInitializationMode()

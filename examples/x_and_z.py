@@ -5,20 +5,20 @@ from _common import SET1, plt, save
 from scipy.optimize import least_squares
 
 from beermat_fmi.model.effective import x_closed_form, z_closed_form
-from beermat_fmi.simulate import simulate
+from beermat_fmi.runtime.simulate import simulate
 
 r = simulate("full", values=SET1, stop_time=1.0)
 t = r["time"]
 m = t < (r.landing_time or t[-1])
 t, x, z = t[m], r["x"][m], r["z"][m]
-fx = least_squares(lambda q: x_closed_form(t, 2.6, q[0]) - x, [1.0], bounds=([1e-3], [100.0]))
-fz = least_squares(lambda q: z_closed_form(t, 0.98, q[0], q[1], q[2], q[3], q[4]) - z,
+fx = least_squares(lambda q: x_closed_form(t, SET1['vx0'], q[0]) - x, [1.0], bounds=([1e-3], [100.0]))
+fz = least_squares(lambda q: z_closed_form(t, SET1['z0'], q[0], q[1], q[2], q[3], q[4]) - z,
                    [0.3, 0.1, 2.0, 0.4, 0.05], bounds=([0, 1e-3, 1.0, 0.01, 1e-3], [1, 5, 50, 5, 1]))
 fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 4))
 a1.plot(t, x, label="full model (FMU)")
-a1.plot(t, x_closed_form(t, 2.6, fx.x[0]), "--", label=f"v0 tau_x (1 - exp(-t/tau_x)), tau_x = {fx.x[0]:.2f} s")
+a1.plot(t, x_closed_form(t, SET1['vx0'], fx.x[0]), "--", label=f"v0 tau_x (1 - exp(-t/tau_x)), tau_x = {fx.x[0]:.2f} s")
 a2.plot(t, z, label="full model (FMU)")
-a2.plot(t, z_closed_form(t, 0.98, *fz.x), "--", label="appendix z(t), fitted")
+a2.plot(t, z_closed_form(t, SET1['z0'], *fz.x), "--", label="appendix z(t), fitted")
 for a, n in ((a1, "x"), (a2, "z")):
     a.set_xlabel("t / s")
     a.set_ylabel(f"{n} / m")

@@ -10,10 +10,10 @@ from _common import SET1, plt, save
 from scipy.optimize import least_squares
 
 from beermat_fmi.model.effective import y_closed_form
-from beermat_fmi.simulate import simulate
+from beermat_fmi.runtime.simulate import simulate
 
 full = simulate("full", values=SET1, stop_time=1.0)
-eff = simulate("effective", values={"z0": 0.98, "vx0": 2.6, "omega0": 49.4}, stop_time=1.0)
+eff = simulate("effective", values={"z0": SET1["z0"], "vx0": SET1["vx0"], "omega0": SET1["dpsi0"]}, stop_time=1.0)
 t, y = full["time"], full["y"]
 flying = t < (full.landing_time or t[-1])
 fit = least_squares(lambda q: y_closed_form(t[flying], *q) - y[flying], [0.4, 0.07, 0.3],

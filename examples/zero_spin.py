@@ -7,16 +7,17 @@ about two thirds flying up. Prints the fraction and plots the landing points.
 import numpy as np
 from _common import plt, save
 
-from beermat_fmi.simulate import simulate
+from beermat_fmi.model.paper import LAUNCH_HEIGHT
+from beermat_fmi.runtime.simulate import simulate
 
 rng = np.random.default_rng(0)
 N = 150
 up, points = [], []
 for _ in range(N):
     tilt, direction = abs(rng.normal(0.0, np.radians(2.0))), rng.uniform(0.0, 2 * np.pi)
-    r = simulate("full", values={"z0": 0.98, "vx0": 15.7, "vz0": 0.0, "dpsi0": 0.0, "theta0": tilt,
+    r = simulate("full", values={"z0": LAUNCH_HEIGHT, "vx0": 15.7, "vz0": 0.0, "dpsi0": 0.0, "theta0": tilt,
                                  "phi0": direction}, stop_time=4.0, output_interval=0.005)
-    up.append(r["z"].max() > 0.98 + 0.05)
+    up.append(r["z"].max() > LAUNCH_HEIGHT + 0.05)
     points.append(r.landing_point or (r["x"][-1], r["y"][-1]))
 up, points = np.array(up), np.array(points)
 fig, ax = plt.subplots(figsize=(7, 3.8))

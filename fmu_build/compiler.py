@@ -9,21 +9,15 @@ import subprocess
 import sys
 from pathlib import Path
 
+from .platforms import CompileError, native, system_compiler as compiler
+
 #: flags every FMU and native library is built with, on every platform (warnings on); each platform adds
 #: its own (position-independent code and hidden symbols on Linux, a static C runtime on Windows)
 CFLAGS = ["-O2", "-std=c99", "-Wall", "-Wextra"]
 
 
-class CompileError(RuntimeError):
-    """The C compiler failed (or is missing); the message holds its output."""
-
-
-def compiler() -> str:
-    """The C compiler: $CC, else cc or gcc on PATH."""
-    for candidate in (os.environ.get("CC"), "cc", "gcc", "clang"):
-        if candidate and shutil.which(candidate):
-            return candidate
-    raise CompileError("no C compiler found: install gcc (or set CC) to build native code")
+__all__ = ["CFLAGS", "CompileError", "compiler", "compile_shared", "compiler_id", "cache_dir", "digest",
+           "digest_bytes", "shared_library_suffix"]
 
 
 def shared_library_suffix() -> str:
@@ -34,7 +28,6 @@ def compile_shared(sources: list[Path], output: Path, include_dirs: list[Path],
                    extra_flags: list[str] | None = None, platform=None) -> str:
     """Compile sources into a shared library for ``platform`` (a platforms.Platform; default: this
     machine); return the compiler's warnings (empty if none)."""
-    from .platforms import native
     target = platform or native()
     cc = target.compiler()
     if cc is None:

@@ -15,6 +15,18 @@ import sys
 from dataclasses import dataclass
 
 
+class CompileError(RuntimeError):
+    """The C compiler failed (or is missing); the message holds its output."""
+
+
+def system_compiler() -> str:
+    """This machine's C compiler: $CC, else cc, gcc or clang on PATH."""
+    for candidate in (os.environ.get("CC"), "cc", "gcc", "clang"):
+        if candidate and shutil.which(candidate):
+            return candidate
+    raise CompileError("no C compiler found: install gcc (or set CC) to build native code")
+
+
 @dataclass(frozen=True)
 class Platform:
     """One target: where its binary goes, how it is compiled, how its programs run on this machine."""
@@ -40,8 +52,7 @@ class Platform:
         """The C compiler for this platform on this machine (the system one for the native platform),
         or None."""
         if self.is_native:
-            from .compiler import compiler
-            return compiler()
+            return system_compiler()
         return shutil.which(self.cross_compiler)
 
     def missing(self) -> str:

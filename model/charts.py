@@ -84,8 +84,8 @@ def chart_rule() -> ca.Function:
     axis is most nearly perpendicular to D (argmin |D_k|, lowest index on
     ties). Strict, so the rule moves exactly where the chart-boundary
     indicator (chart_boundary) reaches 0: a state event an importer locates
-    with the indicator at 0.0 changes chart there (with <= it was kept, and
-    Model Exchange changed chart only at the next communication point).
+    with the indicator at 0.0 changes chart there, not at the next
+    communication point.
     The hysteresis band between 1/sqrt(3) and ``threshold`` means a freshly
     selected chart is kept for a finite time: no chattering.
     """

@@ -15,7 +15,7 @@ import casadi as ca
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from . import effective
+from . import effective, paper
 from .charts import (chart_change, change_chart, paper_chart_change, select_chart,
                      state_from_axis)
 from .rigid_body import full_model
@@ -326,7 +326,7 @@ def check_effective_lambda() -> list[CheckResult]:
     """Closed-form lambda = slow decay rate of the tilt equation linearised about backspin."""
     _, jac, _ = effective.effective_model()
     worst, approx = 0.0, 0.0
-    for v0, omega0 in ((2.6, 49.4), (7.9, 148.2), (10.5, 98.8), (6.3, 177.8)):
+    for v0, omega0 in ((paper.SET1_V0, paper.SET1_OMEGA0), (7.9, 148.2), (10.5, 98.8), (6.3, 177.8)):
         prm = EffectiveParameters(omega0=omega0)
         x = np.array([0, 0, 1, v0, 0, 0, -math.pi / 2, 0])
         J = np.array(jac(x, prm.vector()))[6:8, 6:8]   # tilt subsystem at frozen speed
@@ -341,7 +341,8 @@ def check_effective_lambda() -> list[CheckResult]:
                         detail="relative deviation at the paper's sets 1, 9, 11, 8")]
 
 
-def effective_y_comparison(v0: float = 2.6, omega0: float = 49.4, h: float = 0.98) -> dict:
+def effective_y_comparison(v0: float = paper.SET1_V0, omega0: float = paper.SET1_OMEGA0,
+                           h: float = paper.LAUNCH_HEIGHT) -> dict:
     """Fit the closed-form y(t) to the numerically solved effective ODE; report the difference."""
     from scipy.optimize import least_squares
     rhs, _, _ = effective.effective_model()

@@ -14,6 +14,13 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, ClassVar, Iterator
 
+from . import paper
+
+
+#: the laminar damping's forms (the full model's option ``laminar``): chart-invariant (the default) and the
+#: paper's literal appendix form
+LAMINAR_FORMS = ("invariant", "paper")
+
 
 class ParameterError(ValueError):
     """A parameter value, name or preset is not admissible."""
@@ -106,9 +113,9 @@ def in_plane_inertia(m, r):
 @dataclass(frozen=True)
 class Disk(_Validated):
     """A thin disk: mass, radius and thickness (the paper's beer mat by default)."""
-    m: float = _param(0.0059, "kg", "mass of the disk", low=0.0, low_open=True)
-    r: float = _param(0.053, "m", "radius of the disk", low=0.0, low_open=True)
-    d: float = _param(0.0017, "m", "thickness of the disk", low=0.0)
+    m: float = _param(paper.BEER_MAT_MASS, "kg", "mass of the disk", low=0.0, low_open=True)
+    r: float = _param(paper.BEER_MAT_RADIUS, "m", "radius of the disk", low=0.0, low_open=True)
+    d: float = _param(paper.BEER_MAT_THICKNESS, "m", "thickness of the disk", low=0.0)
 
     @property
     def area(self) -> float:
@@ -216,12 +223,12 @@ class InitialConditions(_Validated):
 class EffectiveConstants(_Validated):
     """Constants of the effective theory (section "Effective theory").
 
-    The defaults are consistent with the paper's fit lambda0 = 12.4 /s,
-    lambda1 = 10.7 /s (lambda_i = 2 pi c_i / c_damp_theta) at c_damp_theta =
+    The defaults are consistent with the paper's fit of lambda0 and lambda1
+    (model.paper; lambda_i = 2 pi c_i / c_damp_theta) at c_damp_theta =
     0.02 s; eps and c_damp_x are plausible values, to be identified from data.
     """
-    c_pot: float = _param(10.7 * 0.02 / (2 * math.pi), "1", "lift torque constant of the tilt equation", low=0.0)
-    c_rot: float = _param(12.4 * 0.02 / (2 * math.pi), "1", "spin-dependent torque constant of the tilt equation", low=0.0)
+    c_pot: float = _param(paper.LAMBDA1 * 0.02 / (2 * math.pi), "1", "lift torque constant of the tilt equation", low=0.0)
+    c_rot: float = _param(paper.LAMBDA0 * 0.02 / (2 * math.pi), "1", "spin-dependent torque constant of the tilt equation", low=0.0)
     c_damp_theta: float = _param(0.02, "s", "damping constant of the tilt equation", low=0.0, low_open=True)
     eps: float = _param(0.5, "1", "alignment of the lift with D (0: free fall, 1: strict alignment)", low=0.0, high=1.0)
     c_damp_x: float = _param(0.5, "m/s", "translational damping constant", low=0.0)
@@ -242,8 +249,8 @@ class EffectiveInitialConditions(_Validated):
     """Initial state of the effective theory (sidespin at height h by default, set 1)."""
     x0: float = _param(0.0, "m", "initial x position")
     y0: float = _param(0.0, "m", "initial y position")
-    z0: float = _param(0.98, "m", "initial height h")
-    vx0: float = _param(2.6, "m/s", "initial x velocity v0")
+    z0: float = _param(paper.LAUNCH_HEIGHT, "m", "initial height h")
+    vx0: float = _param(paper.SET1_V0, "m/s", "initial x velocity v0")
     vy0: float = _param(0.0, "m/s", "initial y velocity")
     vz0: float = _param(0.0, "m/s", "initial z velocity")
     vartheta0: float = _param(0.0, "rad", "initial tilt (0 sidespin, -pi/2 backspin, +pi/2 topspin)",
@@ -256,7 +263,7 @@ class EffectiveParameters:
     """Everything the effective ODE needs: air, disk, spin omega0 and the constants."""
     environment: Environment = field(default_factory=Environment)
     disk: Disk = field(default_factory=Disk)
-    omega0: float = 49.4
+    omega0: float = paper.SET1_OMEGA0
     constants: EffectiveConstants = field(default_factory=EffectiveConstants)
     #: unit, description and range of omega0
     OMEGA0: ClassVar[dict] = {"unit": "rad/s", "description": "spin omega0 (constant)", "low": 0.0, "low_open": True}

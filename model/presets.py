@@ -10,6 +10,8 @@ import math
 from dataclasses import dataclass, field
 
 from .parameters import Disk, ParameterError
+from .paper import LAUNCH_HEIGHT
+from .throws import set1_throw
 
 #: v0/omega0 (m) of the paper's filmed sets (its table of sets): the range lambda(v0/omega0) was fitted on
 PAPER_RATIO_RANGE = (0.04, 0.21)
@@ -57,20 +59,20 @@ class Preset:
         return out
 
 
+SET1_SOURCE = f"the paper's set 1: the shooter at 5000/0 rpm (10 mm gears), from {LAUNCH_HEIGHT:g} m"
+
 PRESETS: dict[str, Preset] = {p.name: p for p in (
-    Preset("beer_mat", Disk(m=0.0059, r=0.053, d=0.0017),
+    Preset("beer_mat", Disk(),
            "the paper's beer mat (appendix 'Parameters used in the numerical simulation')",
-           Throw(2.6179938779914944, 49.396110905499896, 0.98,
-                 "the paper's set 1: the shooter at 5000/0 rpm (10 mm gears), from 0.98 m")),
-    Preset("beer_mat_calibrated", Disk(m=0.0059, r=0.053, d=0.0017),
+           Throw(*set1_throw(), LAUNCH_HEIGHT, SET1_SOURCE)),
+    Preset("beer_mat_calibrated", Disk(),
            "the paper's beer mat with the full model's c_magnus, c_lever, c_dyn calibrated to the paper's 13 "
            "per-flight fits ('beermat-fmi calibrate', weighted by their errors; launched flat from 0.98 m, filmed "
            "at 500 fps to the landing): c_magnus ends on its bound 0. It reproduces lambda(v0/omega0) -- "
            "lambda0 = 11.1 +- 2.3, lambda1 = 11.5 +- 1.2 1/s against the measured 12.4 +- 1.5, 10.7 +- 0.7 -- "
            "but not each flight (chi2/dof = 1.5e3): the full model has no counterpart of the effective theory's "
            "c_rot term",
-           Throw(2.6179938779914944, 49.396110905499896, 0.98,
-                 "the paper's set 1: the shooter at 5000/0 rpm (10 mm gears), from 0.98 m"),
+           Throw(*set1_throw(), LAUNCH_HEIGHT, SET1_SOURCE),
            coefficients={"c_magnus": 0.0, "c_lever": 0.5947, "c_dyn": 0.3753},
            coefficient_errors={"c_magnus": 0.0, "c_lever": 0.032, "c_dyn": 0.022},
            coefficient_correlation=((1.0, 0.0, 0.0), (0.0, 1.0, -0.82), (0.0, -0.82, 1.0))),

@@ -36,7 +36,7 @@ from dataclasses import dataclass
 import casadi as ca
 
 from .geometry import axis_frame, chart_index
-from .parameters import FullParameters, in_plane_inertia
+from .parameters import LAMINAR_FORMS, FullParameters, in_plane_inertia
 
 STATE_NAMES = ("x", "y", "z", "theta", "phi", "psi",
                "vx", "vy", "vz", "p_theta", "p_phi", "p_psi")
@@ -44,7 +44,6 @@ INPUT_NAMES = ("wind_x", "wind_y", "wind_z")
 OUTPUT_NAMES = ("x", "y", "z", "vx", "vy", "vz", "Dx", "Dy", "Dz",
                 "spin", "alpha", "backspin_angle")
 PARAMETER_NAMES = FullParameters.names()
-LAMINAR_FORMS = ("invariant", "paper")
 _TINY = 1e-300  # keeps sqrt and atan2 finite, with finite derivatives, at 0
 
 

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from beermat_fmi.flightdata import FlightData
+from beermat_fmi.fits.flightdata import FlightData
 from beermat_fmi.model.effective import y_closed_form
 
 Y_TRUE = dict(tau=0.395, t_i=0.0733, c2eps=0.30)     # the closed form y(t), about the paper's set 1
@@ -21,8 +21,8 @@ def closed_form_y(seed, sigma=SIGMA):
 
 def full_model_flights(fmu, throws=FULL_THROWS, coefficients=FULL_TRUE, t_end=0.5):
     """Noise-free flights at 500 fps from a full-model FMU (its own solver, rtol 1e-10)."""
-    from beermat_fmi.simulate import simulate
-    from beermat_fmi.throws import rpm_to_throw, throw_start_values
+    from beermat_fmi.runtime.simulate import simulate
+    from beermat_fmi.model.throws import rpm_to_throw, throw_start_values
     flights = []
     for ul, ur in throws:
         v0, w0 = rpm_to_throw(ul, ur)
@@ -43,7 +43,7 @@ def with_noise(flights, seed, sigma=SIGMA):
 def fmu_flights(fmu, starts, coefficients=FULL_TRUE, t_end=0.5, wind=None):
     """Noise-free flights at 500 fps from a full-model FMU (rtol 1e-10) for explicit start values (each a
     dict of the FMU's initial conditions, plus '# omega0' from dpsi0) and an optional constant wind (m/s)."""
-    from beermat_fmi.simulate import simulate
+    from beermat_fmi.runtime.simulate import simulate
     flights = []
     for start in starts:
         values = {"rtol": 1e-10, "floor": False, **coefficients, **start}
@@ -56,7 +56,7 @@ def fmu_flights(fmu, starts, coefficients=FULL_TRUE, t_end=0.5, wind=None):
 def heading_start(ul, ur, degrees, **extra):
     """The FMU's start values of the shooter's throw at ul, ur rpm heading at the angle degrees from +x."""
     import math
-    from beermat_fmi.throws import rpm_to_throw, throw_start_values
+    from beermat_fmi.model.throws import rpm_to_throw, throw_start_values
     v0, w0 = rpm_to_throw(ul, ur)
     a = math.radians(degrees)
     return {**throw_start_values(v0, w0), "vx0": v0 * math.cos(a), "vy0": v0 * math.sin(a), **extra}

@@ -5,7 +5,7 @@ import shutil
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
 
-from beermat_fmi.instances import instantiate_logging, load_fmu
+from beermat_fmi.runtime.instances import instantiate_logging, load_fmu
 
 
 class Opened:
@@ -62,7 +62,7 @@ class Opened:
         return self
 
     def set(self, **values):
-        from beermat_fmi.simulate import set_value
+        from beermat_fmi.runtime.simulate import set_value
         for name, value in values.items():
             var = next(v for v in self.md.modelVariables if v.name == name)
             set_value(self.fmu, self.version, var, value)

@@ -3,7 +3,7 @@
 import casadi as ca
 
 from beermat_fmi.fmu_build import OdeModel
-from beermat_fmi.native import native_model
+from beermat_fmi.runtime.native import native_model
 
 
 def _sym(n_x, n_p):

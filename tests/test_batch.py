@@ -1,4 +1,4 @@
-"""Batches of Co-Simulation flights through the FMU's own core (beermat_fmi.batch).
+"""Batches of Co-Simulation flights through the FMU's own core (beermat_fmi.runtime.batch).
 
 References: the same FMU driven through its FMI functions by FMPy (the batch driver batch.c
 and its Python side must reproduce them bit for bit), and SciPy's DOP853 on the CasADi
@@ -17,9 +17,9 @@ from fmpy.fmi1 import FMICallException
 
 from fmi_helpers import Opened
 from oracle import TUMBLING, full_reference
-from beermat_fmi.batch import BatchError, BatchLibrary, batch_library, supports_batch
-from beermat_fmi.simulate import simulate
-from beermat_fmi.sweep import choose_backend, sweep
+from beermat_fmi.runtime.batch import BatchError, BatchLibrary, batch_library, supports_batch
+from beermat_fmi.runtime.simulate import simulate
+from beermat_fmi.runtime.sweep import choose_backend, sweep
 
 pytestmark = pytest.mark.slow      # the slow lane: pytest -m slow (CI runs both lanes)
 
@@ -157,7 +157,7 @@ def _rewrite(src, dst, old: bytes, new: bytes):
 
 def test_threads_fly_batches_at_once(fmus):
     lib = batch_library(fmus[("full", 3)])
-    from beermat_fmi.sweep import orientation_throws
+    from beermat_fmi.runtime.sweep import orientation_throws
     sets = [orientation_throws(30, seed=s) for s in range(4)]
     alone = [lib.fly(s, [0.0, 1.0], FULL_OUT).values for s in sets]
     results = [None] * 4
@@ -174,7 +174,7 @@ def test_threads_fly_batches_at_once(fmus):
 
 
 def test_the_batch_library_compiles_warning_free_and_belongs_to_its_fmu(fmus, tmp_path):
-    from beermat_fmi.batch import _compile
+    from beermat_fmi.runtime.batch import _compile
     from beermat_fmi.fmu_build.compiler import shared_library_suffix
     with zipfile.ZipFile(fmus[("effective", 3)]) as z:
         warnings = _compile(z, "BeerMatEffective", tmp_path / f"lib{shared_library_suffix()}")
@@ -190,7 +190,7 @@ def test_the_batch_library_compiles_warning_free_and_belongs_to_its_fmu(fmus, tm
 
 
 def test_sweep_backends_give_the_same_rows(fmus, tmp_path):
-    from beermat_fmi.sweep import orientation_throws
+    from beermat_fmi.runtime.sweep import orientation_throws
     path = fmus[("full", 3)]
     throws = orientation_throws(15, seed=11) + [{"m": -2.0}]
     for interval in (None, 0.01):
@@ -213,7 +213,7 @@ def test_sweep_backends_give_the_same_rows(fmus, tmp_path):
 
 
 def test_sweep_batch_on_dask_workers_equals_serial(fmus):
-    from beermat_fmi.sweep import orientation_throws
+    from beermat_fmi.runtime.sweep import orientation_throws
     throws = orientation_throws(40, seed=12) + [{"laminar": "nope"}]
     path = fmus[("full", 2)]
     serial = sweep(throws, path, stop_time=1.0, scheduler="serial", output_interval=0.05)
@@ -249,7 +249,7 @@ def test_simulate_at_output_times_equals_simulate_fmu(fmus, tmp_path):
 
 
 def test_halving_time_of_an_exponential_decay():
-    from beermat_fmi.simulate import halving_time
+    from beermat_fmi.runtime.simulate import halving_time
     lam = 3.7
     t = np.linspace(0.0, 1.0, 201)
     assert halving_time(t, 0.8 * np.exp(-lam * t)) == pytest.approx(math.log(2) / lam, rel=1e-4)
@@ -259,9 +259,9 @@ def test_halving_time_of_an_exponential_decay():
 
 
 def test_throws_flown_in_chunks_equal_one_call(fmus, monkeypatch):
-    import beermat_fmi.batch as batch
+    import beermat_fmi.runtime.batch as batch
     lib = batch_library(fmus[("full", 3)])
-    from beermat_fmi.sweep import orientation_throws
+    from beermat_fmi.runtime.sweep import orientation_throws
     throws = orientation_throws(7, seed=13)
     throws[4] = {"m": -1.0}
     throws.insert(2, {"laminar": "nope"})                 # refused before any C call

@@ -8,17 +8,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from beermat_fmi import calibrate as cal
-from beermat_fmi import flight_tables as tables
-from beermat_fmi import full_predict as fp
-from beermat_fmi.flightdata import FlightData
-from beermat_fmi.identify import fit_flight
+import beermat_fmi
+from beermat_fmi.fits import calibrate as cal
+from beermat_fmi.fits import flight_tables as tables
+from beermat_fmi.fits import full_predict as fp
+from beermat_fmi.fits.flightdata import FlightData
+from beermat_fmi.fits.identify import fit_flight
 from beermat_fmi.model import FullParameters, InitialConditions
 from beermat_fmi.model.scipy_flight import fly_scipy
 
 from test_cli import run
 
-DATA = Path(cal.__file__).parent / "data"
+DATA = Path(beermat_fmi.__file__).parent / "data"
 #: a model whose flights of these sets all have the closed form's shape (the paper's c_magnus = 3 does not)
 TRUTH = FullParameters().replace(c_magnus=0.3)
 TREADMILLS = [(5000, 0), (10000, 0), (10000, 5000), (10500, 5000), (13000, 5000), (15000, -3000), (15000, 0)]
@@ -77,7 +78,7 @@ def test_bad_requests_are_named():
 @pytest.mark.slow
 def test_forward_chain_against_scipy():
     """The simulated lambda, t_i of a set equal those of an independent SciPy (DOP853) flight of the same throw."""
-    from beermat_fmi.throws import rpm_to_throw
+    from beermat_fmi.model.throws import rpm_to_throw
     for u_l, u_r in ((5000, 0), (15000, 0)):
         ours = cal.simulated_fit(TRUTH, u_l, u_r)
         v0, omega0 = rpm_to_throw(u_l, u_r)
@@ -199,9 +200,9 @@ def test_the_shipped_preset_is_the_calibrations_optimum(paper_optimum):
 def test_the_readmes_calibration_numbers(paper_optimum):
     """Every number the README's calibration section quotes, recomputed at the optimum (the preset's
     coefficients), with the default coefficients, on c_magnus's profile, and by predict --model full."""
-    from beermat_fmi.identify import fit_lambda
+    from beermat_fmi.fits.identify import fit_lambda
     from beermat_fmi.model import Disk
-    from beermat_fmi.throws import rpm_to_throw
+    from beermat_fmi.model.throws import rpm_to_throw
     root = Path(__file__).resolve().parents[1]
     text = (root / "README.md").read_text().split("## Calibrating the full model", 1)[1].split("\n## ", 1)[0]
     text = " ".join(text.split())
@@ -222,7 +223,7 @@ def test_the_readmes_calibration_numbers(paper_optimum):
     by_fit = {r.fit: s for r, s in zip(rows, sim)}
     shipped = fp.CalibratedCoefficients.shipped()
     full = fp.predict_full(Disk(), *rpm_to_throw(5000, 0), 0.98, shipped)
-    from beermat_fmi.predict import Lambdas, prediction
+    from beermat_fmi.fits.predict import Lambdas, prediction
     effective = prediction(Disk(), "beer_mat", *rpm_to_throw(5000, 0), lambdas=Lambdas.paper())
     quoted = [
         f"c_lever = {q[kl]:.3f} ± {err[0]:.3f}", f"c_dyn = {q[kd]:.3f} ± {err[1]:.3f}",
@@ -254,7 +255,7 @@ def test_the_readmes_calibration_numbers(paper_optimum):
 @pytest.mark.slow
 def test_predict_full_flies_the_calibrated_model(tmp_path):
     from beermat_fmi.model import Disk
-    from beermat_fmi.throws import rpm_to_throw
+    from beermat_fmi.model.throws import rpm_to_throw
     shipped = fp.CalibratedCoefficients.shipped()
     v0, omega0 = rpm_to_throw(5000, 0)
     out = fp.predict_full(Disk(), v0, omega0, 0.98, shipped)
@@ -285,7 +286,7 @@ def test_predict_full_flies_the_calibrated_model(tmp_path):
 @pytest.mark.slow
 def test_simulate_with_the_calibrated_preset_sets_its_coefficients(build_dir):
     from beermat_fmi.model import preset
-    from beermat_fmi.simulate import simulate
+    from beermat_fmi.runtime.simulate import simulate
     r = simulate("full", preset="beer_mat_calibrated")
     for name, value in preset("beer_mat_calibrated").coefficients.items():
         assert r.start_values[name] == value

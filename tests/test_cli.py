@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from beermat_fmi import cli
-from beermat_fmi.flightdata import write_flight
+from beermat_fmi.fits.flightdata import write_flight
 from beermat_fmi.model import Disk, Environment
 
 from flights import FULL_TRUE, T, Y_TRUE, closed_form_y, full_model_flights, with_noise
@@ -54,6 +54,22 @@ def test_build_command_writes_valid_fmus(tmp_path):
     assert validate_fmu(paths[0]) == []
     bad = run("build", "--fmi-version", "4", cwd=tmp_path)
     assert bad.returncode == 2 and "invalid choice: '4'" in bad.stderr
+
+
+@pytest.mark.slow
+def test_build_by_name_and_by_module_path_gives_the_same_fmus(tmp_path):
+    """'--model full' and '--model beermat_fmi.model.full:model' are one description, built alike (byte
+    for byte at a fixed SOURCE_DATE_EPOCH); a module without the function is named."""
+    env = {"SOURCE_DATE_EPOCH": "1700000000"}
+    for name, model in (("a", "full"), ("b", "beermat_fmi.model.full:model")):
+        proc = run("build", "--out", str(tmp_path / name), "--model", model, "--fmi-version", "3",
+                   "--platforms", "native", cwd=tmp_path, env=env)
+        assert proc.returncode == 0, proc.stderr
+    assert (tmp_path / "a" / "BeerMat-fmi3.fmu").read_bytes() == (tmp_path / "b" / "BeerMat-fmi3.fmu").read_bytes()
+    bad = run("build", "--out", str(tmp_path / "c"), "--model", "beermat_fmi.model.full:no_such", cwd=tmp_path)
+    assert bad.returncode == 2 and "beermat_fmi.model.full has no function 'no_such'" in bad.stderr
+    missing = run("build", "--out", str(tmp_path / "c"), "--model", "no_such_package.module:model", cwd=tmp_path)
+    assert missing.returncode == 2 and "no module 'no_such_package.module'" in missing.stderr
 
 
 def test_version_is_the_projects(tmp_path):
@@ -119,7 +135,7 @@ def test_cli_identify_flight(tmp_path):
 
 @pytest.mark.slow
 def test_cli_identify_effective(tmp_path):
-    from beermat_fmi.synthetic import effective_flights
+    from beermat_fmi.fits.synthetic import effective_flights
     names = [str(write_flight(tmp_path / f"f{i}.csv", f.t, f.y, x=f.x, z=f.z, meta=f.meta))
              for i, f in enumerate(effective_flights(((2.6, 49.4), (7.9, 148.2)), t_end=0.4, seed=8))]
     proc = run("identify", "effective", *names, "--json", cwd=tmp_path)
@@ -208,7 +224,7 @@ def test_the_readmes_quick_start_round_trip(build_dir, tmp_path):
     """The README's quick start, command by command: two noisy filmed flights of the full-model FMU as
     flight files, the coefficients identified back within their errors; then a file with the frames
     after the landing kept, which identify drops."""
-    from beermat_fmi.flightdata import read_flight
+    from beermat_fmi.fits.flightdata import read_flight
     from beermat_fmi.model import FullParameters
     readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
     section = readme.split("## Quick start", 1)[1].split("\n## ", 1)[0]
@@ -218,7 +234,7 @@ def test_the_readmes_quick_start_round_trip(build_dir, tmp_path):
         proc = run(*args, cwd=tmp_path)
         assert proc.returncode == 0, proc.stderr
     a = read_flight(tmp_path / "a.csv")
-    from beermat_fmi.throws import LAUNCH_HEIGHT, rpm_to_throw
+    from beermat_fmi.model.throws import LAUNCH_HEIGHT, rpm_to_throw
     v0, omega0 = rpm_to_throw(5000, 0)
     assert a.meta["noise"] == 0.0025 and a.meta["h"] == pytest.approx(LAUNCH_HEIGHT)
     assert (a.meta["v0"], a.meta["omega0"]) == pytest.approx((v0, abs(omega0)), rel=1e-12)

@@ -33,7 +33,7 @@ def test_all_forces_converge_to_backspin_and_stay(all_forces):
 def test_the_experiment_agrees_with_the_fmu(fmus, all_forces):
     """SciPy DOP853 (the experiment) against the FMU's embedded solver (its own core through the batch
     path), both tight: the backspin angle at every report time to 1e-5 degrees."""
-    from beermat_fmi.batch import batch_library
+    from beermat_fmi.runtime.batch import batch_library
     times = list(all_forces.report_times)
     r = batch_library(fmus[("full", 3)]).fly([{"floor": False, "rtol": 1e-11, "atol": 1e-13}], [0.0, *times],
                                             ["backspin_angle"])

@@ -13,7 +13,7 @@ from beermat_fmi.fmu_build.interface import DEFAULT_ATOL, DEFAULT_RTOL
 from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 
-from beermat_fmi.integrate import fly
+from beermat_fmi.runtime.integrate import fly
 from beermat_fmi.model import FullParameters
 from beermat_fmi.model.scipy_flight import fly_scipy
 from fmi_helpers import Opened, expect_error

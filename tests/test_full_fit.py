@@ -4,11 +4,11 @@
 import numpy as np
 import pytest
 
-from beermat_fmi.flightdata import FlightData
-from beermat_fmi.full_fit import fit_full, fmu_forward_check, fmu_start_values
+from beermat_fmi.fits.flightdata import FlightData
+from beermat_fmi.fits.full_fit import fit_full, fmu_forward_check, fmu_start_values
 from beermat_fmi.model import SWITCH_THRESHOLD as SWITCH, FullParameters
-from beermat_fmi.simulate import simulate
-from beermat_fmi.throws import rpm_to_throw, throw_start_values
+from beermat_fmi.runtime.simulate import simulate
+from beermat_fmi.model.throws import rpm_to_throw, throw_start_values
 
 pytestmark = pytest.mark.slow      # the slow lane: pytest -m slow (CI runs both lanes)
 
@@ -43,7 +43,7 @@ def test_recovers_the_coefficients_with_honest_errors(clean_flights, fmus):
 
 def test_fmu_start_values_reproduce_the_fitted_initial_state(clean_flights):
     """z-chart start values of the FMU from an x-chart state: the same axis, velocity and spin."""
-    from beermat_fmi.full_fit import FullFit
+    from beermat_fmi.fits.full_fit import FullFit
     from beermat_fmi.model.charts import initial_state, state_from_axis
     from beermat_fmi.model.full import full_model
     from beermat_fmi.model.parameters import InitialConditions
@@ -81,7 +81,7 @@ def test_effective_theory_fitted_to_full_model_flights(fmus, clean_flights):
     """The effective ODE on the full model's flights: slow throws converge with a residual above the
     noise (the theories differ); fast ones, with the full model's Magnus side drift of ~0.5 m, give a
     clear error instead of constants."""
-    from beermat_fmi.trajectory_fit import fit_effective
+    from beermat_fmi.fits.trajectory_fit import fit_effective
     slow = []
     for ul, ur in ((5000, 0), (6000, 1000), (7000, 0), (5000, 2000)):
         v0, w0 = rpm_to_throw(ul, ur)
@@ -125,7 +125,7 @@ def test_any_heading_and_a_constant_wind(fmus, tmp_path):
 def test_profile_interval_of_a_determined_coefficient_is_its_error(clean_flights, tmp_path):
     """Where the problem is nearly linear in a coefficient, its profile-likelihood interval (everything
     else refitted) is the Gauss-Newton value +- error."""
-    from beermat_fmi.full_fit import profile_interval
+    from beermat_fmi.fits.full_fit import profile_interval
     flights = _noisy(clean_flights, 3)
     fit = fit_full(flights, ["c_drag0", "c_dyn"], start=START)
     for name in ("c_drag0", "c_dyn"):
@@ -183,7 +183,7 @@ def test_a_tumbling_flight_changes_chart_inside_the_fit(fmus, monkeypatch):
     interval of c_dyn its +- error (refitted in those charts). With the charts
     held (the rule never moving), the x chart's bound |D_x| <= 0.95 stops it: the rms ~3x the noise."""
     from flights import fmu_flights, heading_start
-    from beermat_fmi import full_fit, shooting
+    from beermat_fmi.fits import full_fit, shooting
     fmu = fmus["full", 3]
     starts = [heading_start(5000, 4000, 0), heading_start(10000, 5000, 0)]
     fmu_run = simulate(fmu, values={"rtol": 1e-10, "floor": False, **TRUE, **starts[0]}, stop_time=0.5,

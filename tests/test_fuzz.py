@@ -20,9 +20,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from beermat_fmi.fmu_build.interface import DEFAULT_ATOL, DEFAULT_RTOL
-from beermat_fmi.integrate import fly
+from beermat_fmi.runtime.integrate import fly
 from beermat_fmi.model import FullParameters
-from beermat_fmi.native import full_native
+from beermat_fmi.runtime.native import full_native
 from fmi_helpers import FMICallException, Opened
 
 pytestmark = pytest.mark.slow      # the slow lane: pytest -m slow (CI runs both lanes)

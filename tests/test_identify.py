@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 from scipy.optimize import least_squares
 
-from beermat_fmi.flightdata import FlightData, FlightDataError, read_flight, write_flight
-from beermat_fmi.identify import fit_flight, fit_lambda, fit_paper_lambda, paper_flights
+from beermat_fmi.fits.flightdata import FlightData, FlightDataError, read_flight, write_flight
+from beermat_fmi.fits.identify import fit_flight, fit_lambda, fit_paper_lambda, paper_flights
 from beermat_fmi.model import Disk, Environment
 from beermat_fmi.model.effective import x_closed_form, y_closed_form
 
@@ -84,7 +84,7 @@ def test_missing_file_and_too_few_samples_to_fit(tmp_path):
 
 @pytest.mark.slow
 def test_closed_form_lambda_is_biased_against_the_ode():
-    from beermat_fmi.identify import closed_form_bias
+    from beermat_fmi.fits.identify import closed_form_bias
     rows = closed_form_bias()
     ratios = np.array([r["ratio"] for r in rows])
     assert len(rows) == 11 and np.all((ratios > 0.4) & (ratios < 1.25))
@@ -94,15 +94,15 @@ def test_closed_form_lambda_is_biased_against_the_ode():
 def _effective_flights(seed, throws=((5000, 0), (10000, 5000), (15000, 0), (13000, 5000)), t_end=0.6,
                        sigma=0.0025):
     """Noisy (t, x, y, z) flights of the effective ODE with the default constants (throws in rpm)."""
-    from beermat_fmi.synthetic import effective_flights
-    from beermat_fmi.throws import rpm_to_throw
+    from beermat_fmi.fits.synthetic import effective_flights
+    from beermat_fmi.model.throws import rpm_to_throw
     return effective_flights([rpm_to_throw(ul, ur) for ul, ur in throws], t_end=t_end, noise=sigma, seed=seed)
 
 
 @pytest.mark.slow
 def test_trajectory_fit_recovers_the_identifiable_constants():
     from beermat_fmi.model import EffectiveConstants
-    from beermat_fmi.trajectory_fit import fit_effective
+    from beermat_fmi.fits.trajectory_fit import fit_effective
     true = EffectiveConstants()
     start = EffectiveConstants(c_pot=true.c_pot * 1.3, c_rot=true.c_rot * 0.8, eps=0.4, c_damp_x=0.6)
     fit = fit_effective(_effective_flights(0), start=start)
@@ -123,7 +123,7 @@ def test_trajectory_fit_recovers_the_identifiable_constants():
 def test_trajectory_fit_error_bars_are_honest_over_noise_draws():
     """Automatic start (closed forms, then a grid), 20 noise draws of 3 throws: pulls are unit Gaussian."""
     from beermat_fmi.model import EffectiveConstants
-    from beermat_fmi.trajectory_fit import fit_effective
+    from beermat_fmi.fits.trajectory_fit import fit_effective
     true = EffectiveConstants()
     pulls = []
     for seed in range(20):
@@ -141,7 +141,7 @@ def test_trajectory_fit_error_bars_are_honest_over_noise_draws():
 @pytest.mark.slow
 def test_free_c_damp_theta_gets_a_profile_likelihood_interval():
     from beermat_fmi.model import EffectiveConstants
-    from beermat_fmi.trajectory_fit import fit_effective
+    from beermat_fmi.fits.trajectory_fit import fit_effective
     true = EffectiveConstants()
     fit = fit_effective(_effective_flights(1, throws=((5000, 0), (10000, 5000), (15000, 0)), t_end=0.5),
                         fix_c_damp_theta=False)
@@ -169,7 +169,7 @@ def test_z_fit_recovers_the_appendix_parameters(tmp_path):
 def test_one_flight_with_c_pot_held_gives_lambda0():
     """A single throw has one decay rate: with c_pot held at its default, c_rot (lambda0) is determined."""
     from beermat_fmi.model import EffectiveConstants
-    from beermat_fmi.trajectory_fit import fit_effective
+    from beermat_fmi.fits.trajectory_fit import fit_effective
     true = EffectiveConstants()
     fit = fit_effective(_effective_flights(2, throws=((15000, 0),), t_end=0.5), also_fixed=("c_pot",))
     assert fit.constants["c_pot"] == true.c_pot and fit.errors["c_pot"] == 0.0
@@ -189,7 +189,7 @@ def test_one_flight_with_c_pot_held_gives_lambda0():
     (lambda f: FlightData(f.t ** 2, f.x, f.y, f.z, f.meta), "equally spaced"),
 ])
 def test_trajectory_fit_rejects_bad_flights(change, words):
-    from beermat_fmi.trajectory_fit import fit_effective
+    from beermat_fmi.fits.trajectory_fit import fit_effective
     good = _effective_flights(0, throws=((5000, 0),), t_end=0.05)[0]
     with pytest.raises(ValueError, match=words):
         fit_effective([change(good)], also_fixed=("c_pot",))
@@ -199,8 +199,8 @@ def test_trajectory_fit_rejects_bad_flights(change, words):
 def test_multiple_shooting_covariance_equals_single_shooting():
     """The KKT covariance of the multiple-shooting fit = the Gauss-Newton covariance with every flight
     integrated from its fitted start (nodes eliminated), built independently."""
-    from beermat_fmi import shooting
-    from beermat_fmi.trajectory_fit import fit_effective, rk4_step, shooting_flights
+    from beermat_fmi.fits import shooting
+    from beermat_fmi.fits.trajectory_fit import fit_effective, rk4_step, shooting_flights
     flights = _effective_flights(3, throws=((5000, 0), (15000, 0)), t_end=0.3)
     fit = fit_effective(flights)
     problems = shooting_flights(flights, rk4_step(Disk().m, Disk().r, Environment().rho, Environment().g), 0.02)
@@ -214,8 +214,8 @@ def test_multiple_shooting_covariance_equals_single_shooting():
 
 @pytest.mark.slow
 def test_compiled_segments_give_the_same_fit_as_casadi_itself(monkeypatch):
-    from beermat_fmi import shooting
-    from beermat_fmi.trajectory_fit import fit_effective
+    from beermat_fmi.fits import shooting
+    from beermat_fmi.fits.trajectory_fit import fit_effective
     flights = _effective_flights(4, throws=((5000, 0), (15000, 0)), t_end=0.3)
     compiled = fit_effective(flights)
     monkeypatch.setattr(shooting, "compiled", lambda f: f)        # CasADi's virtual machine
@@ -233,7 +233,7 @@ def test_compiled_segments_give_the_same_fit_as_casadi_itself(monkeypatch):
 @pytest.mark.slow
 def test_z_by_projection_finds_the_global_minimum():
     """Against SciPy's least_squares on the NumPy closed form from a dense grid of starts."""
-    from beermat_fmi.identify import TAU_Z_RANGE, _fit_z, z_by_projection
+    from beermat_fmi.fits.identify import TAU_Z_RANGE, _fit_z, z_by_projection
     from beermat_fmi.model.effective import z_closed_form
     for flight in _effective_flights(21, throws=((5000, 0), (13000, 5000), (8000, 2000)), t_end=0.5):
         t, z = flight.t, flight.z
@@ -254,7 +254,7 @@ def test_z_by_projection_finds_the_global_minimum():
 
 
 def test_y_grid_start_is_near_the_least_squares_minimum():
-    from beermat_fmi.identify import y_by_projection
+    from beermat_fmi.fits.identify import y_by_projection
     y = _noisy(4)
     q = y_by_projection(T, y)
     ref = least_squares(lambda q: y_closed_form(T, *q) - y, [0.3, 0.05, 0.2], xtol=1e-14, ftol=1e-14)
@@ -265,8 +265,8 @@ def test_y_grid_start_is_near_the_least_squares_minimum():
 @pytest.mark.slow
 def test_the_cached_shooting_problem_keeps_no_data():
     """Two fits with the same structure (one NLP, parametric in the data) = each fitted afresh."""
-    from beermat_fmi import shooting
-    from beermat_fmi.trajectory_fit import fit_effective
+    from beermat_fmi.fits import shooting
+    from beermat_fmi.fits.trajectory_fit import fit_effective
     a, b = (_effective_flights(seed, throws=((5000, 0), (15000, 0)), t_end=0.3) for seed in (31, 32))
     fit_effective(a)
     after_a = fit_effective(b)
@@ -276,9 +276,9 @@ def test_the_cached_shooting_problem_keeps_no_data():
 
 
 def test_grid_positions_equal_the_trajectory_function():
-    from beermat_fmi import shooting
+    from beermat_fmi.fits import shooting
     from beermat_fmi.model import EffectiveConstants
-    from beermat_fmi.trajectory_fit import CONSTANTS, rk4_step, shooting_flights
+    from beermat_fmi.fits.trajectory_fit import CONSTANTS, rk4_step, shooting_flights
     problems = shooting_flights(_effective_flights(5, throws=((5000, 0), (13000, 5000)), t_end=0.37),
                                 rk4_step(Disk().m, Disk().r, Environment().rho, Environment().g), 0.02)
     base = np.array([getattr(EffectiveConstants(), n) for n in CONSTANTS])
@@ -291,7 +291,7 @@ def test_grid_positions_equal_the_trajectory_function():
 
 
 def test_synthetic_flights_start_at_the_launch_and_carry_the_stated_noise():
-    from beermat_fmi.synthetic import effective_flights
+    from beermat_fmi.fits.synthetic import effective_flights
     clean, = effective_flights([(2.6, 49.4)], t_end=0.3, noise=0.0)
     noisy, = effective_flights([(2.6, 49.4)], t_end=0.3, noise=0.004, seed=3)
     assert (clean.t[1], clean.meta) == (0.002, {"omega0": 49.4})
@@ -319,7 +319,7 @@ def test_lambda_fit_reproduces_the_paper_to_its_printed_digits():
 
 
 def test_frames_after_the_landing_are_found_with_and_without_z():
-    from beermat_fmi.flightdata import noise_estimate, until_landing
+    from beermat_fmi.fits.flightdata import noise_estimate, until_landing
     rng = np.random.default_rng(5)
     t = np.arange(0, 1.2, 0.002)
     landing = 0.8

@@ -11,7 +11,7 @@ def test_a_sweep_leaves_the_temporary_folder_as_it_found_it(build_dir, tmp_path)
 
     scratch = tmp_path / "tmp"                     # the temp folder of the sweep's processes, to be left empty
     scratch.mkdir()
-    code = ("from beermat_fmi.sweep import sweep, orientation_throws\n"
+    code = ("from beermat_fmi.runtime.sweep import sweep, orientation_throws\n"
             "if __name__ == '__main__':\n"
             "    for scheduler in ('serial', None):\n"
             "        rows = sweep(orientation_throws(3), 'full', scheduler=scheduler, stop_time=0.5, n_workers=1)\n"

@@ -208,7 +208,7 @@ def test_the_solver_finds_a_bounce_inside_one_step_that_starts_on_the_floor():
     """A step that starts on the event surface (as after a reset) and ends beyond it: the bounce in
     between is located in the step's dense output (fixed steps of 0.5 s, bounce 0.204 s)."""
     from solver_problems import _sym, ode_spec
-    from beermat_fmi.native import native_model
+    from beermat_fmi.runtime.native import native_model
     t, x, p = _sym(2, 1)
     drop = native_model("test-bounce-in-a-step", lambda: ode_spec("bounce", t, x, p, ca.vertcat(x[1], -p[0]),
                                                                   event_index=0))

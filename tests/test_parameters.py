@@ -99,7 +99,7 @@ def test_a_preset_is_a_disk_and_a_throw_with_its_validity():
     from importlib import resources
 
     from beermat_fmi.model.presets import PAPER_RATIO_RANGE, THIN
-    from beermat_fmi.throws import LAUNCH_HEIGHT, rpm_to_throw
+    from beermat_fmi.model.throws import LAUNCH_HEIGHT, rpm_to_throw
     with resources.files("beermat_fmi").joinpath("data", "paper_flight_sets.csv").open() as f:
         ratios = [float(row["v0_over_omega0_m"]) for row in csv.DictReader(f)]
     assert PAPER_RATIO_RANGE == (min(ratios), max(ratios))

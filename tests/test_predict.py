@@ -5,8 +5,8 @@ import math
 
 import pytest
 
-from beermat_fmi.predict import prediction_table, tau_max, throw_decay_rate
-from beermat_fmi.throws import rpm_to_throw
+from beermat_fmi.fits.predict import prediction_table, tau_max, throw_decay_rate
+from beermat_fmi.model.throws import rpm_to_throw
 
 
 def test_rpm_reproduces_every_row_of_the_papers_set_table():
@@ -37,7 +37,7 @@ def test_predict_against_the_effective_theory():
 
 def test_predictions_carry_the_spread_of_lambda0_and_lambda1():
     from beermat_fmi.model import disk
-    from beermat_fmi.predict import Lambdas, prediction
+    from beermat_fmi.fits.predict import Lambdas, prediction
     d = disk("beer_mat")
     exact = prediction(d, "beer_mat", 2.6, 49.4, Lambdas(12.4, 10.7))
     assert exact["tau_max_err"] == 0 and exact["tau_interval"][0] == exact["tau_interval"][1] == exact["tau"]
@@ -57,7 +57,7 @@ def test_predictions_carry_the_spread_of_lambda0_and_lambda1():
 
 def test_the_readmes_predictions_are_the_commands():
     from pathlib import Path
-    from beermat_fmi.predict import Lambdas
+    from beermat_fmi.fits.predict import Lambdas
     rows = prediction_table(Lambdas.paper())
 
     def fmt(row):

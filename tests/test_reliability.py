@@ -15,9 +15,9 @@ import pytest
 
 from beermat_fmi.fmu_build.interface import DEFAULT_ATOL, DEFAULT_RTOL
 
-from beermat_fmi.integrate import fly
+from beermat_fmi.runtime.integrate import fly
 from beermat_fmi.model import FullParameters, InitialConditions
-from beermat_fmi.simulate import simulate
+from beermat_fmi.runtime.simulate import simulate
 from fmi_helpers import Opened, expect_error
 
 pytestmark = pytest.mark.slow      # the slow lane: pytest -m slow (CI runs both lanes)

@@ -3,10 +3,10 @@
 import pytest
 
 from beermat_fmi.fmu_build.interface import DEFAULT_ATOL, DEFAULT_RTOL
-from beermat_fmi.integrate import fly
+from beermat_fmi.runtime.integrate import fly
 from beermat_fmi.model import FullParameters, ParameterError
-from beermat_fmi.simulate import simulate
-from beermat_fmi.throws import rpm_to_throw
+from beermat_fmi.runtime.simulate import simulate
+from beermat_fmi.model.throws import rpm_to_throw
 
 
 def test_simulate_matches_the_toolkit_and_reports_the_landing(build_dir):
@@ -37,7 +37,7 @@ def test_relative_tolerance_reaches_cvode_and_the_embedded_solver(build_dir):
     assert distance(interface="cs", relative_tolerance=1e-9) < 1e-9
     assert distance(output_times=times, relative_tolerance=1e-9) < 1e-9
     assert distance(interface="cs", relative_tolerance=1e-9, values={"rtol": 1e-4}) > 5e-8   # rtol set: it wins
-    from beermat_fmi.simulate import SimulationError
+    from beermat_fmi.runtime.simulate import SimulationError
     with pytest.raises(SimulationError, match=r"FMPy's CVode failed in Model Exchange: At t = 0\.\d+, mxstep steps "
                                               r"taken .* give a smaller output_interval"):
         simulate("full", interface="me", relative_tolerance=1e-10, output_interval=0.5, stop_time=1.0)
@@ -112,7 +112,7 @@ def test_simulate_unknown_file_and_fmu_error():
 
 def test_start_values_are_coerced_to_the_variables_type():
     from types import SimpleNamespace
-    from beermat_fmi.simulate import coerce
+    from beermat_fmi.runtime.simulate import coerce
     for kind in ("Integer", "Int32"):
         var = SimpleNamespace(name="n", type=kind)
         assert coerce(var, "3") == 3 and isinstance(coerce(var, 4.0), int)

@@ -217,7 +217,7 @@ STIFF = dict(c_dyn=2e4)      # the full model's stiff variant: laminar rate ~4e5
 
 def test_auto_takes_rodas4_when_stiff_and_tight_and_row23_when_loose():
     from beermat_fmi.fmu_build.shared_lists import SOLVER_METHODS
-    from beermat_fmi.integrate import fly
+    from beermat_fmi.runtime.integrate import fly
     from beermat_fmi.model import FullParameters
     rodas, row = SOLVER_METHODS.index("RODAS4"), SOLVER_METHODS.index("ROW23")
     methods = {rtol: set(fly(FullParameters().replace(**STIFF), 0.3, rtol=rtol, atol=rtol * 1e-3,

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from beermat_fmi.integrate import fly
+from beermat_fmi.runtime.integrate import fly
 from beermat_fmi.model import FullParameters, InitialConditions
 from beermat_fmi.model.scipy_flight import fly_scipy
-from beermat_fmi.native import SolverError, full_native
+from beermat_fmi.runtime.native import SolverError, full_native
 from solver_problems import blow_up, limit_cycle, robertson, time_dependent, van_der_pol
 
 

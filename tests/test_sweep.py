@@ -5,8 +5,8 @@ import csv
 import numpy as np
 import pytest
 
-from beermat_fmi.simulate import simulate
-from beermat_fmi.sweep import orientation_throws, sweep, write_table
+from beermat_fmi.runtime.simulate import simulate
+from beermat_fmi.runtime.sweep import orientation_throws, sweep, write_table
 
 
 @pytest.mark.slow
@@ -67,7 +67,7 @@ def test_sweep_on_an_existing_scheduler(build_dir, tmp_path):
 
 
 def test_sweep_summary_counts_backspin_within_ten_degrees_of_the_flown_throws():
-    from beermat_fmi.sweep import summary
+    from beermat_fmi.runtime.sweep import summary
     rows = [{"error": "", "final_tilt": np.radians(9.9)}, {"error": "", "final_tilt": np.radians(10.1)},
             {"error": "m must be > 0", "final_tilt": float("nan")}, {"error": "m must be > 0", "final_tilt": 0.0}]
     assert summary(rows) == {"throws": 4, "failed": 2, "backspin_fraction": 0.5, "errors": ["m must be > 0"]}

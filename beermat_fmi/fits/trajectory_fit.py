@@ -3,7 +3,7 @@
 The constants (c_pot, c_rot, c_damp_theta, eps, c_damp_x) of the effective
 ODE are fitted to the (t, x, y, z) samples of several flights at once; each
 flight has its own omega0 (from its metadata) and its own initial state as
-nuisance parameters (engine: :mod:`beermat_fmi.shooting`, RK4 with 1 ms
+nuisance parameters (engine: :mod:`beermat_fmi.fits.shooting`, RK4 with 1 ms
 steps, Gauss-Newton Hessian). Errors: Gauss-Newton covariance scaled by
 RSS/dof; with it the correlation of the constants, and lambda0, lambda1 with
 errors by the delta method.
@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from beermat_fmi import shooting
+from beermat_fmi.fits import shooting
 from beermat_fmi.model import effective as eff
 from beermat_fmi.model.parameters import Disk, EffectiveConstants, Environment
 
@@ -125,8 +125,8 @@ def start_from_closed_forms(flights, problems, *, m: float, r: float, rho: float
                             c_damp_theta: float = EffectiveConstants().c_damp_theta) -> EffectiveConstants:
     """Starting constants from the per-flight closed-form fits: lambda0, lambda1 from their lambda
     (fit_lambda), eps from z(t), c_damp_x from tau_x = m / (c_damp_x rho A), at the given c_damp_theta."""
-    from beermat_fmi.flightdata import FlightData
-    from beermat_fmi.identify import fit_flight, fit_lambda
+    from beermat_fmi.fits.flightdata import FlightData
+    from beermat_fmi.fits.identify import fit_flight, fit_lambda
     ratio, lam, eps, c_damp_x = [], [], [], []
     for fl, problem in zip(flights, problems):
         v0 = float(np.linalg.norm(problem.x0[3:6]))

@@ -9,9 +9,9 @@ from pathlib import Path
 
 import numpy as np
 
-from beermat_fmi.calibrate import DIFF_STEP, Launch, throw_fit
-from beermat_fmi.flight_tables import CalibrationError
-from beermat_fmi.full_fit import FITTABLE
+from beermat_fmi.fits.calibrate import DIFF_STEP, Launch, throw_fit
+from beermat_fmi.fits.flight_tables import CalibrationError
+from beermat_fmi.fits.full_fit import FITTABLE
 from beermat_fmi.model import FullParameters
 
 

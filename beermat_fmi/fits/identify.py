@@ -22,7 +22,7 @@ import numpy as np
 
 from beermat_fmi.model.effective import decay_rate_approx
 from beermat_fmi.model.parameters import Disk, Environment
-from beermat_fmi.throws import rpm_to_throw
+from beermat_fmi.model.throws import rpm_to_throw
 
 _DISK, _AIR = Disk(), Environment()     # the beer mat in air: the defaults
 
@@ -413,10 +413,10 @@ def closed_form_bias(t_end: float = 1.0, constants=None) -> list[dict]:
     backspin minimum it linearises about, so its tau is biased: the ODE-level
     fit, not the closed form, should define the constants.
     """
-    from beermat_fmi.flightdata import FlightData
+    from beermat_fmi.fits.flightdata import FlightData
     from beermat_fmi.model import EffectiveConstants, EffectiveParameters
     from beermat_fmi.model import effective as eff
-    from beermat_fmi.synthetic import effective_flights
+    from beermat_fmi.fits.synthetic import effective_flights
     out = []
     for s in paper_table("paper_flight_sets.csv"):
         v0, omega0 = rpm_to_throw(float(s["u_l_rpm"]), float(s["u_r_rpm"]))

@@ -8,11 +8,11 @@ from pathlib import Path
 
 from dataclasses import dataclass
 
-from beermat_fmi.model import PRESETS, Disk
+from beermat_fmi.model import PRESETS, Disk, paper
 from beermat_fmi.model.effective import decay_rate_approx, stable_time
 
-#: the paper's fit (section "Results and Discussion"), reproduced by beermat_fmi.identify
-PAPER_LAMBDA0, PAPER_LAMBDA1 = 12.4, 10.7
+#: the paper's fit (model.paper), reproduced by beermat_fmi.fits.identify
+PAPER_LAMBDA0, PAPER_LAMBDA1 = paper.LAMBDA0, paper.LAMBDA1
 
 
 @dataclass(frozen=True)
@@ -28,7 +28,7 @@ class Lambdas:
     @classmethod
     def paper(cls) -> "Lambdas":
         """The paper's fit with its covariance, from the project's copy of its tables."""
-        from beermat_fmi.identify import fit_paper_lambda
+        from beermat_fmi.fits.identify import fit_paper_lambda
         f = fit_paper_lambda()
         return cls(f.lambda0, f.lambda1, f.lambda0_err, f.lambda1_err, f.correlation, "the paper's fit")
 

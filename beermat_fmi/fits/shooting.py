@@ -22,19 +22,16 @@ where the KKT matrix is singular, and the test's reference).
 from __future__ import annotations
 
 import functools
-import hashlib
 import math
-import os
-import subprocess
-import tempfile
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Callable
 
 import casadi as ca
 import numpy as np
 from scipy import sparse
 from scipy.sparse.linalg import splu
+
+from beermat_fmi.fits.compiled import compiled
 
 NODE_EVERY = 5
 SUBSTEPS = 2            # RK4 steps per sample interval (2 ms samples -> 1 ms steps)
@@ -179,32 +176,6 @@ def _segment_function(step: ca.Function, substeps: int) -> ca.Function:
         positions.append(y[0:3])
         y = interval(y, c, a, dt)
     return ca.Function("segment", [x, c, a, dt], [ca.vertcat(*positions), y])
-
-
-@functools.lru_cache(maxsize=64)
-def compiled(f: ca.Function) -> ca.Function:
-    """f, its Jacobian and its adjoint as generated C compiled by the system compiler (kept in the
-    cache folder, keyed by the code): the fit evaluates them ~8x faster than CasADi's virtual
-    machine. Without a C compiler or a writable cache, f itself."""
-    from beermat_fmi.fmu_build import compiler
-    try:
-        with tempfile.TemporaryDirectory() as tmp:
-            source = Path(tmp) / f"{f.name()}.c"
-            cg = ca.CodeGenerator(source.name)
-            for g in (f, f.jacobian(), f.reverse(1)):
-                cg.add(g)
-            code = cg.dump()
-            key = hashlib.sha256(code.encode()).hexdigest()[:16]
-            library = compiler.cache_dir() / f"casadi-{f.name()}-{key}{compiler.shared_library_suffix()}"
-            if not library.exists():
-                source.write_text(code)
-                partial = Path(tmp) / library.name
-                subprocess.run([compiler.compiler(), "-O2", "-fPIC", "-shared", str(source), "-o", str(partial),
-                                "-lm"], check=True, capture_output=True)
-                os.replace(partial, library)
-        return ca.external(f.name(), str(library))
-    except (compiler.CompileError, subprocess.CalledProcessError, OSError, RuntimeError):
-        return f                              # no compiler or no writable cache: CasADi's virtual machine
 
 
 def propagate(step: ca.Function, x, c, a, dt: float, substeps: int = SUBSTEPS):

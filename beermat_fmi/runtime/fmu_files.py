@@ -33,7 +33,7 @@ def default_build_dir() -> Path:
     """$BEERMAT_FMI_BUILD, else a folder in the cache keyed by the sources."""
     if os.environ.get("BEERMAT_FMI_BUILD"):
         return Path(os.environ["BEERMAT_FMI_BUILD"])
-    from beermat_fmi.native import source_key
+    from beermat_fmi.runtime.native import source_key
     return compiler.cache_dir() / f"fmus-{source_key()}"
 
 

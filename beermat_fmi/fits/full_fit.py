@@ -7,7 +7,7 @@ z) samples of several flights, each flight with its own initial state
 started as a horizontal throw with spin omega0 (from the
 metadata) about the vertical axis; optionally with a constant horizontal wind
 common to all flights. The same engine as the effective theory's fit
-(:mod:`beermat_fmi.shooting`): RK4 steps of the CasADi model, Gauss-Newton covariance
+(:mod:`beermat_fmi.fits.shooting`): RK4 steps of the CasADi model, Gauss-Newton covariance
 scaled by RSS/dof.
 
 Charts: each flight starts in the chart of its heading (x chart for a flight
@@ -36,14 +36,15 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from beermat_fmi import profiles, shooting
+from beermat_fmi.fits import profiles, shooting
+from beermat_fmi.fits.defaults import FULL_FIT_COEFFICIENTS
 from beermat_fmi.model.charts import (axis_of, change_chart, chart_change, select_chart, state_from_axis,
                                       z_chart_initial_conditions)
 from beermat_fmi.model.full import INPUT_NAMES, PARAMETER_NAMES, STATE_NAMES, full_model, laminar_form
 from beermat_fmi.model.parameters import Aerodynamics, FullParameters
 
 FITTABLE = Aerodynamics.field_names()
-DEFAULT_COEFFICIENTS = ("c_magnus", "c_drag0", "c_dyn")
+DEFAULT_COEFFICIENTS = FULL_FIT_COEFFICIENTS
 #: fitted initial-state components: position, velocity and axis. Held: psi (no force depends on
 #: it); the tilt rates p_theta, p_phi at 0 (a throw without wobble) and the spin p_psi at omega0
 #: from the metadata (as in the effective fit): positions do not determine them (Gauss-Newton
@@ -310,7 +311,7 @@ def fmu_start_values(fit: FullFit, i: int) -> dict:
 def fmu_forward_check(fit: FullFit, flights, fmu="full", fmi_version: int = 3) -> list[dict]:
     """Each flight flown through the FMU (Co-Simulation, FMPy) with the fit's coefficients and
     initial state: rms against the data and the largest distance from the fit's own prediction (m)."""
-    from beermat_fmi.simulate import simulate
+    from beermat_fmi.runtime.simulate import simulate
     out = []
     for i, fl in enumerate(flights):
         t = fl.t - fl.t[0]

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 from fmpy import read_model_description
 
-from beermat_fmi import simulate
+from beermat_fmi.runtime.instances import coerce, variables_by_name
 from beermat_fmi.fmu_build import codegen, compiler
 
 BATCH_C = codegen.C_DIR / "batch.c"
@@ -111,7 +111,7 @@ class BatchLibrary:
             raise BatchError(f"{path}: the compiled sources do not belong to this FMU (token mismatch)")
         self.path, self.library = path, lib_path
         #: the FMU's variables by name (FMPy's ModelVariable)
-        self.variables = simulate.variables_by_name(md)
+        self.variables = variables_by_name(md)
         self._options = {}                  # String variables: their allowed values, from the C table
         for v in self.variables.values():
             if v.type == "String":
@@ -127,7 +127,7 @@ class BatchLibrary:
 
     def _code(self, var, value) -> float:
         """A start value as the number the batch call takes (a String as its option code)."""
-        value = simulate.coerce(var, value)
+        value = coerce(var, value)
         if var.type == "String":
             options = self._options[var.name]
             if value not in options:

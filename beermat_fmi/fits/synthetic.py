@@ -10,11 +10,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from beermat_fmi.flightdata import FlightData
+from beermat_fmi.fits.flightdata import FlightData
+from beermat_fmi.model.paper import LAUNCH_HEIGHT
 
 
 def effective_flights(throws, *, t_end=0.5, fps: float = 500.0, noise: float = 0.0025, seed: int = 0,
-                      constants=None, height: float = 0.98) -> list[FlightData]:
+                      constants=None, height: float = LAUNCH_HEIGHT) -> list[FlightData]:
     """One FlightData (t, x, y, z, meta omega0) per (v0 m/s, omega0 rad/s) in throws, each t_end s long
     (one value or one per throw); noise is the standard deviation (m), drawn from one generator
     seeded with `seed` flight after flight."""

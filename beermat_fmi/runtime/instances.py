@@ -70,3 +70,29 @@ def instantiate_logging(fmu, version: int, on_message, logging_on: bool = False,
         on_message(status, category.decode(), message.decode())
     fmu.instantiate(logMessage=log3, loggingOn=logging_on, **kwargs)
     return log3
+
+
+def variables_by_name(md) -> dict:
+    """An FMPy model description's variables by name."""
+    return {v.name: v for v in md.modelVariables}
+
+
+def coerce(var, value):
+    """A start value of the variable's type (from Python values or CLI strings)."""
+    if var.type == "Boolean":
+        if isinstance(value, str):
+            if value.lower() not in ("true", "false", "1", "0"):
+                raise ValueError(f"{var.name} is Boolean: give true or false, got {value!r}")
+            return value.lower() in ("true", "1")
+        return bool(value)
+    if var.type == "String":
+        return str(value)
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{var.name} takes a number, got {value!r}") from None
+    if var.type in ("Integer", "Int32"):
+        if number != int(number):
+            raise ValueError(f"{var.name} takes an integer, got {value!r}")
+        return int(number)
+    return number

@@ -4,15 +4,13 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
+from .paper import BEER_MAT_RADIUS, GEAR_RADIUS, LAUNCH_HEIGHT, SET1_OMEGA0, SET1_RPM, SET1_V0
 
-from beermat_fmi.model.parameters import Disk
-
-GEAR_RADIUS = 0.010      # m, the driving gears of the treadmills (section "Experimental method")
-LAUNCH_HEIGHT = 0.98     # m, the apparatus on its table
+__all__ = ["GEAR_RADIUS", "LAUNCH_HEIGHT", "SET1_RPM", "rpm_to_throw", "set1_throw", "parse_rpm",
+           "throw_start_values", "random_orientations", "SET1_START"]
 
 
-def rpm_to_throw(u_l: float, u_r: float, disk_radius: float = Disk().r,
+def rpm_to_throw(u_l: float, u_r: float, disk_radius: float = BEER_MAT_RADIUS,
                  gear_radius: float = GEAR_RADIUS) -> tuple[float, float]:
     """(v0 m/s, omega0 rad/s) of a disk shot by treadmills at u_l, u_r rpm.
 
@@ -26,6 +24,11 @@ def rpm_to_throw(u_l: float, u_r: float, disk_radius: float = Disk().r,
     v_l = 2 * math.pi * u_l / 60 * gear_radius
     v_r = 2 * math.pi * u_r / 60 * gear_radius
     return (v_l + v_r) / 2, (v_l - v_r) / (2 * disk_radius)
+
+
+def set1_throw() -> tuple[float, float]:
+    """(v0 m/s, omega0 rad/s) of the paper's set 1 as the shooter threw it (5000/0 rpm)."""
+    return rpm_to_throw(*SET1_RPM)
 
 
 def parse_rpm(text: str) -> tuple[float, float]:
@@ -43,8 +46,14 @@ def throw_start_values(v0: float, omega0: float, h: float = LAUNCH_HEIGHT) -> di
             "theta0": 0.0, "phi0": 0.0, "dtheta0": 0.0, "dphi0": 0.0, "dpsi0": omega0}
 
 
+#: the FMUs' start values of set 1 as the paper's table prints it: v0 along x, the spin omega0 about the
+#: upright axis, flat from the launch height (the shooter's exact throw: set1_throw())
+SET1_START = {"z0": LAUNCH_HEIGHT, "vx0": SET1_V0, "vz0": 0.0, "dpsi0": SET1_OMEGA0}
+
+
 def random_orientations(n: int, seed: int = 0) -> list[dict]:
     """n axes D uniform on the sphere, as (theta0, phi0) start values."""
+    import numpy as np
     rng = np.random.default_rng(seed)
     cos_t = rng.uniform(-1.0, 1.0, n)
     phi = rng.uniform(0.0, 2 * math.pi, n)

@@ -31,17 +31,18 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from beermat_fmi import profiles
-from beermat_fmi.flightdata import FlightData
-from beermat_fmi.flight_tables import CalibrationError, TableRow, paper_rows
-from beermat_fmi.full_fit import FITTABLE
-from beermat_fmi.identify import fit_flight, fit_lambda
+from beermat_fmi.fits import profiles
+from beermat_fmi.fits.defaults import CALIBRATION_COEFFICIENTS
+from beermat_fmi.fits.flightdata import FlightData
+from beermat_fmi.fits.flight_tables import CalibrationError, TableRow, paper_rows
+from beermat_fmi.fits.full_fit import FITTABLE
+from beermat_fmi.fits.identify import fit_flight, fit_lambda
 from beermat_fmi.model import FullParameters, InitialConditions
-from beermat_fmi.throws import LAUNCH_HEIGHT, rpm_to_throw
+from beermat_fmi.model.throws import LAUNCH_HEIGHT, rpm_to_throw
 
 #: the coefficients calibrated by default: the Magnus force (the sideways push of a fast spin), the
 #: lift's lever arm (the tilt torque) and the dynamic laminar damping of the axis (spin-dependent)
-DEFAULT_COEFFICIENTS = ("c_magnus", "c_lever", "c_dyn")
+DEFAULT_COEFFICIENTS = CALIBRATION_COEFFICIENTS
 RTOL, ATOL = 1e-9, 1e-12
 DIFF_STEP = 1e-4
 MAX_NFEV = 25            # outer iterations' function evaluations (the Jacobian's are extra)
@@ -88,7 +89,7 @@ def simulated_fit(params: FullParameters, u_l: float, u_r: float, launch: Launch
 
 def throw_fit(params: FullParameters, v0: float, omega0: float, launch: Launch = Launch()):
     """simulated_fit for a throw given by v0 (m/s) and omega0 (rad/s)."""
-    from beermat_fmi.integrate import fly
+    from beermat_fmi.runtime.integrate import fly
     t_end = 10.0 if launch.window is None else launch.window
     t_eval = np.arange(int(t_end * launch.fps) + 1) / launch.fps
     try:

@@ -11,10 +11,10 @@ import numpy as np
 from fmpy import read_model_description, simulate_fmu
 from fmpy.fmi1 import FMICallException
 
-from beermat_fmi.fmu_files import fmu_path
-from beermat_fmi.instances import open_instance
+from beermat_fmi.runtime.fmu_files import fmu_path
+from beermat_fmi.runtime.instances import coerce, open_instance, variables_by_name
 from beermat_fmi.model import preset as disk_preset
-from beermat_fmi.throws import LAUNCH_HEIGHT, rpm_to_throw
+from beermat_fmi.model.throws import LAUNCH_HEIGHT, rpm_to_throw
 
 INTERFACES = {"cs": "CoSimulation", "me": "ModelExchange"}
 
@@ -121,7 +121,7 @@ class SimulationResult:
         """The flight as a flight file (`beermat-fmi identify` reads it): t, x, y, z with the launch in
         `# omega0`, `# v0`, `# h` (and `# noise`), samples up to the landing unless after_landing,
         Gaussian noise of `noise` m on each coordinate (a filmed track)."""
-        from beermat_fmi.flightdata import write_flight
+        from beermat_fmi.fits.flightdata import write_flight
         check_noise(noise)
         t = self["time"]
         keep = np.ones(t.size, dtype=bool)
@@ -168,32 +168,6 @@ class SimulationResult:
         fig.savefig(path, dpi=110)
         plt.close(fig)
         return Path(path)
-
-
-def variables_by_name(md) -> dict:
-    """An FMPy model description's variables by name."""
-    return {v.name: v for v in md.modelVariables}
-
-
-def coerce(var, value):
-    """A start value of the variable's type (from Python values or CLI strings)."""
-    if var.type == "Boolean":
-        if isinstance(value, str):
-            if value.lower() not in ("true", "false", "1", "0"):
-                raise ValueError(f"{var.name} is Boolean: give true or false, got {value!r}")
-            return value.lower() in ("true", "1")
-        return bool(value)
-    if var.type == "String":
-        return str(value)
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{var.name} takes a number, got {value!r}") from None
-    if var.type in ("Integer", "Int32"):
-        if number != int(number):
-            raise ValueError(f"{var.name} takes an integer, got {value!r}")
-        return int(number)
-    return number
 
 
 def set_value(fmu, fmi_version: int, var, value) -> None:
@@ -271,7 +245,7 @@ def simulate(fmu: str | Path = "full", *, interface: str = "cs", fmi_version: in
 
     output_times: the times (s, ascending, from 0) to sample instead of every output_interval up
     to stop_time; Co-Simulation of an FMU made by beermat-fmi only, flown by its own core in one
-    C call (beermat_fmi.batch), with a constant wind (wx, wy, wz) at most.
+    C call (beermat_fmi.runtime.batch), with a constant wind (wx, wy, wz) at most.
     """
     if interface.lower() not in INTERFACES:
         raise ValueError(f"unknown interface {interface!r}; valid: cs, me")
@@ -333,8 +307,8 @@ _DTYPES = {"Boolean": bool, "Integer": np.int32, "Int32": np.int32}
 
 
 def _simulate_at(path: Path, fmi_type: str, sv: dict, names: list, output_times, wind, variables) -> SimulationResult:
-    """One Co-Simulation flight sampled at output_times by the FMU's own core (beermat_fmi.batch)."""
-    from beermat_fmi.batch import batch_library, supports_batch
+    """One Co-Simulation flight sampled at output_times by the FMU's own core (beermat_fmi.runtime.batch)."""
+    from beermat_fmi.runtime.batch import batch_library, supports_batch
     if fmi_type != "CoSimulation":
         raise ValueError("output_times needs interface cs (Model Exchange samples every output_interval)")
     if not supports_batch(path):

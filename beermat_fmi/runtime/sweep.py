@@ -1,7 +1,7 @@
 """Sweeps: many throws of a Co-Simulation FMU in parallel with Dask, one row per throw.
 
 Two ways to fly a batch of throws, with the same rows: ``batch`` — the FMU's
-own C core driven for the whole batch in one call (``beermat_fmi.batch``;
+own C core driven for the whole batch in one call (``beermat_fmi.runtime.batch``;
 FMUs made by beermat-fmi, which carry their sources) — and ``fmpy`` — one
 FMPy instance per worker, reset between throws (any FMU). A failing throw is
 recorded with its error; the sweep goes on. Rows come back in the order of
@@ -25,9 +25,9 @@ from pathlib import Path
 
 import numpy as np
 
-from beermat_fmi.fmu_files import fmu_path
-from beermat_fmi.instances import instantiate_logging, load_fmu
-from beermat_fmi.simulate import halving_time, set_value, tilt_from_backspin, tilt_variable
+from beermat_fmi.runtime.fmu_files import fmu_path
+from beermat_fmi.runtime.instances import instantiate_logging, load_fmu
+from beermat_fmi.runtime.simulate import halving_time, set_value, tilt_from_backspin, tilt_variable
 
 RESULT_FIELDS = ("landing_time", "landing_x", "landing_y", "final_tilt", "final_spin", "final_vh", "tau", "error")
 BACKENDS = ("auto", "batch", "fmpy")
@@ -115,7 +115,7 @@ class ThrowRunner:
 
 def _batch_rows(path, stop_time: float, interval, batch: list[dict]) -> list[dict]:
     """The rows of a batch of throws flown by the FMU's own core in one call."""
-    from beermat_fmi.batch import batch_library
+    from beermat_fmi.runtime.batch import batch_library
     lib = batch_library(path)
     tilt_name = tilt_variable(lib.variables)
     spin = ["spin"] if "spin" in lib.variables else []
@@ -190,7 +190,7 @@ def run_batch_packed(fmu, stop_time: float, interval, start: int, batch: _Throws
 
 def choose_backend(path: Path, backend: str = "auto") -> str:
     """'batch' for an FMU made by beermat-fmi (when its batch library builds), else 'fmpy'."""
-    from beermat_fmi.batch import BatchError, batch_library, supports_batch
+    from beermat_fmi.runtime.batch import BatchError, batch_library, supports_batch
     from beermat_fmi.fmu_build.compiler import CompileError
     if backend not in BACKENDS:
         raise ValueError(f"unknown backend {backend!r}; valid: {', '.join(BACKENDS)}")
@@ -327,7 +327,7 @@ def write_table(rows: list[dict], path: str | Path) -> Path:
 
 def orientation_throws(n: int, seed: int = 0) -> list[dict]:
     """n throws with the axis D uniform on the sphere (n >= 1)."""
-    from beermat_fmi.throws import random_orientations
+    from beermat_fmi.model.throws import random_orientations
     if not (isinstance(n, int) and n >= 1):
         raise ValueError(f"the number of orientations must be a whole number >= 1, got {n!r}")
     return random_orientations(n, seed)

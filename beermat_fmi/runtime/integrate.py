@@ -12,7 +12,7 @@ import numpy as np
 
 from beermat_fmi.model import FullParameters, InitialConditions, initial_state
 from beermat_fmi.model.scipy_flight import Flight, flight_from_states
-from beermat_fmi.native import full_native
+from beermat_fmi.runtime.native import full_native
 
 
 def fly(params: FullParameters, t_end: float, initial: InitialConditions | tuple | None = None, *,
