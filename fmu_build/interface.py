@@ -68,6 +68,21 @@ class FmuInterface:
     def by_kind(self, kind: str) -> list[Variable]:
         return [v for v in self.variables if v.kind == kind]
 
+    def default_vectors(self) -> tuple[list, list]:
+        """(ic, p) at the variables' start values: the initial-condition vector and the parameters, options as
+        the codes of their defaults."""
+        ic, p = [0.0] * len(self.ic_names), [0.0] * self.spec.n_p
+        for v in self.variables:
+            if v.kind == "ic":
+                ic[v.index] = float(v.start)
+            elif v.start_ic is not None:
+                ic[v.start_ic] = float(v.start)
+            elif v.kind == "param":
+                p[v.index] = float(v.start)
+            elif v.kind == "option":
+                p[v.index] = float(v.options.index(v.start))
+        return ic, p
+
     def variable(self, name: str) -> Variable:
         for v in self.variables:
             if v.name == name:

@@ -13,7 +13,8 @@ pytestmark = pytest.mark.slow      # the slow lane: pytest -m slow (CI runs both
 EXAMPLES = Path(__file__).parent.parent / "examples"
 FIGURES = {"y_of_t": "y_of_t.png", "x_and_z": "x_and_z.png", "orientation": "orientation.png",
            "lambda_fit": "lambda_fit.png", "characteristic_times": "characteristic_times.png",
-           "zero_spin": "zero_spin_landing.png", "identify_trajectories": "identify_trajectories.png"}
+           "zero_spin": "zero_spin_landing.png", "identify_trajectories": "identify_trajectories.png",
+           "own_model_identify": "own_model_identify.png"}
 
 
 @pytest.mark.slow

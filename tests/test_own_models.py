@@ -282,7 +282,7 @@ def test_cart_pendulum_conserves_energy_without_force_in_model_exchange(own, ver
 def test_a_pendulum_over_the_top_is_wrapped_into_minus_pi_pi_by_its_chart_change(own, version, interface):
     _, f = _casadi_rhs("CartPendulum")
     x0, grid = [0.0, 0.0, 0.0, 12.0], np.linspace(0.0, 3.0, 301)            # 12 rad/s: it goes round
-    ref = solve_ivp(lambda t, x: np.array(f(t, x, 0.0, [1.0, 0.2, 0.5, 9.81])).ravel(), (0, 3), x0,
+    ref = solve_ivp(lambda t, x: np.array(f(t, x, 0.0, [1.0, 0.2, 0.5, 9.81, 0.0])).ravel(), (0, 3), x0,
                     method="DOP853", rtol=1e-12, atol=1e-12, t_eval=grid).y
     r = fmpy.simulate_fmu(own[("CartPendulum", version)], fmi_type=interface, stop_time=3.0, output_interval=0.01,
                           start_values={"omega": 12.0, "theta": 0.0, "rtol": 1e-10, "atol": 1e-12},

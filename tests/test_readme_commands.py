@@ -1,8 +1,11 @@
 """The README's two commands and the test lanes: CI runs exactly the README's test command."""
 
 import re
+import shlex
 import tomllib
 from pathlib import Path
+
+import pytest
 
 ROOT = Path(__file__).parent.parent
 
@@ -48,3 +51,46 @@ def test_the_readmes_python_api_runs_as_shown(build_dir, tmp_path, monkeypatch):
     assert scope["r"].landing_time > 0 and (tmp_path / "f.csv").exists() and (tmp_path / "f.png").exists()
     assert len(scope["rows"]) == 4 and scope["result"].values.shape == (2, 3, 2)
 
+
+
+def _end_to_end_session():
+    """The README's 'Your own model end to end' block: [(command, lines it shows)]."""
+    text = (ROOT / "README.md").read_text().split("## Your own model end to end", 1)[1].split("```", 2)[1]
+    session = []
+    for line in text.strip().splitlines():
+        if line.startswith("$ "):
+            session.append((line[2:], []))
+        elif session:
+            session[-1][1].append(line)
+    return session
+
+
+def _same_up_to_numbers(shown: str, printed: str, rel: float) -> bool:
+    """The printed line has the shown words, and its numbers agree to rel (the data's noise is drawn anew)."""
+    number = r"-?\d+\.?\d*(?:e[-+]?\d+)?"
+    if re.sub(number, "#", shown) != re.sub(number, "#", printed):
+        return False
+    return all(abs(float(a) - float(b)) <= rel * max(abs(float(a)), abs(float(b)), 1e-12)
+               for a, b in zip(re.findall(number, shown), re.findall(number, printed)))
+
+
+@pytest.mark.slow
+def test_the_readmes_own_model_session_prints_as_shown(tmp_path):
+    import shutil
+    import subprocess
+    import sys
+    shutil.copytree(ROOT / "examples", tmp_path / "examples")
+    session = _end_to_end_session()
+    assert [c.split()[1] for c, _ in session] == ["build", "check", "simulate", "sweep", "identify"]
+    for command, shown in session:
+        proc = subprocess.run([sys.executable, "-m", "beermat_fmi", *shlex.split(command)[1:]], capture_output=True,
+                              text=True, cwd=tmp_path, timeout=600)
+        assert proc.returncode == 0, (command, proc.stderr)
+        printed = proc.stdout.strip().splitlines()
+        wanted = [line for line in shown if line != "..."]
+        if "..." in shown:                        # the shown lines are the last ones
+            printed = printed[len(printed) - len(wanted):]
+        assert len(printed) == len(wanted), (command, printed)
+        for a, b in zip(wanted, printed):
+            assert _same_up_to_numbers(a.strip(), b.strip(), rel=1e-3 if "largest distance" not in a else 10.0), \
+                (command, a, b)

@@ -7,7 +7,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from . import common, fits, flights, models, reports
+from . import common, fits, flights, model_fits, models, reports
 from .common import installed_version
 
 #: each command's parser, in the order of --help
@@ -33,7 +33,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    args = build_parser().parse_args(model_fits.route(sys.argv[1:] if argv is None else argv))
     common.QUIET[0] = args.quiet
     from beermat_fmi import progress
     progress.SILENCED[0] = args.quiet

@@ -11,6 +11,7 @@ from beermat_fmi.model import paper
 from beermat_fmi.model.parameters import LAMINAR_FORMS
 
 from .common import disk_of, json_option, profiled, read_flights, warn
+from .model_fits import add_identify_model
 
 
 def _identify_lambda(args: argparse.Namespace) -> int:
@@ -178,6 +179,7 @@ def add_identify(sub) -> None:
                                        "coefficients of the full model from several flights. Frames after the "
                                        "landing are dropped (and counted); warnings go to stderr.")
     isub = ident.add_subparsers(dest="what", required=True, metavar="WHAT")
+    add_identify_model(isub)
     lam = isub.add_parser("lambda", help="lambda0, lambda1 from the per-flight lambda of the paper's tables")
     lam.add_argument("--v0-source", choices=("rpm", "table"), default="rpm",
                      help="v0, omega0 from the treadmill rpm (default; reproduces the paper) or the rounded table")

@@ -12,6 +12,11 @@ from beermat_fmi.model import paper
 from .common import interval, json_option, note, parse_set, print_report, triple, warn
 
 
+def names(text: str | None) -> list[str] | None:
+    """NAME,... as a list (None for none given)."""
+    return [n.strip() for n in text.split(",") if n.strip()] if text else None
+
+
 def _simulate(args: argparse.Namespace) -> int:
     from beermat_fmi.runtime.simulate import check_noise, simulate
     from beermat_fmi.model.throws import parse_rpm
@@ -21,11 +26,13 @@ def _simulate(args: argparse.Namespace) -> int:
             raise ValueError(f"--fps must be a frame rate > 0 in 1/s, got {args.fps!r}")
         interval = 1.0 / args.fps
     check_noise(args.noise)                  # before the flight, as to_flight_csv would after it
+    if args.noise and not (args.csv or args.outputs_csv):
+        raise ValueError("--noise goes with --csv or --outputs-csv (the files it is added to)")
     result = simulate(args.fmu, interface=args.interface, fmi_version=int(args.fmi_version), preset=args.preset,
                       values=parse_set(args.set), stop_time=args.stop_time, output_interval=interval,
                       wind=triple(args.wind, "--wind") if args.wind else None,
                       rpm=parse_rpm(args.rpm) if args.rpm else None, until_landing=not args.after_landing,
-                      log_events=args.verbose, relative_tolerance=args.tolerance)
+                      log_events=args.verbose, relative_tolerance=args.tolerance, outputs=names(args.outputs))
     for _status, category, message in result.log:
         note(f"beermat-fmi simulate: FMU [{category}] {message}")
     if args.preset:
@@ -34,14 +41,21 @@ def _simulate(args: argparse.Namespace) -> int:
     if args.csv:
         result.to_flight_csv(args.csv, noise=args.noise, seed=args.seed, after_landing=args.after_landing)
     if args.outputs_csv:
-        result.to_csv(args.outputs_csv)
+        result.to_csv(args.outputs_csv, noise=args.noise, seed=args.seed)
     if args.plot:
-        result.plot(args.plot)
+        result.plot(args.plot, names(args.outputs))
     summary = result.summary()
     if args.json:
         print(json.dumps(summary))
         return 0
     print(f"FMU: {summary['fmu']} ({summary['interface']})")
+    if not result.is_disk:
+        print(f"recorded {summary['samples']} samples up to t = {summary['stop_time']:.6g} s; "
+              f"{len(summary['events'])} event(s)" + (f" at t = {', '.join(f'{e:.6g}' for e in summary['events'][:10])} s"
+                                                      if summary["events"] else ""))
+        for name, value in summary["final"].items():
+            print(f"  {name} = {value:.6g}" if isinstance(value, float) else f"  {name} = {value}")
+        return 0
     if summary["landing_time"] is None:
         print(f"did not land by t = {summary['stop_time']:.4g} s")
     else:
@@ -140,8 +154,15 @@ def _predict_full(args: argparse.Namespace, disk, name: str, height: float, effe
 
 def _sweep(args: argparse.Namespace) -> int:
     import numpy as np
-    from beermat_fmi.runtime.sweep import check_table_path, grid_throws, orientation_throws, summary, sweep, write_table
-    if args.grid:
+    from beermat_fmi.runtime.sweep import (check_table_path, grid_throws, orientation_throws, parse_vary, summary, sweep,
+                                           table_throws, vary_throws, write_table)
+    if sum(bool(x) for x in (args.grid, args.vary, args.table)) > 1:
+        raise ValueError("give one of --grid, --vary and --table")
+    if args.vary:
+        throws = vary_throws(dict(parse_vary(v) for v in args.vary))
+    elif args.table:
+        throws = table_throws(args.table)
+    elif args.grid:
         try:
             (v_lo, v_hi, nv), (w_lo, w_hi, nw) = ([float(x) for x in part.split(":")] for part in args.grid.split(","))
         except ValueError:
@@ -160,13 +181,32 @@ def _sweep(args: argparse.Namespace) -> int:
     if args.out:
         write_table(rows, args.out)
     report = {**summary(rows), "out": args.out}
-    print_report(args, report)
+    if not args.out:                               # no table file: the rows themselves
+        report["rows"] = rows
+    if args.json:
+        print(json.dumps(report))
+    else:
+        print_report(args, {k: v for k, v in report.items() if k != "rows"})
+        if not args.out:
+            _print_rows(rows)
     if report["failed"]:
         print(f"beermat-fmi sweep: {report['failed']} of {report['throws']} throws failed: "
               f"{'; '.join(report['errors'])}", file=sys.stderr)
         return 1
     return 0
 
+
+
+def _print_rows(rows: list[dict], limit: int = 20) -> None:
+    """The first rows of a sweep as a table (numbers to 6 digits)."""
+    names = list(dict.fromkeys(k for row in rows for k in row))
+    cell = {n: max(len(n), 12) for n in names}
+    print("  ".join(f"{n:>{cell[n]}}" for n in names))
+    for row in rows[:limit]:
+        print("  ".join(f"{row.get(n):>{cell[n]}.6g}" if isinstance(row.get(n), float) else f"{str(row.get(n)):>{cell[n]}}"
+                        for n in names))
+    if len(rows) > limit:
+        print(f"... {len(rows) - limit} more rows (--out FILE writes them all)")
 
 
 def add_simulate(sub) -> None:
@@ -193,13 +233,16 @@ def add_simulate(sub) -> None:
     sim.add_argument("--rpm", metavar="UL,UR", help="treadmill settings of the shooting apparatus, rpm")
     sim.add_argument("--csv", metavar="FILE", help="write a flight file: t, x, y, z and the launch (# omega0, "
                      "# v0, # h) up to the landing, the format `identify` reads")
-    sim.add_argument("--noise", type=float, default=0.0, metavar="METRES",
-                     help="Gaussian noise on each coordinate of the --csv flight file, m (a filmed track)")
+    sim.add_argument("--noise", type=float, default=0.0, metavar="SIGMA",
+                     help="Gaussian noise on each coordinate of the --csv flight file, m (a filmed track), or on "
+                          "each Float64 column of --outputs-csv (in its own units)")
     sim.add_argument("--seed", type=int, default=0, help="seed of the --noise (default 0)")
     sim.add_argument("--after-landing", action="store_true",
                      help="keep flying and recording after the landing (the disk rests on the floor)")
     sim.add_argument("--outputs-csv", metavar="FILE", help="write every output at every sample (column time)")
-    sim.add_argument("--plot", metavar="FILE.png", help="plot x, y, z and the backspin angle")
+    sim.add_argument("--outputs", metavar="NAME,...", help="the outputs to record and plot (default: every output)")
+    sim.add_argument("--plot", metavar="FILE.png",
+                     help="plot the --outputs against t (a disk FMU without --outputs: x, y, z and the backspin angle)")
     sim.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     sim.set_defaults(func=_simulate)
 
@@ -236,13 +279,19 @@ def add_predict(sub) -> None:
 def add_sweep(sub) -> None:
     """The `sweep` command's parser."""
     sw = sub.add_parser("sweep", help="many throws in parallel (Dask), one row per throw",
-                        description="Random orientations (D uniform on the sphere) or a (v0, omega0) grid, "
-                                    "flown by the CS FMU on a local Dask cluster or --scheduler.")
+                        description="Throws flown by a CS FMU on a local Dask cluster or --scheduler: any FMU "
+                                    "over --vary (every combination) or a --table of start values, one row per "
+                                    "throw with its final outputs; a disk FMU also over random orientations (D "
+                                    "uniform on the sphere, the default) or a (v0, omega0) --grid, its rows the "
+                                    "landing, tilt and spin.")
     sw.add_argument("--fmu", default="full", help="a .fmu file, or full / effective (default: full)")
     sw.add_argument("--fmi-version", choices=("2", "3"), default="3", help="FMI version of the FMU (default 3)")
     sw.add_argument("--orientations", type=int, default=1000, help="number of random orientations")
     sw.add_argument("--seed", type=int, default=0, help="seed of the random orientations (default 0)")
     sw.add_argument("--grid", metavar="V0MIN:V0MAX:N,W0MIN:W0MAX:N", help="a grid over (v0, omega0) instead")
+    sw.add_argument("--vary", action="append", metavar="NAME=LOW:HIGH:N",
+                    help="any FMU: N values of the parameter or start value NAME (repeatable: every combination)")
+    sw.add_argument("--table", metavar="FILE.csv", help="any FMU: one throw per row, the header naming the values")
     sw.add_argument("--set", action="append", metavar="NAME=VALUE", help="common start value (repeatable)")
     sw.add_argument("--no-floor", action="store_true", help="fly through z = 0")
     sw.add_argument("--stop-time", type=float, default=2.0, help="s: each throw's end (default 2)")

@@ -8,7 +8,31 @@ import json
 from .common import note
 
 
+def _check_model(args: argparse.Namespace) -> int:
+    """check --model: the model's generated C against its CasADi description."""
+    from beermat_fmi.fmu_build.verify import format_checks, verify
+    from beermat_fmi.runtime.fmu_files import model_reference
+    checks = verify(model_reference(args.model), points=args.points, seed=args.seed, sources=args.sources)
+    failed = [c.name for c in checks if not c.passed]
+    if args.json:
+        print(json.dumps({"passed": not failed, "model": args.model, "checks": [
+            {"name": c.name, "measured": c.error, "tolerance": c.tolerance, "points": c.points, "passed": c.passed,
+             "detail": c.detail} for c in checks]}))
+    else:
+        print(format_checks(checks))
+        for c in checks:
+            if c.detail and not c.points:
+                print(f"note: {c.name}: {c.detail}")
+        print(f"\n{len(checks) - len(failed)} of {len(checks)} checks passed"
+              + (f"; failed: {', '.join(failed)}" if failed else ""))
+    return 1 if failed else 0
+
+
 def _check(args: argparse.Namespace) -> int:
+    if args.model:
+        return _check_model(args)
+    if args.sources:
+        raise ValueError("--sources belongs to --model (the generated C of that model)")
     from beermat_fmi.model.checks import format_table, run_all
     results = run_all()
     failed = [r.name for r in results if not r.passed]
@@ -60,6 +84,14 @@ def add_check(sub) -> None:
                            description="Run every derivation check (EOM from the Lagrangian, "
                                        "Jacobians, conservation laws, charts, effective theory) "
                                        "and print a table; exit 1 if any fails.")
+    check.add_argument("--model", metavar="FILE.py:function|MODULE:function|full|effective",
+                       help="instead: check the model's generated C (rhs, Jacobians, directional and adjoint "
+                            "derivatives, outputs, event indicators, resets, charts, initial state) against its "
+                            "CasADi description at random points; exit 1 on a mismatch")
+    check.add_argument("--sources", metavar="DIR", help="check these generated C sources of the model (e.g. an FMU's "
+                       "sources/ folder) instead of generating them (--model)")
+    check.add_argument("--points", type=int, default=20, help="random points per chart and variant (--model)")
+    check.add_argument("--seed", type=int, default=0, help="seed of the random points (--model)")
     check.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
     check.set_defaults(func=_check)
 

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 from fmpy import read_model_description
 
-from beermat_fmi.runtime.instances import coerce, variables_by_name
+from beermat_fmi.runtime.instances import coerce, settable, variables_by_name
 from beermat_fmi.fmu_build import codegen, compiler
 
 BATCH_C = codegen.C_DIR / "batch.c"
@@ -147,7 +147,7 @@ class BatchLibrary:
         names = list(dict.fromkeys(n for t in throws for n in t))
         set_vars = [self.variable(n) for n in names]
         for v in set_vars:
-            if v.causality not in ("parameter", "input"):
+            if not settable(v):
                 raise ValueError(f"{v.name} is not a start value (causality {v.causality})")
         n, errors = len(throws), [None] * len(throws)
         values = np.empty((n, len(names)))

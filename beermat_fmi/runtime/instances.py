@@ -96,3 +96,10 @@ def coerce(var, value):
             raise ValueError(f"{var.name} takes an integer, got {value!r}")
         return int(number)
     return number
+
+
+def settable(variable) -> bool:
+    """Whether an importer may set the variable before initialisation: a parameter, an input, or a state
+    (or other variable) with an exact start value."""
+    return (variable.causality in ("parameter", "input")
+            or (variable.initial == "exact" and variable.start is not None and variable.causality in ("output", "local")))

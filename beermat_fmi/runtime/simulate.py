@@ -12,7 +12,7 @@ from fmpy import read_model_description, simulate_fmu
 from fmpy.fmi1 import FMICallException
 
 from beermat_fmi.runtime.fmu_files import fmu_path
-from beermat_fmi.runtime.instances import coerce, open_instance, variables_by_name
+from beermat_fmi.runtime.instances import coerce, open_instance, settable, variables_by_name
 from beermat_fmi.model import preset as disk_preset
 from beermat_fmi.model.throws import LAUNCH_HEIGHT, rpm_to_throw
 
@@ -58,6 +58,12 @@ def check_noise(noise: float) -> float:
 MAX_SAMPLES = 1_000_000
 
 
+def _plain(value):
+    """A NumPy scalar as the Python bool, int or float JSON takes."""
+    kind = np.asarray(value).dtype.kind
+    return bool(value) if kind == "b" else int(value) if kind in "iu" else float(value)
+
+
 @dataclass
 class SimulationResult:
     """Samples of one flight (named columns, SI units) and its landing."""
@@ -75,6 +81,11 @@ class SimulationResult:
             raise KeyError(f"no column {name!r}; columns: {', '.join(self.columns)}") from None
 
     @property
+    def is_disk(self) -> bool:
+        """The flight of a disk FMU (positions and a tilt from backspin among its columns)."""
+        return {"x", "y", "z"} <= set(self.columns) and tilt_variable(self.columns) in self.columns
+
+    @property
     def landing_time(self) -> float | None:
         if "landed" in self.columns and bool(self.columns["landed"][-1]):
             return float(self.columns["t_landing"][-1])
@@ -90,6 +101,9 @@ class SimulationResult:
 
     def tilt(self) -> np.ndarray:
         """Angle from backspin (rad): the backspin angle, or |vartheta + pi/2| (effective theory)."""
+        if not self.is_disk:
+            raise ValueError(f"{self.fmu.name} is no disk FMU (no x, y, z and backspin_angle or vartheta among the "
+                             "recorded outputs): it has no tilt from backspin")
         name = tilt_variable(self.columns)
         return tilt_from_backspin(name, self[name])
 
@@ -97,7 +111,18 @@ class SimulationResult:
         """tau: the first time the tilt from backspin has halved (s), None if it never does."""
         return halving_time(self["time"], self.tilt())
 
+    def events(self) -> list[float]:
+        """The times of the events the importer recorded (a time sampled twice: before and after it)."""
+        t = self["time"]
+        return [float(v) for v in t[1:][np.diff(t) == 0]]
+
     def summary(self) -> dict:
+        """The disk's landing, halving time and final tilt; for any other FMU its final outputs and events."""
+        if not self.is_disk:
+            final = {n: _plain(v[-1]) for n, v in self.columns.items()
+                     if n != "time" and np.asarray(v).dtype.kind in "fiub"}
+            return {"fmu": str(self.fmu), "interface": self.interface, "stop_time": float(self["time"][-1]),
+                    "samples": int(self["time"].size), "final": final, "events": self.events()}
         point = self.landing_point
         return {"fmu": str(self.fmu), "interface": self.interface, "landing_time": self.landing_time,
                 "landing_x": None if point is None else point[0], "landing_y": None if point is None else point[1],
@@ -123,6 +148,9 @@ class SimulationResult:
         Gaussian noise of `noise` m on each coordinate (a filmed track)."""
         from beermat_fmi.fits.flightdata import write_flight
         check_noise(noise)
+        if not self.is_disk:
+            raise ValueError(f"a flight file needs a disk FMU's x, y, z; {self.fmu.name} is none: write every output "
+                             "with to_csv (simulate --outputs-csv)")
         t = self["time"]
         keep = np.ones(t.size, dtype=bool)
         if not after_landing and self.landing_time is not None:
@@ -136,22 +164,37 @@ class SimulationResult:
             meta["noise"] = noise
         return write_flight(path, t[keep], xyz[1], x=xyz[0], z=xyz[2], meta=meta)
 
-    def to_csv(self, path: str | Path) -> Path:
+    def to_csv(self, path: str | Path, noise: float = 0.0, seed: int = 0) -> Path:
+        """Every recorded column (time first), the format `identify --model` reads; with noise (a standard
+        deviation in each column's own units) Gaussian noise on the Float64 outputs and a `# noise:` line.
+        Written atomically (a temporary name in the folder, then renamed)."""
+        check_noise(noise)
         path = Path(path)
         names = list(self.columns)
-        with open(path, "w", newline="") as f:
+        rng = np.random.default_rng(seed)
+        columns = {n: (np.asarray(v, float) + rng.normal(0.0, noise, len(v)) if noise > 0 and n != "time"
+                       and np.asarray(v).dtype.kind == "f" else v) for n, v in self.columns.items()}
+        tmp = path.with_name(f".{path.name}.tmp")
+        with open(tmp, "w", newline="") as f:
+            if noise > 0:
+                f.write(f"# noise: {noise!r}\n")
             w = csv.writer(f)
             w.writerow(names)
-            for row in zip(*(self.columns[n] for n in names)):
-                w.writerow([float(v) if not isinstance(v, (bool, np.bool_)) else int(v) for v in row])
+            for row in zip(*(columns[n] for n in names)):
+                w.writerow([repr(float(v)) if not isinstance(v, (bool, np.bool_)) else int(v) for v in row])
+        tmp.replace(path)
         return path
 
-    def plot(self, path: str | Path) -> Path:
-        """x, y, z against t and the tilt from backspin against t, as a PNG."""
+    def plot(self, path: str | Path, outputs=None) -> Path:
+        """A PNG: the chosen outputs against t, one panel each (default for a disk FMU: x, y, z and the tilt
+        from backspin; for any other FMU: every numeric output, at most eight)."""
         import matplotlib
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
         t = self["time"]
+        if outputs or not self.is_disk:
+            return self._plot_outputs(path, list(outputs or [n for n, v in self.columns.items() if n != "time"
+                                                             and np.asarray(v).dtype.kind in "fiub"][:8]))
         fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
         for n in ("x", "y", "z"):
             ax1.plot(t, self[n], label=n)
@@ -164,6 +207,26 @@ class SimulationResult:
             for ax in (ax1, ax2):
                 ax.axvline(self.landing_time, ls=":", color="grey")
         fig.suptitle(f"{self.fmu.name} ({self.interface})")
+        fig.tight_layout()
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        return Path(path)
+
+    def _plot_outputs(self, path, names: list) -> Path:
+        import matplotlib.pyplot as plt
+        for n in names:
+            self[n]                                   # an unknown name: its KeyError lists the columns
+        t = self["time"]
+        fig, axes = plt.subplots(len(names), 1, figsize=(7, 1.2 + 1.6 * len(names)), sharex=True, squeeze=False)
+        for ax, n in zip(axes[:, 0], names):
+            ax.plot(t, np.asarray(self[n], dtype=float), color="k")
+            ax.set_ylabel(n)
+            for e in self.events():
+                ax.axvline(e, ls=":", color="grey", lw=0.8)
+        axes[-1, 0].set_xlabel("t / s")
+        fig.suptitle(f"{self.fmu.name} ({self.interface}): " + ", ".join(f"{k} = {v:g}" for k, v in
+                                                                         list(self.start_values.items())[:4]
+                                                                         if isinstance(v, (int, float))))
         fig.tight_layout()
         fig.savefig(path, dpi=110)
         plt.close(fig)
@@ -188,8 +251,12 @@ def start_values(md, preset: str | None = None, values: dict | None = None, rpm=
     """Validated start values by name: the preset's disk and throw, then the throw of rpm, then explicit
     values (each overrides the one before)."""
     variables = variables_by_name(md)
-    settable = sorted(n for n, v in variables.items() if v.causality == "parameter")
+    names = sorted(n for n, v in variables.items() if settable(v))
     out: dict = {}
+    disk = {"r", "z0", "vx0"} <= set(variables)
+    if (preset is not None or rpm is not None) and not disk:
+        raise ValueError(f"{'a preset' if preset is not None else 'rpm'} needs a disk FMU (with r, z0, vx0); "
+                         f"set this FMU's values by name instead")
     if preset is not None:
         chosen = disk_preset(preset)
         d, throw = chosen.disk, chosen.throw
@@ -199,8 +266,8 @@ def start_values(md, preset: str | None = None, values: dict | None = None, rpm=
         out.update({k: v for k, v in given.items() if k in variables})
     values = dict(values or {})
     for name in values:
-        if name not in variables or variables[name].causality != "parameter":
-            raise ValueError(f"unknown parameter {name!r}; valid: {', '.join(settable)}")
+        if name not in variables or not settable(variables[name]):
+            raise ValueError(f"unknown parameter {name!r}; valid: {', '.join(names)}")
     if rpm is not None:
         radius = float(values.get("r", out.get("r", variables["r"].start)))
         v0, omega0 = rpm_to_throw(rpm[0], rpm[1], disk_radius=radius)

@@ -1,5 +1,8 @@
 """Sweeps: many throws of a Co-Simulation FMU in parallel with Dask, one row per throw.
 
+A throw is a dict of start values (any parameters of the FMU). A disk FMU's row holds its landing, tilt
+and spin (RESULT_FIELDS); any other FMU's row holds every numeric output at the stop time (final_<name>).
+
 Two ways to fly a batch of throws, with the same rows: ``batch`` — the FMU's
 own C core driven for the whole batch in one call (``beermat_fmi.runtime.batch``;
 FMUs made by beermat-fmi, which carry their sources) — and ``fmpy`` — one
@@ -26,10 +29,23 @@ from pathlib import Path
 import numpy as np
 
 from beermat_fmi.runtime.fmu_files import fmu_path
-from beermat_fmi.runtime.instances import instantiate_logging, load_fmu
+from beermat_fmi.runtime.instances import instantiate_logging, load_fmu, settable
 from beermat_fmi.runtime.simulate import halving_time, set_value, tilt_from_backspin, tilt_variable
 
 RESULT_FIELDS = ("landing_time", "landing_x", "landing_y", "final_tilt", "final_spin", "final_vh", "tau", "error")
+#: what makes an FMU a disk FMU here (with a tilt variable: backspin_angle or vartheta)
+DISK_VARIABLES = {"landed", "t_landing", "x", "y", "vx", "vy"}
+_NUMERIC = ("Real", "Float64", "Integer", "Int32", "Boolean")
+
+
+def is_disk(variables) -> bool:
+    """The variables (names) are a disk FMU's: the landing, positions, velocities and a tilt."""
+    return DISK_VARIABLES <= set(variables) and tilt_variable(variables) in variables
+
+
+def numeric_outputs(variables: dict) -> list[str]:
+    """The names of the Float64, Int32 and Boolean outputs (FMPy variables by name)."""
+    return [n for n, v in variables.items() if v.causality == "output" and v.type in _NUMERIC]
 BACKENDS = ("auto", "batch", "fmpy")
 _RUNNERS: dict = {}
 
@@ -71,16 +87,31 @@ class ThrowRunner:
                                               lambda status, category, message: self.messages.append(message))
         self._tilt = tilt_variable(self.vars)
         self._spin = "spin" if "spin" in self.vars else None
+        self.disk = is_disk(self.vars)
+        self.outputs = numeric_outputs(self.vars)
         self._fresh = True
 
     def _set(self, name: str, value) -> None:
-        if name not in self.vars or self.vars[name].causality != "parameter":
+        if name not in self.vars or not settable(self.vars[name]):
             raise ValueError(f"unknown parameter {name!r}")
         set_value(self.fmu, self.version, self.vars[name], value)
 
     def _get(self, *names) -> list:
         vrs = [self.vars[n].valueReference for n in names]
         return (self.fmu.getReal if self.version == 2 else self.fmu.getFloat64)(vrs)
+
+    def _values(self, names) -> list:
+        """The current values of numeric variables (each by its type)."""
+        out = []
+        for n in names:
+            v = self.vars[n]
+            if v.type == "Boolean":
+                out.append(bool(self.fmu.getBoolean([v.valueReference])[0]))
+            elif v.type in ("Integer", "Int32"):
+                out.append(int((self.fmu.getInteger if self.version == 2 else self.fmu.getInt32)([v.valueReference])[0]))
+            else:
+                out.append(float(self._get(n)[0]))
+        return out
 
     def _tilt_value(self) -> float:
         return float(tilt_from_backspin(self._tilt, self._get(self._tilt)[0]))
@@ -100,6 +131,10 @@ class ThrowRunner:
                 self.fmu.enterInitializationMode(startTime=0.0)
             self.fmu.exitInitializationMode()
             times = _output_times(self.stop_time, self.interval)
+            if not self.disk:
+                for i in range(1, times.size):
+                    self.fmu.doStep(times[i - 1], times[i] - times[i - 1])
+                return {**{f"final_{n}": v for n, v in zip(self.outputs, self._values(self.outputs))}, "error": None}
             tilt = [self._tilt_value()]
             for i in range(1, times.size):
                 self.fmu.doStep(times[i - 1], times[i] - times[i - 1])
@@ -117,6 +152,14 @@ def _batch_rows(path, stop_time: float, interval, batch: list[dict]) -> list[dic
     """The rows of a batch of throws flown by the FMU's own core in one call."""
     from beermat_fmi.runtime.batch import batch_library
     lib = batch_library(path)
+    if not is_disk(lib.variables):
+        names = numeric_outputs(lib.variables)
+        result = lib.fly(batch, _output_times(stop_time, interval), names)
+        kinds = [lib.variables[n].type for n in names]
+        return [_failed_row(error) if error is not None else
+                {**{f"final_{n}": (bool(x) if k == "Boolean" else int(x) if k in ("Integer", "Int32") else float(x))
+                    for n, k, x in zip(names, kinds, result.values[j, -1])}, "error": None}
+                for j, error in enumerate(result.errors)]
     tilt_name = tilt_variable(lib.variables)
     spin = ["spin"] if "spin" in lib.variables else []
     names = ["landed", "t_landing", "x", "y", "vx", "vy", tilt_name, *spin]
@@ -188,6 +231,18 @@ def run_batch_packed(fmu, stop_time: float, interval, start: int, batch: _Throws
     return pickle.dumps(rows, protocol=pickle.HIGHEST_PROTOCOL)
 
 
+def _check_names(path: Path, throws: list[dict]) -> None:
+    """Every value a throw sets is a parameter of the FMU (before any work)."""
+    from fmpy import read_model_description
+    variables = {v.name: v for v in read_model_description(str(path)).modelVariables}
+    names = {n for n, v in variables.items() if settable(v)}
+    unknown = sorted({k for t in throws for k in t} - names)
+    if unknown:
+        hint = "" if is_disk(variables) else " (this is no disk FMU: give the values to vary, e.g. --vary NAME=LOW:HIGH:N)"
+        raise ValueError(f"{path.name} has no parameter {', '.join(repr(n) for n in unknown)}; parameters: "
+                         f"{', '.join(sorted(names))}{hint}")
+
+
 def choose_backend(path: Path, backend: str = "auto") -> str:
     """'batch' for an FMU made by beermat-fmi (when its batch library builds), else 'fmpy'."""
     from beermat_fmi.runtime.batch import BatchError, batch_library, supports_batch
@@ -240,8 +295,9 @@ def sweep(throws: list[dict], fmu: str | Path = "full", *, fmi_version: int = 3,
         raise ValueError(f"output_interval must be a time in s in (0, stop_time], got {output_interval!r}")
     if batch_size is not None and not (isinstance(batch_size, int) and batch_size > 0):
         raise ValueError(f"batch_size must be a positive integer, got {batch_size!r}")
-    backend = choose_backend(path, backend)
     merged = [{**(common or {}), **t} for t in throws]
+    _check_names(path, merged)
+    backend = choose_backend(path, backend)
     if scheduler == "serial":
         rows = []
         for start, batch in _batches(merged, batch_size, 1, backend):
@@ -286,10 +342,11 @@ def summary(rows: list[dict], backspin_within: float = BACKSPIN_WITHIN) -> dict:
     """Counts of a sweep: throws, failed, the fraction of the flown ones whose final tilt is within
     backspin_within (rad) of backspin, and up to five distinct error messages."""
     failed = [r for r in rows if r["error"]]
-    tilt = [r["final_tilt"] for r in rows if not r["error"]]
-    return {"throws": len(rows), "failed": len(failed),
-            "backspin_fraction": sum(t < backspin_within for t in tilt) / max(1, len(tilt)),
-            "errors": sorted({r["error"] for r in failed})[:5]}
+    out = {"throws": len(rows), "failed": len(failed), "errors": sorted({r["error"] for r in failed})[:5]}
+    if not rows or any("final_tilt" in r for r in rows):        # a disk FMU's rows
+        tilt = [r["final_tilt"] for r in rows if not r["error"]]
+        out["backspin_fraction"] = sum(t < backspin_within for t in tilt) / max(1, len(tilt))
+    return out
 
 
 def check_table_path(path: str | Path) -> Path:
@@ -337,5 +394,46 @@ def grid_throws(v0s, omega0s) -> list[dict]:
     return [{"vx0": float(v), "dpsi0": float(w)} for v in v0s for w in omega0s]
 
 
-__all__ = ["sweep", "write_table", "ThrowRunner", "orientation_throws", "grid_throws", "halving_time",
-           "RESULT_FIELDS", "BACKENDS"]
+def vary_throws(ranges: dict) -> list[dict]:
+    """Every combination of the values {name: sequence of values} (the last name varies fastest)."""
+    import itertools
+    if not ranges:
+        raise ValueError("nothing to vary")
+    names = list(ranges)
+    return [dict(zip(names, map(float, combo))) for combo in itertools.product(*(ranges[n] for n in names))]
+
+
+def parse_vary(text: str) -> tuple[str, np.ndarray]:
+    """'NAME=LOW:HIGH:N' as (name, N values from LOW to HIGH)."""
+    name, sep, spec = text.partition("=")
+    parts = spec.split(":")
+    try:
+        low, high, n = float(parts[0]), float(parts[1]), int(parts[2])
+    except (ValueError, IndexError):
+        raise ValueError(f"--vary takes NAME=LOW:HIGH:N, got {text!r}") from None
+    if not sep or not name.strip() or len(parts) != 3 or n < 1 or not (math.isfinite(low) and math.isfinite(high)):
+        raise ValueError(f"--vary takes NAME=LOW:HIGH:N with N >= 1 and finite ends, got {text!r}")
+    return name.strip(), np.linspace(low, high, n)
+
+
+def table_throws(path: str | Path) -> list[dict]:
+    """One throw per row of a CSV table whose header names the start values."""
+    path = Path(path)
+    try:
+        with open(path, newline="") as f:
+            rows = list(csv.DictReader(row for row in f if not row.startswith("#")))
+    except OSError as exc:
+        raise ValueError(f"cannot read the table {path}: {exc}") from None
+    if not rows:
+        raise ValueError(f"{path}: no rows (a header naming the start values, then one row per throw)")
+    throws = []
+    for i, row in enumerate(rows, 2):
+        try:
+            throws.append({k.strip(): float(v) for k, v in row.items()})
+        except (TypeError, ValueError, AttributeError):
+            raise ValueError(f"{path}:{i}: every value must be a number, got {row}") from None
+    return throws
+
+
+__all__ = ["sweep", "write_table", "ThrowRunner", "orientation_throws", "grid_throws", "vary_throws", "parse_vary",
+           "table_throws", "halving_time", "RESULT_FIELDS", "BACKENDS"]
