@@ -3,7 +3,7 @@
     python3 benchmarks/run_all.py [--readme README.md] [--out FILE]
 
 Each benchmark (bench_integrators, bench_rhs, bench_cosim, bench_sweep, bench_identify, bench_own_model,
-bench_calibrate) runs in its own
+bench_calibrate, bench_model_fit) runs in its own
 process, one after the other; its standard output is kept verbatim. --out writes the report as a
 text file; --readme replaces the README's section between the markers below with it, so the
 README's performance figures are exactly one run's output (about 15 minutes on 2 cores).
@@ -21,7 +21,7 @@ import time
 from pathlib import Path
 
 BENCHMARKS = ("bench_integrators", "bench_rhs", "bench_cosim", "bench_sweep", "bench_identify", "bench_own_model",
-              "bench_calibrate")
+              "bench_calibrate", "bench_model_fit")
 BEGIN, END = "<!-- benchmarks:begin (written by benchmarks/run_all.py) -->", "<!-- benchmarks:end -->"
 
 
