@@ -18,8 +18,9 @@ _ZIP_EPOCH = 315532800          # 1980-01-01T00:00:00Z, the earliest time a zip 
 
 def generation_time() -> int:
     """The build's time (s since 1970, UTC): $SOURCE_DATE_EPOCH if set (the reproducible-builds
-    convention), else the time of the last commit of the git checkout the builder lives in, else the
-    newest modification time of the builder's own files (an installed package)."""
+    convention), else for an installed package the time of the sources it was built from
+    (_source_date.py, written by setup.py), else the time of the last commit of the git checkout the
+    builder lives in, else the newest modification time of the builder's own files."""
     env = os.environ.get("SOURCE_DATE_EPOCH")
     if env is not None:
         try:
@@ -29,6 +30,11 @@ def generation_time() -> int:
         if value < 0:
             raise ValueError(f"SOURCE_DATE_EPOCH must be >= 0, got {value}")
         return value
+    try:
+        from ._source_date import SOURCE_DATE          # an installed package: the time of its sources
+        return int(SOURCE_DATE)
+    except ImportError:
+        pass
     here = Path(__file__).resolve().parent
     try:
         proc = subprocess.run(["git", "-C", str(here), "log", "-1", "--format=%ct"], capture_output=True,

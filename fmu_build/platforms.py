@@ -13,6 +13,7 @@ import platform as _host
 import shutil
 import sys
 from dataclasses import dataclass
+from pathlib import Path
 
 
 class CompileError(RuntimeError):
@@ -68,10 +69,13 @@ class Platform:
         return list(self.runner) if shutil.which(self.runner[0]) else None
 
 
+#: included first into every Linux compilation unit: the math functions at symbol versions glibc 2.17 has
+GLIBC_COMPAT = str(Path(__file__).parent / "c" / "glibc_compat.h")
 _UNIX = ("-fPIC", "-fvisibility=hidden")
+_LINUX = (*_UNIX, "-include", GLIBC_COMPAT)
 PLATFORMS = {
     "linux64": Platform("linux64", "linux64", "x86_64-linux", "x86_64-linux-gnu-gcc", "gcc-x86-64-linux-gnu",
-                        ".so", _UNIX, ("-lm",), ("qemu-x86_64", "-L", "/usr/x86_64-linux-gnu"), "qemu-user"),
+                        ".so", _LINUX, ("-lm",), ("qemu-x86_64", "-L", "/usr/x86_64-linux-gnu"), "qemu-user"),
     "win64": Platform("win64", "win64", "x86_64-windows", "x86_64-w64-mingw32-gcc", "gcc-mingw-w64-x86-64",
                       ".dll", ("-fvisibility=hidden",),
                       # a static C runtime; no time stamp and a fixed image base (the default one hashes
@@ -79,7 +83,7 @@ PLATFORMS = {
                       ("-static", "-static-libgcc", "-s", "-Wl,--no-insert-timestamp",
                        "-Wl,--disable-auto-image-base", "-lm"), ("wine",), "wine64"),
     "aarch64-linux": Platform("aarch64-linux", "aarch64-linux", "aarch64-linux", "aarch64-linux-gnu-gcc",
-                              "gcc-aarch64-linux-gnu", ".so", _UNIX, ("-lm",),
+                              "gcc-aarch64-linux-gnu", ".so", _LINUX, ("-lm",),
                               ("qemu-aarch64", "-L", "/usr/aarch64-linux-gnu"), "qemu-user"),
 }
 

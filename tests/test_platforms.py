@@ -4,6 +4,7 @@ The cross tests need the Debian packages gcc-mingw-w64-x86-64, gcc-aarch64-linux
 wine64 (.ci/run installs them and sets BEERMAT_REQUIRE_CROSS=1, so that there they fail rather than skip).
 """
 
+import os
 import re
 import shutil
 import struct
@@ -265,3 +266,58 @@ def test_building_twice_gives_the_same_bytes_and_the_source_date(tmp_path, monke
     with pytest.raises(ValueError, match="SOURCE_DATE_EPOCH must be whole seconds since 1970, got 'yesterday'"):
         build_fmu(MODELS["effective"], 3, tmp_path / "d", platforms=names)
     shutil.rmtree(tmp_path)
+
+
+@pytest.mark.slow
+def test_the_linux_binaries_need_no_glibc_newer_than_2_17(cross_fmus, tmp_path):
+    """objdump -T of every Linux binary: each versioned glibc symbol at 2.17 or older (RHEL 7 on), so the math
+    functions at their old versions (fmu_build/c/glibc_compat.h)."""
+    import re
+    import subprocess
+    dumps = {"linux64": "objdump", "aarch64-linux": "aarch64-linux-gnu-objdump"}
+    seen = 0
+    for (model, version), path in cross_fmus.items():
+        with zipfile.ZipFile(path) as z:
+            for name in z.namelist():
+                if not name.endswith(".so"):
+                    continue
+                folder = name.split("/")[1]
+                tool = dumps["aarch64-linux" if "aarch64" in folder else "linux64"]
+                if not shutil.which(tool):
+                    pytest.skip(f"{tool} is not installed")
+                binary = tmp_path / f"{model}{version}-{folder}.so"
+                binary.write_bytes(z.read(name))
+                out = subprocess.run([tool, "-T", str(binary)], capture_output=True, text=True, check=True).stdout
+                versions = {tuple(int(v) for v in m.split(".")) for m in re.findall(r"GLIBC_(\d+(?:\.\d+)+)", out)}
+                assert versions and max(versions) <= (2, 17), (name, sorted(versions))
+                assert not re.search(r"GLIBC_2\.(2\d|[3-9]\d)", out), name
+                seen += 1
+    assert seen == 8                                 # four FMUs, two Linux platforms each
+
+
+@pytest.mark.slow
+def test_an_installed_package_without_git_builds_with_its_sources_date(tmp_path):
+    """A wheel of this checkout, installed where no git is, stamps its FMUs with the last commit's time (as
+    the checkout does), not with the install time."""
+    import datetime
+    import subprocess
+    import sys
+    root = Path(__file__).resolve().parents[1]
+    commit = subprocess.run(["git", "-C", str(root), "log", "-1", "--format=%ct"], capture_output=True, text=True)
+    if commit.returncode != 0:
+        pytest.skip("not a git checkout")
+    env = {k: v for k, v in os.environ.items() if k != "SOURCE_DATE_EPOCH"}
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "-w", str(tmp_path / "wheel"), str(root)],
+                   check=True, capture_output=True, env=env)
+    wheel = next((tmp_path / "wheel").glob("*.whl"))
+    subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--target", str(tmp_path / "site"),
+                    str(wheel)], check=True, capture_output=True, env=env)
+    script = ("import sys; sys.path.insert(0, sys.argv[1]); import beermat_fmi.fmu_build as b; "
+              "assert b.__file__.startswith(sys.argv[1]), b.__file__; "
+              "print(b.build_fmu('beermat_fmi.model.effective:model', 3, sys.argv[2], platforms=['native']))")
+    proc = subprocess.run([sys.executable, "-c", script, str(tmp_path / "site"), str(tmp_path / "out")],
+                          capture_output=True, text=True, cwd=tmp_path, env={**env, "GIT_DIR": str(tmp_path / "no-git")})
+    assert proc.returncode == 0, proc.stderr
+    stamp = read_model_description(proc.stdout.strip()).generationDateAndTime
+    expected = datetime.datetime.fromtimestamp(int(commit.stdout), datetime.timezone.utc)
+    assert stamp == expected.strftime("%Y-%m-%dT%H:%M:%SZ")

@@ -297,3 +297,25 @@ def test_each_laminar_form_matches_scipy_and_its_casadi_model(fmus, laminar):
             got = np.array(o.get(*derivatives))
             want = np.array(full_model(int(chart), laminar).rhs(x, [0, 0, 0], FullParameters().vector())).ravel()
             assert got == pytest.approx(want, rel=1e-12, abs=1e-12)
+
+
+@pytest.mark.parametrize("method", ["RODAS4", "DOPRI54", "ROW23"])
+def test_dense_output_inside_steps_keeps_within_the_tolerance(method):
+    """The dense output's own error halfway through each step -- its error minus the mean of the global errors
+    at the step's two ends -- stays below rtol |x| (x ~ 1 here) on the limit cycle's exact solution: measured
+    2e-7 (ROW23), 5e-7 (DOPRI54), 3e-7 (RODAS4) at rtol 1e-6; a dense output of a lower order, e.g. ROW23's
+    built from k1 twice, makes 1e-5."""
+    from solver_problems import limit_cycle
+    rtol = 1e-6
+    r = lambda t: 1 / np.sqrt(1 + 3 * np.exp(-2 * t))                       # noqa: E731
+    exact = lambda t: np.stack([r(t) * np.cos(t), r(t) * np.sin(t)], axis=1)  # noqa: E731
+    fly = lambda t: limit_cycle().integrate([0.5, 0], [], t, method=method, rtol=rtol, atol=1e-8,  # noqa: E731
+                                            log_steps=100000)
+    ends = fly([5.0])
+    steps = np.concatenate([[0.0], ends.step_t])
+    middles = 0.5 * (steps[:-1] + steps[1:])
+    at_middles, at_ends = fly(middles), fly(steps[1:])
+    assert np.array_equal(at_middles.step_t, ends.step_t) and steps.size > 20     # outputs cost no step
+    global_error = np.vstack([[0.0, 0.0], at_ends.x - exact(steps[1:])])
+    own = at_middles.x - exact(middles) - 0.5 * (global_error[:-1] + global_error[1:])
+    assert np.abs(own).max() < rtol, np.abs(own).max()

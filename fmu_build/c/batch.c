@@ -86,7 +86,7 @@ static int fly(Instance *inst, int n_set, const unsigned *set_vr, const double *
     if (fmu_reset(inst)) return ST_ERROR;
     for (int k = 0; k < n_set; k++)
         if (set_value(inst, set_vr[k], set_values[k])) return ST_ERROR;
-    if (fmu_setup_experiment(inst, t0) || fmu_enter_initialization(inst) || fmu_exit_initialization(inst))
+    if (fmu_setup_experiment(inst, t0, 0, 0.0) || fmu_enter_initialization(inst) || fmu_exit_initialization(inst))
         return ST_ERROR;
     int ended = 0;
     for (int i = 0; i < n_times; i++) {

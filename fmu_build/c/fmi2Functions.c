@@ -54,8 +54,7 @@ void fmi2FreeInstance(fmi2Component c) { if (c) fmu_free(INST); }
 fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance,
                                fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
     CHECK_NULL(c);
-    (void)stopTimeDefined; (void)stopTime;
-    if (fmu_setup_experiment(INST, startTime)) return fmi2Error;
+    if (fmu_setup_experiment(INST, startTime, stopTimeDefined, stopTime)) return fmi2Error;
     if (toleranceDefined && fmu_importer_tolerance(INST, tolerance)) return fmi2Error;
     return fmi2OK;
 }

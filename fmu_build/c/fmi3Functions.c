@@ -94,8 +94,7 @@ void fmi3FreeInstance(fmi3Instance instance) { if (instance) fmu_free(INST); }
 fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean toleranceDefined, fmi3Float64 tolerance,
                                        fmi3Float64 startTime, fmi3Boolean stopTimeDefined, fmi3Float64 stopTime) {
     CHECK_NULL(instance);
-    (void)stopTimeDefined; (void)stopTime;
-    if (fmu_setup_experiment(INST, startTime)) return fmi3Error;
+    if (fmu_setup_experiment(INST, startTime, stopTimeDefined, stopTime)) return fmi3Error;
     if (toleranceDefined && fmu_importer_tolerance(INST, tolerance)) return fmi3Error;
     return (fmi3Status)fmu_enter_initialization(INST);
 }
@@ -139,26 +138,37 @@ fmi3Status fmi3SetInt32(fmi3Instance instance, const fmi3ValueReference vr[], si
     return (fmi3Status)fmu_set_int(INST, T_INT32, vr, nvr, values);
 }
 
+/* Booleans pass through an int buffer: on the stack for up to FMU_NVARS values, else (repeated value
+ * references, legal) on the heap, so that a call is checked and applied as a whole */
+static int *bool_buffer(fmi3Instance instance, const char *function, size_t nvr, int *stack) {
+    int *buf = nvr <= FMU_NVARS ? stack : (int *)malloc(nvr * sizeof(int));
+    if (!buf) fmu_logf(INST, ST_ERROR, "logStatusError", "%s: out of memory for %zu values", function, nvr);
+    return buf;
+}
+
 fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                           fmi3Boolean values[], size_t nValues) {
-    int tmp[FMU_NVARS];
+    int stack[FMU_NVARS] = {0}, *tmp;
     CHECK_NULL(instance);
     if (check_count(instance, "fmi3GetBoolean", nvr, nValues)) return fmi3Error;
-    if (nvr > FMU_NVARS) return no_values(instance, "fmi3GetBoolean", nvr);
-    if (fmu_get_int(INST, T_BOOLEAN, vr, nvr, tmp)) return fmi3Error;
-    for (size_t i = 0; i < nvr; i++) values[i] = tmp[i] != 0;
-    return fmi3OK;
+    if (!(tmp = bool_buffer(instance, "fmi3GetBoolean", nvr, stack))) return fmi3Error;
+    int status = fmu_get_int(INST, T_BOOLEAN, vr, nvr, nvr && values ? tmp : NULL);
+    if (!status) for (size_t i = 0; i < nvr; i++) values[i] = tmp[i] != 0;
+    if (tmp != stack) free(tmp);
+    return (fmi3Status)status;
 }
 
 fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                           const fmi3Boolean values[], size_t nValues) {
-    int tmp[FMU_NVARS];
+    int stack[FMU_NVARS] = {0}, *tmp;
     CHECK_NULL(instance);
     if (check_count(instance, "fmi3SetBoolean", nvr, nValues)) return fmi3Error;
-    if (nvr > FMU_NVARS) return no_values(instance, "fmi3SetBoolean", nvr);
     if (nvr && (!vr || !values)) return (fmi3Status)fmu_set_int(INST, T_BOOLEAN, vr, nvr, NULL);
+    if (!(tmp = bool_buffer(instance, "fmi3SetBoolean", nvr, stack))) return fmi3Error;
     for (size_t i = 0; i < nvr; i++) tmp[i] = values[i] ? 1 : 0;
-    return (fmi3Status)fmu_set_int(INST, T_BOOLEAN, vr, nvr, tmp);
+    int status = fmu_set_int(INST, T_BOOLEAN, vr, nvr, tmp);
+    if (tmp != stack) free(tmp);
+    return (fmi3Status)status;
 }
 
 fmi3Status fmi3GetString(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,

@@ -135,6 +135,8 @@ static void apply_start_values(Instance *inst) {
     inst->stopped = inst->terminated = inst->derived_valid = inst->solver_ready = inst->rtol_user_set = 0;
     inst->n_fast_resets = 0;
     inst->last_reset_time = -DBL_MAX;   /* no reset yet */
+    inst->stop_time_defined = 0;
+    inst->stop_time = 0.0;
     inst->time = inst->t_start = inst->last_successful_time = inst->t_stop = 0.0;
     memset(inst->x, 0, sizeof inst->x);
 }
@@ -231,7 +233,7 @@ static void stop_motion(Instance *inst, const char *how) { stop_motion_by(inst, 
 
 /* the initial state; with the stop event on, a start beyond it is an error and one on it (moving
  * further) stops at once */
-static int initial_state(Instance *inst) {
+static int initial_state(Instance *inst, const char *fn) {
     double ic[FMU_NIC > 0 ? FMU_NIC : 1];
     for (int vr = 0; vr < FMU_NVARS; vr++)
         if (fmu_vars[vr].kind == K_IC) ic[fmu_vars[vr].index] = inst->real[vr];
@@ -239,17 +241,18 @@ static int initial_state(Instance *inst) {
     fill_parameters(inst);
     inst->stopped = 0;
     inst->t_stop = 0.0;
-    if (fmu_model_initial_state(ic, inst->p, &inst->chart, inst->x) != 0) return error(inst, "initial state failed");
+    if (fmu_model_initial_state(ic, inst->p, &inst->chart, inst->x) != 0)
+        return error(inst, "%s: computing the initial state failed", fn);
     for (int i = 0; i < MODEL_NX; i++)
-        if (!isfinite(inst->x[i])) return error(inst, "the initial state is not finite (state %d)", i);
+        if (!isfinite(inst->x[i])) return error(inst, "%s: the initial state is not finite (state %d)", fn, i);
     inst->derived_valid = 0;
 #if MODEL_STOP_EVENT >= 0
     if (stop_event_on(inst)) {
         double g[MODEL_NEVENT], gdot[MODEL_NEVENT];
-        if (event_indicators(inst, g, gdot)) return error(inst, "evaluating the event indicators failed");
+        if (event_indicators(inst, g, gdot)) return error(inst, "%s: evaluating the event indicators failed", fn);
         if (g[MODEL_STOP_EVENT] < 0)
-            return error(inst, "the initial state lies beyond the stop event: %s = %g < 0 (set %s = false to allow it)",
-                         event_name(MODEL_STOP_EVENT), g[MODEL_STOP_EVENT], setting_name(S_STOP_EVENT));
+            return error(inst, "%s: the initial state lies beyond the stop event: %s = %g < 0 (set %s = false to allow "
+                         "it)", fn, event_name(MODEL_STOP_EVENT), g[MODEL_STOP_EVENT], setting_name(S_STOP_EVENT));
         if (g[MODEL_STOP_EVENT] == 0 && gdot[MODEL_STOP_EVENT] <= 0) stop_motion(inst, "reached at the start");
     }
 #endif
@@ -283,13 +286,14 @@ static OdeProblem bind_problem(Instance *inst) {
     inst->ctx.stop_event = stop_event_on(inst) && !inst->stopped;
     inst->ctx.on_chart_change = log_chart_change;
     inst->ctx.owner = inst;
+    inst->ctx.t0 = inst->t_start;
     return model_problem(&inst->ctx);
 }
 
 static int start_solver(Instance *inst) {
     OdeProblem prob = bind_problem(inst);
     if (solver_init(&inst->solver, &prob, setting_int(inst, S_SOLVER, SOLVER_AUTO),
-                    setting_real(inst, S_RTOL), setting_real(inst, S_ATOL), 0.0, inst->time, inst->x) != 0)
+                    setting_real(inst, S_RTOL), setting_real(inst, S_ATOL), 0.0, inst->time - inst->t_start, inst->x) != 0)
         return error(inst, "solver: %s", solver_message(&inst->solver));
     inst->solver.max_steps = 1000000L;   /* per communication step: fail, never hang */
     inst->solver.interpolate = 1;        /* communication points cost no step while the inputs stay */
@@ -298,10 +302,16 @@ static int start_solver(Instance *inst) {
 }
 
 /* ---- initialization ---- */
-int fmu_setup_experiment(Instance *inst, double start_time) {
+int fmu_setup_experiment(Instance *inst, double start_time, int stop_time_defined, double stop_time) {
+    const char *fn = call_name(inst, F_SETUP_EXPERIMENT);
     if (fmu_check(inst, F_SETUP_EXPERIMENT)) return ST_ERROR;
-    if (!isfinite(start_time)) return error(inst, "start time must be finite, got %g", start_time);
+    if (!isfinite(start_time)) return error(inst, "%s: start time must be finite, got %g", fn, start_time);
+    if (stop_time_defined && !(isfinite(stop_time) && stop_time >= start_time))
+        return error(inst, "%s: stop time %.17g s must be finite and not before the start time %.17g s", fn, stop_time,
+                     start_time);
     inst->time = inst->t_start = inst->last_successful_time = start_time;
+    inst->stop_time_defined = stop_time_defined != 0;
+    inst->stop_time = stop_time_defined ? stop_time : 0.0;
     return ST_OK;
 }
 
@@ -313,7 +323,7 @@ int fmu_enter_initialization(Instance *inst) {
 
 int fmu_exit_initialization(Instance *inst) {
     if (fmu_check(inst, F_EXIT_INIT)) return ST_ERROR;
-    if (validate(inst) || initial_state(inst)) { inst->mode = MODE_ERROR; return ST_ERROR; }
+    if (validate(inst) || initial_state(inst, call_name(inst, F_EXIT_INIT))) { inst->mode = MODE_ERROR; return ST_ERROR; }
     if (inst->cosim) {
         if (start_solver(inst)) { inst->mode = MODE_ERROR; return ST_ERROR; }
         inst->mode = MODE_STEP;
@@ -356,14 +366,14 @@ static int settable(Instance *inst, const FmuVar *v, const char *function) {
 }
 
 /* in Initialization Mode, values that depend on the initial state are computed from the start values */
-static int initial_values_for(Instance *inst, const unsigned *vr, size_t n) {
+static int initial_values_for(Instance *inst, const unsigned *vr, size_t n, const char *fn) {
     if (inst->mode != MODE_INIT) return ST_OK;
     for (size_t i = 0; i < n; i++) {
         if (vr[i] >= FMU_NVARS) continue;
         int kind = fmu_vars[vr[i]].kind;
         if (kind == K_STATE || kind == K_DER || kind == K_OUTPUT || kind == K_EVENT || kind == K_CHART ||
             kind == K_STOPPED || kind == K_STOP_TIME)
-            return validate(inst) || initial_state(inst) ? ST_ERROR : ST_OK;
+            return validate(inst) || initial_state(inst, fn) ? ST_ERROR : ST_OK;
     }
     return ST_OK;
 }
@@ -374,7 +384,7 @@ int fmu_get_float64(Instance *inst, const unsigned *vr, size_t n, double *value)
     const char *fn = call_name(inst, F_GET_FLOAT64);
     if (fmu_check(inst, F_GET_FLOAT64)) return ST_ERROR;
     if (n > 0 && (!vr || !value)) return error(inst, "%s: null pointer for %zu values", fn, n);
-    if (initial_values_for(inst, vr, n)) return ST_ERROR;
+    if (initial_values_for(inst, vr, n, fn)) return ST_ERROR;
     for (size_t i = 0; i < n; i++) {
         if (bad_vr(inst, vr[i], T_FLOAT64, fn)) return ST_ERROR;
         const FmuVar *v = &fmu_vars[vr[i]];
@@ -402,7 +412,7 @@ int fmu_get_float64(Instance *inst, const unsigned *vr, size_t n, double *value)
 static void restart_solver(Instance *inst) {
     if (!inst->cosim || !inst->solver_ready) return;
     inst->ctx.chart = inst->ctx.prev_chart = inst->chart;
-    solver_reset_state(&inst->solver, inst->time, inst->x);
+    solver_reset_state(&inst->solver, inst->time - inst->t_start, inst->x);
 }
 
 int fmu_set_float64(Instance *inst, const unsigned *vr, size_t n, const double *value) {
@@ -446,7 +456,7 @@ int fmu_get_int(Instance *inst, int type, const unsigned *vr, size_t n, int *val
     const char *fn = call_name(inst, F_GET_INT);
     if (fmu_check(inst, F_GET_INT)) return ST_ERROR;
     if (n > 0 && (!vr || !value)) return error(inst, "%s: null pointer for %zu values", fn, n);
-    if (initial_values_for(inst, vr, n)) return ST_ERROR;
+    if (initial_values_for(inst, vr, n, fn)) return ST_ERROR;
     for (size_t i = 0; i < n; i++) {
         if (bad_vr(inst, vr[i], type, fn)) return ST_ERROR;
         const FmuVar *v = &fmu_vars[vr[i]];
@@ -489,21 +499,23 @@ int fmu_get_string(Instance *inst, const unsigned *vr, size_t n, const char **va
     return ST_OK;
 }
 
+static int option_code(const FmuVar *v, const char *value) {
+    for (int c = 0; c < v->n_options; c++)
+        if (strcmp(value, v->options[c]) == 0) return c;
+    return -1;
+}
+
+/* every value checked first, then all set (any count: value references may repeat) */
 int fmu_set_string(Instance *inst, const unsigned *vr, size_t n, const char *const *value) {
     const char *fn = call_name(inst, F_SET_STRING);
     if (fmu_check(inst, F_SET_STRING)) return ST_ERROR;
     if (n > 0 && (!vr || !value)) return error(inst, "%s: null pointer for %zu values", fn, n);
-    int codes[FMU_NVARS];
-    if (n > FMU_NVARS) return error(inst, "%s: %zu values for %d variables", fn, n, FMU_NVARS);
     for (size_t i = 0; i < n; i++) {
         if (bad_vr(inst, vr[i], T_STRING, fn)) return ST_ERROR;
         const FmuVar *v = &fmu_vars[vr[i]];
         if (settable(inst, v, fn)) return ST_ERROR;
         if (!value[i]) return error(inst, "%s: null string for %s", fn, v->name);
-        codes[i] = -1;
-        for (int c = 0; c < v->n_options; c++)
-            if (strcmp(value[i], v->options[c]) == 0) codes[i] = c;
-        if (codes[i] < 0) {
+        if (option_code(v, value[i]) < 0) {
             char valid[256] = "";
             for (int c = 0; c < v->n_options; c++) {
                 strncat(valid, c ? ", " : "", sizeof valid - strlen(valid) - 1);
@@ -512,7 +524,7 @@ int fmu_set_string(Instance *inst, const unsigned *vr, size_t n, const char *con
             return error(inst, "%s: unknown %s '%s'; valid: %s", fn, v->name, value[i], valid);
         }
     }
-    for (size_t i = 0; i < n; i++) inst->ival[vr[i]] = codes[i];
+    for (size_t i = 0; i < n; i++) inst->ival[vr[i]] = option_code(&fmu_vars[vr[i]], value[i]);
     return ST_OK;
 }
 
@@ -668,7 +680,7 @@ int fmu_get_event_indicators(Instance *inst, double *g, size_t n) {
     if (n != MODEL_NEVENT) return error(inst, "%s: expected %d indicators, got %zu", fn, MODEL_NEVENT, n);
     if (n == 0) return ST_OK;
     if (!g) return error(inst, "%s: null pointer", fn);
-    if (inst->mode == MODE_INIT && (validate(inst) || initial_state(inst))) return ST_ERROR;
+    if (inst->mode == MODE_INIT && (validate(inst) || initial_state(inst, fn))) return ST_ERROR;
     return event_values(inst, g);              /* n == MODEL_NEVENT: all of them, evaluated once */
 }
 
@@ -796,6 +808,9 @@ int fmu_do_step(Instance *inst, double t, double h, int *terminate, int *returne
     double target = t + h;
     if (!(target > inst->time))
         return error(inst, "%s: step size %g s is below the time resolution at t = %.17g s", fn, h, t);
+    if (inst->stop_time_defined && target > inst->stop_time + 1e-9 * fmax(1.0, fabs(inst->stop_time)))
+        return error(inst, "%s: the step to t = %.17g s passes the experiment's stop time %.17g s (%s)", fn, target,
+                     inst->stop_time, call_name(inst, F_SETUP_EXPERIMENT));
     inst->derived_valid = 0;
     if (inst->stopped) {
         if (setting_int(inst, S_TERMINATE_ON_STOP, 0)) {   /* stopped at the start */
@@ -811,16 +826,16 @@ int fmu_do_step(Instance *inst, double t, double h, int *terminate, int *returne
             return error(inst, "%s: more than %d events in one communication step at t = %.17g s (events accumulate?)",
                          fn, MAX_EVENTS_PER_STEP, inst->time);
         }
-        SolverStatus st = solver_advance(&inst->solver, target);
+        SolverStatus st = solver_advance(&inst->solver, target - inst->t_start);
         if (st == SOLVER_ERROR) {                  /* where it failed */
             inst->chart = inst->ctx.chart;
             memcpy(inst->x, inst->solver.x, sizeof inst->x);
-            inst->time = inst->last_successful_time = inst->solver.t;
+            inst->time = inst->last_successful_time = inst->t_start + inst->solver.t;
             return solver_failure(inst);
         }
         inst->chart = model_output_chart(&inst->ctx, &inst->solver);
         memcpy(inst->x, inst->solver.x_out, sizeof inst->x);
-        inst->time = inst->solver.t_out;
+        inst->time = inst->t_start + inst->solver.t_out;
         inst->derived_valid = 0;
         if (st != SOLVER_EVENT) break;
         int reset = 0;
@@ -841,7 +856,7 @@ int fmu_do_step(Instance *inst, double t, double h, int *terminate, int *returne
         }
         /* a reset (or an indicator that turned back by itself): the method restarts from here */
         inst->ctx.chart = inst->ctx.prev_chart = inst->chart;
-        solver_reset_state(&inst->solver, inst->time, inst->x);
+        solver_reset_state(&inst->solver, inst->time - inst->t_start, inst->x);
         inst->solver.h = 0.0;     /* a new initial step: the motion after an event is a new problem */
         if (!(inst->time < target)) break;
     }
@@ -875,7 +890,7 @@ int fmu_directional(Instance *inst, const unsigned *unknowns, size_t n_unknown,
     double sx[MODEL_NX] = {0}, su[MODEL_NU > 0 ? MODEL_NU : 1] = {0}, out[MODEL_NX + MODEL_NY];
     const char *fn = call_name(inst, F_DIRECTIONAL);
     if (fmu_check(inst, F_DIRECTIONAL)) return ST_ERROR;
-    if (inst->mode == MODE_INIT && initial_state(inst)) return ST_ERROR;   /* at the initial state */
+    if (inst->mode == MODE_INIT && initial_state(inst, fn)) return ST_ERROR;   /* at the initial state */
     if ((n_unknown && (!unknowns || !sens)) || (n_known && (!knowns || !seed)))
         return error(inst, "%s: null pointer", fn);
     for (size_t j = 0; j < n_known; j++) {
@@ -899,7 +914,7 @@ int fmu_adjoint(Instance *inst, const unsigned *unknowns, size_t n_unknown,
     double bar[MODEL_NX + MODEL_NY] = {0}, bx[MODEL_NX], bu[MODEL_NU > 0 ? MODEL_NU : 1];
     const char *fn = call_name(inst, F_ADJOINT);
     if (fmu_check(inst, F_ADJOINT)) return ST_ERROR;
-    if (inst->mode == MODE_INIT && initial_state(inst)) return ST_ERROR;
+    if (inst->mode == MODE_INIT && initial_state(inst, fn)) return ST_ERROR;
     if ((n_unknown && (!unknowns || !seed)) || (n_known && (!knowns || !sens)))
         return error(inst, "%s: null pointer", fn);
     for (size_t i = 0; i < n_unknown; i++) {
@@ -978,8 +993,31 @@ static int fill_state(const Instance *inst, unsigned char *buf) {
     return 0;
 }
 
+/* a state block an importer hands back for reuse must be one of this FMU's (checked by its magic, size
+ * and token words before anything is written into it) */
+static int reusable(Instance *inst, const void *reuse, const char *fn) {
+    StateReader r = {(const unsigned char *)reuse, fmu_serialized_size(), 0, 0, ""};
+    char token[8 * STATE_TOKEN_WORDS + 1] = {0};
+    if (sr_u64(&r) != STATE_MAGIC)
+        return error(inst, "%s: the state given for reuse is not an FMU state of beermat-fmi (no magic number)", fn);
+    sr_int(&r);                                                       /* the format version */
+    for (int i = 0; i < STATE_TOKEN_WORDS; i++) { uint64_t word = sr_u64(&r); memcpy(token + 8 * i, &word, 8); }
+    for (int i = 0; i < 6; i++) sr_int(&r);                           /* FMI version, interface, sizes */
+    long long total = sr_int(&r);
+    if (strcmp(token, FMU_TOKEN) != 0 || total != (long long)fmu_serialized_size())
+        return error(inst, "%s: the state given for reuse is another FMU's (%lld bytes, token %.40s); free it and "
+                     "pass NULL", fn, total, token);
+    return ST_OK;
+}
+
+static const char *serialize_name(const Instance *inst, int de) {
+    if (inst->fmi_version == 2) return de ? "fmi2DeSerializeFMUstate" : "fmi2SerializeFMUstate";
+    return de ? "fmi3DeserializeFMUState" : "fmi3SerializeFMUState";
+}
+
 void *fmu_get_state(Instance *inst, void *reuse) {
     if (fmu_check(inst, F_GET_STATE)) return NULL;
+    if (reuse && reusable(inst, reuse, call_name(inst, F_GET_STATE))) return NULL;
     unsigned char *buf = reuse ? (unsigned char *)reuse : (unsigned char *)malloc(fmu_serialized_size());
     if (!buf) { error(inst, "%s: out of memory", call_name(inst, F_GET_STATE)); return NULL; }
     if (fill_state(inst, buf)) {
@@ -1080,7 +1118,7 @@ static int read_state(Instance *inst, const unsigned char *buf, size_t size, con
         if (tmp->solver_ready) {
             OdeProblem prob = bind_problem(tmp);
             if (solver_load(&tmp->solver, &prob, &r) != 0) bad = solver_message(&tmp->solver);
-            else if (!tmp->stopped && tmp->solver.t_out != tmp->time) bad = "solver time (differs from the FMU's)";
+            else if (!tmp->stopped && tmp->t_start + tmp->solver.t_out != tmp->time) bad = "solver time (differs from the FMU's)";
         }
     }
     if (bad) {
@@ -1105,16 +1143,18 @@ int fmu_set_state(Instance *inst, const void *state) {
 
 int fmu_serialize(Instance *inst, const void *state, char *buffer, size_t size) {
     size_t need = fmu_serialized_size();
-    if (!state || !buffer) return error(inst, "SerializeFMUState: null pointer");
-    if (size < need) return error(inst, "SerializeFMUState: buffer of %zu bytes < %zu", size, need);
+    if (!state || !buffer) return error(inst, "%s: null pointer", serialize_name(inst, 0));
+    if (size < need) return error(inst, "%s: buffer of %zu bytes < %zu", serialize_name(inst, 0), size, need);
     memcpy(buffer, state, need);
     return ST_OK;
 }
 
 void *fmu_deserialize(Instance *inst, const char *buffer, size_t size, void *reuse) {
-    if (read_state(inst, (const unsigned char *)buffer, size, "DeSerializeFMUState", 0)) return NULL;
+    const char *fn = serialize_name(inst, 1);
+    if (read_state(inst, (const unsigned char *)buffer, size, fn, 0)) return NULL;
+    if (reuse && reusable(inst, reuse, fn)) return NULL;
     void *state = reuse ? reuse : malloc(size);
-    if (!state) { error(inst, "DeSerializeFMUState: out of memory"); return NULL; }
+    if (!state) { error(inst, "%s: out of memory", fn); return NULL; }
     memcpy(state, buffer, size);
     return state;
 }

@@ -38,6 +38,8 @@ struct Instance {
     /* --- identity and callbacks: not part of the FMU state --- */
     int fmi_version, cosim, logging_on, early_return_allowed;
     char name[128];
+    int stop_time_defined;      /* the experiment's stop time, as the importer set it up (not in the FMU state) */
+    double stop_time;
     LogFn log;
     void *env, *logger;
     /* --- the FMU state (saved as plain numbers by fmu_get_state) --- */
@@ -68,7 +70,7 @@ int fmu_check(Instance *inst, FmiCall call);
 int fmu_reset(Instance *inst);
 
 /* the start time (fmi2SetupExperiment / fmi3EnterInitializationMode) */
-int fmu_setup_experiment(Instance *inst, double start_time);
+int fmu_setup_experiment(Instance *inst, double start_time, int stop_time_defined, double stop_time);
 int fmu_enter_initialization(Instance *inst);
 int fmu_exit_initialization(Instance *inst);
 int fmu_terminate(Instance *inst);

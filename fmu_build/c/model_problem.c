@@ -5,19 +5,19 @@
 
 static int ctx_rhs(void *c, double t, const double *x, double *dx) {
     SolverContext *ctx = (SolverContext *)c;
-    return model_rhs(ctx->chart, t, x, ctx->u, ctx->p, dx);
+    return model_rhs(ctx->chart, ctx->t0 + t, x, ctx->u, ctx->p, dx);
 }
 
 static int ctx_jac(void *c, double t, const double *x, double *J, double *T) {
     SolverContext *ctx = (SolverContext *)c;
-    return model_jac(ctx->chart, t, x, ctx->u, ctx->p, J, T);
+    return model_jac(ctx->chart, ctx->t0 + t, x, ctx->u, ctx->p, J, T);
 }
 
 static int ctx_hook(void *c, double t, double *x) {
     SolverContext *ctx = (SolverContext *)c;
     int from = ctx->chart, r = model_chart_update(&ctx->chart, x);
     ctx->prev_chart = from;
-    if (r > 0 && ctx->on_chart_change) ctx->on_chart_change(ctx->owner, t, from, ctx->chart);
+    if (r > 0 && ctx->on_chart_change) ctx->on_chart_change(ctx->owner, ctx->t0 + t, from, ctx->chart);
     return r;
 }
 
@@ -26,7 +26,7 @@ static double ctx_event(void *c, double t, const double *x) {
     SolverContext *ctx = (SolverContext *)c;
 #if MODEL_STOP_EVENT >= 0 || MODEL_RESET_MASK
     double g[MODEL_NEVENT], low = HUGE_VAL;
-    if (model_events(ctx->chart, t, x, ctx->u, ctx->p, g, 0) != 0) return NAN;   /* the solver fails */
+    if (model_events(ctx->chart, ctx->t0 + t, x, ctx->u, ctx->p, g, 0) != 0) return NAN;   /* the solver fails */
     for (int i = 0; i < MODEL_NEVENT; i++)
         if ((i == MODEL_STOP_EVENT && ctx->stop_event) || ((MODEL_RESET_MASK >> i) & 1u)) low = fmin(low, g[i]);
     return low == HUGE_VAL ? 1.0 : low;

@@ -15,6 +15,7 @@ typedef struct {
     /* called after each chart change (may be NULL) */
     void (*on_chart_change)(void *owner, double t, int from, int to);
     void *owner;
+    double t0;              /* the experiment's start time: the solver integrates in t - t0 */
 } SolverContext;
 
 /* The problem over ctx (which must outlive it). */
