@@ -283,8 +283,8 @@ def test_the_linux_binaries_need_no_glibc_newer_than_2_17(cross_fmus, tmp_path):
                     continue
                 folder = name.split("/")[1]
                 tool = dumps["aarch64-linux" if "aarch64" in folder else "linux64"]
-                if not shutil.which(tool):
-                    pytest.skip(f"{tool} is not installed")
+                if not shutil.which(tool):                 # the cross compiler's binutils bring it
+                    (pytest.fail if cross.REQUIRED else pytest.skip)(f"{tool} is not installed")
                 binary = tmp_path / f"{model}{version}-{folder}.so"
                 binary.write_bytes(z.read(name))
                 out = subprocess.run([tool, "-T", str(binary)], capture_output=True, text=True, check=True).stdout
@@ -304,8 +304,7 @@ def test_an_installed_package_without_git_builds_with_its_sources_date(tmp_path)
     import sys
     root = Path(__file__).resolve().parents[1]
     commit = subprocess.run(["git", "-C", str(root), "log", "-1", "--format=%ct"], capture_output=True, text=True)
-    if commit.returncode != 0:
-        pytest.skip("not a git checkout")
+    assert commit.returncode == 0, "the tests run in a git checkout (CI: a fresh clone)"
     env = {k: v for k, v in os.environ.items() if k != "SOURCE_DATE_EPOCH"}
     subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "-w", str(tmp_path / "wheel"), str(root)],
                    check=True, capture_output=True, env=env)
