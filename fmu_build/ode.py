@@ -351,11 +351,7 @@ class OdeModel:
             items = [value(k) for k in range(self.n_chart)]
         else:
             items = [value] * self.n_chart
-        return [self._vector(v, what, size) for v in items]
-
-    def _vector(self, expression, what: str, size: int) -> ca.SX:
-        expr = self._scalar(expression, what, size)
-        return expr if size > 1 else expr
+        return [self._scalar(v, what, size) for v in items]
 
     def _variant(self, variant: dict) -> dict:
         options = {o.name: o for o in self.options}

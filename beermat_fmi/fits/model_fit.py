@@ -26,7 +26,7 @@ import numpy as np
 
 from beermat_fmi.fits.model_data import DataError, ModelData, noise_from_differences
 from beermat_fmi.fits.model_flight import Flight, fly, lower
-from beermat_fmi.fits.model_nlp import Round, build_round
+from beermat_fmi.fits.model_nlp import Round
 
 MAX_ROUNDS = 10
 #: rms of the noise-normalised residuals above which the fit is said to miss the data
@@ -261,7 +261,7 @@ def _fit_rounds(problem: _Problem, c: dict, starts: list, noises: list, max_iter
     flights = _flights(problem, c, starts)
     total = 0
     for round_number in range(1, MAX_ROUNDS + 1):
-        nlp: Round = build_round(problem, flights, noises, max_iter)
+        nlp = Round(problem, flights, noises, max_iter)
         solved = nlp.solve(c, starts, flights)
         total += solved["iterations"]
         fitted = _flights(problem, solved["c"], solved["starts"])

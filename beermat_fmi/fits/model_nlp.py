@@ -164,10 +164,6 @@ class Round:
                     dof=dof, iterations=int(stats["iter_count"]), event_bound=event_bound)
 
 
-def build_round(problem, flights, noises, max_iter: int) -> Round:
-    return Round(problem, flights, noises, max_iter)
-
-
 def covariance(r, J, G, free, report) -> tuple[np.ndarray, int]:
     """The Gauss-Newton covariance (scaled by RSS/dof) of the unknowns `report` (indices, all free unless held
     at a bound): the block of [[J^T J, G^T], [G, 0]]^-1 over the free unknowns, which equals the covariance of
