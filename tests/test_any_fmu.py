@@ -92,3 +92,19 @@ def test_sweep_over_a_parameter_of_a_users_fmu(user_fmus, tmp_path):
     assert float(second["final_x"]) == pytest.approx(vdp_end(2.0, 1.5)[0], abs=1e-6)
     missing = run("sweep", "--fmu", str(user_fmus["vdp"]), "--scheduler", "serial", cwd=tmp_path)
     assert missing.returncode == 2 and "this is no disk FMU: give the values to vary" in missing.stderr
+
+
+def test_a_file_that_is_no_fmu_is_named_in_one_line(tmp_path):
+    """simulate and sweep of an empty file, a non-zip and a zip without modelDescription.xml: exit 2, one line."""
+    import zipfile
+    (tmp_path / "empty.fmu").write_bytes(b"")
+    (tmp_path / "garbage.fmu").write_bytes(b"not a zip")
+    (tmp_path / "a.csv").write_text("t,x\n0,1\n")
+    with zipfile.ZipFile(tmp_path / "nomd.fmu", "w") as z:
+        z.writestr("x.txt", "hi")
+    for name, what in (("empty.fmu", "an empty file"), ("garbage.fmu", "not a zip archive"),
+                       ("a.csv", "not a zip archive"), ("nomd.fmu", "the zip archive holds no modelDescription.xml")):
+        for command in (["simulate", name], ["sweep", "--fmu", name, "--scheduler", "serial"]):
+            proc = run(*command, cwd=tmp_path)
+            assert proc.returncode == 2 and proc.stderr.count("\n") == 1, (command, proc.stderr)
+            assert f"{name} is not an FMU: {what}" in proc.stderr and "Traceback" not in proc.stderr

@@ -51,4 +51,17 @@ def fmu_path(fmu: str | Path = "full", fmi_version: int = 3, build_dir: Path | N
     path = Path(fmu)
     if not path.is_file():
         raise FileNotFoundError(f"no FMU file {str(fmu)!r}; give a .fmu path or a model: {', '.join(MODELS)}")
+    return checked_archive(path)
+
+
+def checked_archive(path: Path) -> Path:
+    """path if it is an FMU archive (a zip file holding modelDescription.xml), else ValueError saying what it is."""
+    import zipfile
+    if not zipfile.is_zipfile(path):
+        size = path.stat().st_size
+        raise ValueError(f"{path} is not an FMU: {'an empty file' if size == 0 else 'not a zip archive'} "
+                         f"({size} bytes)")
+    with zipfile.ZipFile(path) as z:
+        if "modelDescription.xml" not in z.namelist():
+            raise ValueError(f"{path} is not an FMU: the zip archive holds no modelDescription.xml")
     return path
