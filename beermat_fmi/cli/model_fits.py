@@ -61,7 +61,7 @@ def _identify_model(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(out))
         return 0
-    _print_fit(fit, intervals, out.get("fmu_check"))
+    _print_fit(fit, intervals, out["rms"], out.get("fmu_check"))
     return 0
 
 
@@ -71,7 +71,7 @@ def _interval_text(interval) -> str:
     return "  (profile interval " + " .. ".join("open" if v is None else f"{v:.6g}" for v in interval) + ")"
 
 
-def _print_fit(fit, intervals: dict, checks) -> None:
+def _print_fit(fit, intervals: dict, rms_by_column: dict, checks) -> None:
     for name, value in fit.parameters.items():
         print(f"{name:>12} = {value:.6g} +- {fit.parameter_errors[name]:.2g}" + _interval_text(intervals.get(name)))
     for i, (starts, errors) in enumerate(zip(fit.starts, fit.start_errors)):
@@ -80,7 +80,7 @@ def _print_fit(fit, intervals: dict, checks) -> None:
             print(f"{name:>12} = {value:.6g} +- {errors[name]:.2g}  start value{run}"
                   + _interval_text(intervals.get(name) if not run else None))
     rms = ", ".join(f"{n} {v[0]:.3g}" if len(v) == 1 else f"{n} {', '.join(f'{x:.3g}' for x in v)}"
-                    for n, v in fit.as_dict()["rms"].items())
+                    for n, v in rms_by_column.items())
     print(f"chi2/dof = {fit.chi2_dof:.3g} ({fit.dof} dof); rms residual: {rms}; {fit.iterations} iterations, "
           f"{fit.rounds} round(s)")
     if len(fit.names) > 1:

@@ -9,7 +9,7 @@ import math
 import numpy as np
 
 from beermat_fmi.fits import profiles
-from beermat_fmi.fits.model_fit import ModelFit, _fit_growing, _Problem
+from beermat_fmi.fits.model_fit import ModelFit, _fit_growing, _flights, _Problem
 
 
 def profile_names(fit: ModelFit) -> list[str]:
@@ -50,7 +50,6 @@ def profile_interval(fit: ModelFit, name: str, steps: int = 8, bisections: int =
 
 def _rss_without_unknowns(problem: _Problem, noises: list) -> float:
     """The RSS of the runs flown with every value known (a profile of the only fitted value)."""
-    from beermat_fmi.fits.model_fit import _flights
     rss = 0.0
     for run, flight, noise in zip(problem.runs, _flights(problem, {}, [{} for _ in problem.runs]), noises):
         for n, values in run["columns"].items():
