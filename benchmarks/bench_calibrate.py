@@ -5,15 +5,16 @@
    from c_magnus = 1, c_lever = 0.3: beermat_fmi.fits.calibrate (trust-region Gauss-Newton, forward-difference
    Jacobian through the compiled model and the inner closed-form fit) against SciPy's Nelder-Mead on chi2
    (derivative-free, xatol 1e-7, fatol 1e-8), both serial, from the same start. Equal accuracy: chi2 at
-   the two end points within 0.25 of each other and the points within 0.25 of the Gauss-Newton errors
-   (chi2 is rough at the 0.1 level: a frame enters or leaves the filmed window as the landing moves).
+   the two end points within 0.25 of each other and the points within 0.25 of the Gauss-Newton errors.
    Printed: simulated tables, seconds and chi2 of each, and the ratio. What differs besides the method:
    nothing (the same residuals and forward chain).
-2. The paper's table with the default settings (c_magnus, c_lever, c_dyn, 3-point start grid, weighted
-   and unweighted), on one process and on one per core: wall time, simulated tables, and the time of
-   one simulated table; target: under 5 minutes.
+2. The paper's table with the default settings (c_magnus, c_lever, c_dyn, c_drag0, 3-point start grid,
+   weighted and unweighted), on one process and on one per core: wall time, simulated tables, and the
+   time of one simulated table -- its inner y(t) fits searched from scratch and warm-started from a
+   nearby table's (what the calibration does within 5 % of the last table; equal results to 1e-12);
+   target: under 60 s on 2 idle cores.
 
-Run: python3 benchmarks/bench_calibrate.py   (about 5 minutes). Compare the ratios, not the seconds.
+Run: python3 benchmarks/bench_calibrate.py   (about 6 minutes). Compare the ratios, not the seconds.
 """
 
 import os
@@ -23,6 +24,7 @@ import numpy as np
 from scipy.optimize import minimize
 
 from beermat_fmi.fits import calibrate as cal
+from beermat_fmi.fits import calibration_outer as outer
 from beermat_fmi.fits.flight_tables import paper_rows
 from beermat_fmi.model import FullParameters
 
@@ -44,7 +46,7 @@ def outer_methods() -> None:
         count[0] += 1
         if np.any(q < 0):
             return 1e12
-        r = cal._residuals(cal.simulate_table(START.replace(**dict(zip(NAMES, q))), rows), rows, True)
+        r = outer._residuals(cal.simulate_table(START.replace(**dict(zip(NAMES, q))), rows), rows, True)
         return float(r @ r)
     t0 = time.perf_counter()
     nm = minimize(chi2, [START.flat()[n] for n in NAMES], method="Nelder-Mead",
@@ -66,14 +68,24 @@ def outer_methods() -> None:
 
 
 def paper_table() -> None:
-    print("2. the paper's table, default settings (3 coefficients, start grid, weighted + unweighted)")
+    print("2. the paper's table, default settings (4 coefficients, start grid, weighted + unweighted)")
     rows = paper_rows()
-    t0 = time.perf_counter()
-    reps = 3
+    q = FullParameters().replace(c_magnus=0.0, c_lever=0.82, c_dyn=0.27, c_drag0=1.1)
+    nearby = [q.replace(c_lever=0.82 * (1 + 1e-4 * k)) for k in range(1, 6)]
+    reps, cold, warm, apart = 3, [], [], 0.0
     for _ in range(reps):
-        cal.simulate_table(FullParameters().replace(c_magnus=0.3), rows)
-    one = (time.perf_counter() - t0) / reps
-    print(f"   one simulated table (11 sets, serial): {one:.2f} s")
+        t0 = time.perf_counter()
+        tables = [cal.fly_table(p, rows) for p in nearby]
+        cold.append((time.perf_counter() - t0) / len(nearby))
+        starts = {}
+        cal.fly_table(q, rows, fitted=starts)
+        t0 = time.perf_counter()
+        warmed = [cal.fly_table(p, rows, starts=starts) for p in nearby]
+        warm.append((time.perf_counter() - t0) / len(nearby))
+        apart = max(apart, max(float(np.nanmax(np.abs(a - b) / np.abs(b))) for a, b in zip(warmed, tables)))
+    t_cold, t_warm = float(np.median(cold)), float(np.median(warm))
+    print(f"   one simulated table (11 sets, serial): {t_cold:.3f} s searched from scratch, {t_warm:.3f} s warm-started "
+          f"(ratio {t_cold / t_warm:.2f}x; results apart by {apart:.1e} relative)")
     times = {}
     for workers in (1, os.cpu_count() or 1):
         t0 = time.perf_counter()
@@ -81,7 +93,7 @@ def paper_table() -> None:
         times[workers] = time.perf_counter() - t0
         n = c.weighted.evaluations + c.unweighted.evaluations
         print(f"   {workers} process(es): {times[workers]:6.1f} s, {n} tables "
-              f"(target < 300 s: {'yes' if times[workers] < 300 else 'NO'}); chi2/dof {c.weighted.chi2_dof:.3g}")
+              f"(target < 60 s: {'yes' if times[workers] < 60 else 'NO'}); chi2/dof {c.weighted.chi2_dof:.3g}")
     if len(times) > 1:
         print(f"   ratio 1 process / {max(times)} processes: {times[1] / times[max(times)]:.2f}x")
 

@@ -19,11 +19,12 @@ from .geometry import axis_frame
 from .floor import FLOOR_NOTES, declare_floor
 from .icon import icon_png
 from .parameters import Aerodynamics, Disk, Environment, InitialConditions, Torque, declare
-from .rigid_body import (INPUT_NAMES, LAMINAR_FORMS, OUTPUT_NAMES, PARAMETER_NAMES, STATE_NAMES, FullModel,
-                         Symbols, full_model, laminar_form, outputs_expression, rhs_expression)
+from .rigid_body import (EXTENSIONS, INPUT_NAMES, LAMINAR_FORMS, OUTPUT_NAMES, PARAMETER_NAMES, STATE_NAMES,
+                         FullModel, Symbols, extension_parameters, full_model, laminar_form, outputs_expression,
+                         rhs_expression)
 
-__all__ = ["model", "INPUT_NAMES", "LAMINAR_FORMS", "OUTPUT_NAMES", "PARAMETER_NAMES", "STATE_NAMES",
-           "FullModel", "Symbols", "full_model", "laminar_form"]
+__all__ = ["model", "EXTENSIONS", "INPUT_NAMES", "LAMINAR_FORMS", "OUTPUT_NAMES", "PARAMETER_NAMES", "STATE_NAMES",
+           "FullModel", "Symbols", "extension_parameters", "full_model", "laminar_form"]
 
 DESCRIPTION = ("Flying spinning thin disk: the full 12-state rigid-body model of Ostmeyer, Schuermann, Urbach, "
                "Eur. Phys. J. Plus 136, 769 (2021)")
@@ -59,11 +60,13 @@ def _declare_charts(m: OdeModel, s: Symbols, x) -> None:
                 m.chart_change(i, f, dict(zip(ca.vertsplit(x), ca.vertsplit(charts.chart_change(i, f)(x)))))
 
 
-def model(laminar: str | None = None) -> OdeModel:
+def model(laminar: str | None = None, extension: str | None = None) -> OdeModel:
     """The full model as an OdeModel (the FMU BeerMat). laminar: None for the option ``laminar`` (both
-    forms compiled, chosen in the FMU), or one of LAMINAR_FORMS for that form alone (no option)."""
+    forms compiled, chosen in the FMU), or one of LAMINAR_FORMS for that form alone (no option).
+    extension: one of rigid_body.EXTENSIONS (its parameters declared last), or None (the shipped model)."""
     forms = LAMINAR_FORMS if laminar is None else (laminar_form(laminar),)
-    m = OdeModel("BeerMat", DESCRIPTION, stop_time=2.0, step_size=0.002, charts=("x", "y", "z"),
+    extra = extension_parameters(extension)
+    m = OdeModel("BeerMat" + "".join(w.title() for w in (extension or "").split("_")), DESCRIPTION, stop_time=2.0, step_size=0.002, charts=("x", "y", "z"),
                  chart_description="coordinate chart of the angles: 0 x, 1 y, 2 z", icon=icon_png(),
                  notes=FLOOR_NOTES + " The angles use one of three charts, changed where chart_indicator falls "
                                      "through 0 (a state event) and after integrator steps.")
@@ -72,7 +75,9 @@ def model(laminar: str | None = None) -> OdeModel:
     x = ca.vertcat(*(m.state(n, 0.0, unit, text, nominal, n in STATE_OUTPUTS)
                      for n, (unit, text, nominal) in ((n, STATES[n]) for n in STATE_NAMES)))
     wind = ca.vertcat(*(m.input(f"wind_{c}", 0.0, "m/s", f"air velocity {c} (wind)") for c in "xyz"))
-    s = Symbols(x, wind, p)
+    for name, default, unit, text in EXTENSIONS.get(extension, ()):
+        p = ca.vertcat(p, m.parameter(name, default, "" if unit == "1" else unit, text, low=0.0))
+    s = Symbols(x, wind, p, extra)
     m.start(x, {k: charts.initial_state_function(k)(ic)[1] for k in range(3)})
     m.initial_chart(charts.initial_chart_function()(ic))
     for name, (unit, text) in OUTPUTS.items():

@@ -66,16 +66,17 @@ PRESETS: dict[str, Preset] = {p.name: p for p in (
            "the paper's beer mat (appendix 'Parameters used in the numerical simulation')",
            Throw(*set1_throw(), LAUNCH_HEIGHT, SET1_SOURCE)),
     Preset("beer_mat_calibrated", Disk(),
-           "the paper's beer mat with the full model's c_magnus, c_lever, c_dyn calibrated to the paper's 13 "
-           "per-flight fits ('beermat-fmi calibrate', weighted by their errors; launched flat from 0.98 m, filmed "
+           "the paper's beer mat with the full model's c_magnus, c_lever, c_dyn, c_drag0 calibrated to the paper's "
+           "13 per-flight fits ('beermat-fmi calibrate', weighted by their errors; launched flat from 0.98 m, filmed "
            "at 500 fps to the landing): c_magnus ends on its bound 0. It reproduces lambda(v0/omega0) -- "
-           "lambda0 = 11.1 +- 2.3, lambda1 = 11.5 +- 1.2 1/s against the measured 12.4 +- 1.5, 10.7 +- 0.7 -- "
-           "but not each flight (chi2/dof = 1.5e3): the full model has no counterpart of the effective theory's "
-           "c_rot term",
+           "lambda0 = 13.9 +- 1.8, lambda1 = 9.9 +- 0.8 1/s against the measured 12.4 +- 1.5, 10.7 +- 0.7 -- "
+           "but not each flight (chi2/dof = 488; t_i 4-61 % too long on 12 of 13): the full model has no "
+           "counterpart of the effective theory's c_rot term",
            Throw(*set1_throw(), LAUNCH_HEIGHT, SET1_SOURCE),
-           coefficients={"c_magnus": 0.0, "c_lever": 0.5947, "c_dyn": 0.3753},
-           coefficient_errors={"c_magnus": 0.0, "c_lever": 0.032, "c_dyn": 0.022},
-           coefficient_correlation=((1.0, 0.0, 0.0), (0.0, 1.0, -0.82), (0.0, -0.82, 1.0))),
+           coefficients={"c_magnus": 0.0, "c_lever": 0.82153, "c_dyn": 0.26606, "c_drag0": 1.09543},
+           coefficient_errors={"c_magnus": 0.0, "c_lever": 0.0282, "c_dyn": 0.0156, "c_drag0": 0.0223},
+           coefficient_correlation=((1.0, 0.0, 0.0, 0.0), (0.0, 1.0, -0.59, 0.92), (0.0, -0.59, 1.0, -0.57),
+                                    (0.0, 0.92, -0.57, 1.0))),
     Preset("playing_card", Disk(m=0.0018, r=0.042, d=0.0003),
            "poker card 63 x 88 mm, 1.8 g, 0.3 mm; r of the disk of equal area (assumption)",
            Throw(10.0, 100.0, 1.5, "a hand flick: 10 m/s, 16 turns/s, from shoulder height (assumption)")),

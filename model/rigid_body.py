@@ -57,19 +57,41 @@ def laminar_form(laminar: str) -> str:
     return laminar
 
 
+#: Optional physics, off by default (not in the shipped FMUs; `calibrate --extension`): name -> its
+#: parameters (name, default, unit, description), appended to the parameter vector.
+#: spin_torque: the effective theory's a-posteriori c_rot term made a torque of the full model, of the
+#: lift torque's form with rho r A^2 spin^2 for its pi c_lever r rho A |u|^2 (a tilt torque that grows with
+#: the spin, which the tables' spin-independent lambda at equal v0/omega0 asks for).
+EXTENSIONS = {"spin_torque": (("c_rot", 0.0, "1", "spin tilt torque -c_rot rho r A^2 spin^2 sin(alpha) (u x D)/|u|"),)}
+
+
+def extension_parameters(extension: str | None) -> tuple:
+    """The parameter names an extension adds (none for None); an unknown extension is named."""
+    if extension is None:
+        return ()
+    if extension not in EXTENSIONS:
+        raise ValueError(f"unknown model extension {extension!r}; known: {', '.join(EXTENSIONS)}")
+    return tuple(name for name, *_ in EXTENSIONS[extension])
+
+
 @dataclass(frozen=True)
 class Symbols:
-    """The CasADi symbols of the full model, created in one place."""
+    """The CasADi symbols of the full model, created in one place; ``extra``: an extension's parameters,
+    after PARAMETER_NAMES in p."""
     x: ca.SX
     wind: ca.SX
     p: ca.SX
+    extra: tuple = ()
 
     @classmethod
-    def create(cls) -> "Symbols":
+    def create(cls, extension: str | None = None) -> "Symbols":
+        extra = extension_parameters(extension)
         return cls(ca.SX.sym("x", len(STATE_NAMES)), ca.SX.sym("wind", 3),
-                   ca.SX.sym("p", len(PARAMETER_NAMES)))
+                   ca.SX.sym("p", len(PARAMETER_NAMES) + len(extra)), extra)
 
     def param(self, name: str) -> ca.SX:
+        if name in self.extra:
+            return self.p[len(PARAMETER_NAMES) + self.extra.index(name)]
         return self.p[PARAMETER_NAMES.index(name)]
 
     def state(self, name: str) -> ca.SX:
@@ -114,6 +136,9 @@ def forces_and_torques(s: Symbols, kin: dict, air: dict):
                    * air["u_perp"] * ca.cross(u, D))
     T = ca.vertcat(P("T_x"), P("T_y"), P("T_z"))
     potential_torque = ca.cross(T, D)
+    if "c_rot" in s.extra:                     # the spin_torque extension
+        lift_torque = lift_torque - (P("c_rot") * r * rho * A ** 2 * kin["spin"] ** 2 * air["sin_alpha"]
+                                     * ca.cross(u, D) / speed)
     k_lam = (P("c_vis") * eta + P("c_dyn") * speed * r * rho) * r * A
     k_skin = P("c_skin") * eta * r * A
     return dict(drag=drag, lift=lift, magnus=magnus, lift_torque=lift_torque,

@@ -123,10 +123,13 @@ def _calibrate(args: argparse.Namespace) -> int:
     from beermat_fmi.progress import bar
     rows = read_table(args.table) if args.table else None
     names = [n.strip() for n in args.coefficients.split(",") if n.strip()]
+    if args.extension and args.coefficients == ",".join(CALIBRATION_COEFFICIENTS):
+        from beermat_fmi.model.full import extension_parameters
+        names += [n for n in extension_parameters(args.extension) if n not in names]
     launch = Launch(height=args.height, theta0=math.radians(args.tilt), fps=args.fps, window=args.window)
     with bar(desc="calibrate: simulated tables", unit="table") as b:
         cal = calibrate(rows, names, launch=launch, grid_points=args.grid, workers=args.workers,
-                        profile=args.profile, progress=b.update)
+                        profile=args.profile, validate=args.validate, extension=args.extension, progress=b.update)
     out = cal.as_dict()
     if args.plot:
         from beermat_fmi.figures import write_calibration_figure
@@ -137,7 +140,7 @@ def _calibrate(args: argparse.Namespace) -> int:
         return 0
 
     def num(v, fmt):
-        return "failed" if v is None else format(v, fmt)
+        return format("failed", f">{fmt.split('.')[0]}") if v is None else format(v, fmt)
 
     def pm(err):
         return "(on its bound, held)" if err is None else f"+- {err:.2g}"
@@ -148,12 +151,13 @@ def _calibrate(args: argparse.Namespace) -> int:
         print(f"{r['fit']:>4} {r['v0_over_omega0']:6.3f}  {r['lambda']:8.3f} +- {r['lambda_err']:5.3f} "
               f"{num(r['lambda_calibrated'], '10.3f')} {num(r['lambda_default'], '8.3f')}   "
               f"{r['t_i']:7.4f} +- {r['t_i_err']:.4f} {num(r['t_i_calibrated'], '10.4f')} "
-              f"{num(r['t_i_default'], '8.4f')}")
-    print("calibrated (weighted by the table's errors; errors scaled by chi2/dof):")
+              f"{num(r['t_i_default'], '8.4f')}" + ("" if r["fitted"] else "   (left out of the fit)"))
+    print("calibrated (weighted by the table's errors; errors scaled by chi2/dof of the rows fitted):")
     for n, v in out["coefficients"].items():
         print(f"  {n:>12} = {v:.4g} {pm(out['coefficients_err'][n])}   (default "
               f"{out['default_coefficients'][n]:.4g})" + profiled(out["coefficients_interval"].get(n)))
-    print(f"  chi2/dof = {out['chi2_dof']:.3g} ({out['dof']} dof)")
+    print(f"  chi2/dof = {out['chi2_dof']:.3g} ({out['dof']} dof, {len(out['rows_fitted'])} of {len(out['sets'])} rows)"
+          + ("" if not out["rows_left_out"] else f"; {out['chi2_dof_all_rows']:.3g} with the rows left out counted"))
     u = out["unweighted"]                                 # calibrate() above runs the unweighted fit too
     print("calibrated (unweighted lambda, as the paper fitted lambda0, lambda1): "
           + ", ".join(f"{n} = {v:.4g} {pm(u['coefficients_err'][n])}" for n, v in u["coefficients"].items())
@@ -166,7 +170,24 @@ def _calibrate(args: argparse.Namespace) -> int:
                   f"lambda1 = {fit['lambda1']:6.2f} +- {fit['lambda1_err']:.2f} 1/s")
         else:
             print(f"lambda fit, {label + ':':<24} fewer than 3 flights with the closed form's shape")
+    if out["validation"]:
+        _print_validation(out["validation"])
     return 0
+
+
+def _print_validation(v: dict) -> None:
+    """The leave-one-set-out table: each row predicted by the fit without its set, pulls beside the in-sample ones."""
+    def pull(x):
+        return f"{'-':>7}" if x is None else f"{x:+7.1f}"
+    print("leave-one-set-out (each set predicted by the calibration on the other sets; pulls in the table's errors):")
+    print(f"{'fit':>4} {'lambda pred':>11} {'pull':>7} {'in-sample':>9}   {'t_i pred':>8} {'pull':>7} {'in-sample':>9}")
+    for e in v["rows"]:
+        lam, t_i = e["lambda_predicted"], e["t_i_predicted"]
+        print(f"{e['fit']:>4} {'-' if lam is None else format(lam, '.3f'):>11} {pull(e['pull_lambda'])} "
+              f"{pull(e['pull_lambda_in_sample']):>9}   {'-' if t_i is None else format(t_i, '.4f'):>8} "
+              f"{pull(e['pull_t_i'])} {pull(e['pull_t_i_in_sample']):>9}" + (f"   ({e['shape']})" if e["shape"] else ""))
+    print(f"chi2 of the {v['residuals']} predicted values: {v['chi2_predictive']:.4g} held out, "
+          f"{v['chi2_in_sample']:.4g} in sample")
 
 
 
@@ -260,6 +281,12 @@ def add_calibrate(sub) -> None:
     cal.add_argument("--profile", choices=("auto", "all", "none"), default="auto",
                      help="profile-likelihood intervals: auto (default) for coefficients on a bound or not "
                           "determined, all, or none")
+    cal.add_argument("--extension", choices=("spin_torque",),
+                     help="fly an extension of the full model (off by default; its coefficients are calibrated "
+                          "too): spin_torque, the effective theory's c_rot term made a torque (c_rot)")
+    cal.add_argument("--validate", action="store_true",
+                     help="also predict each set by the calibration on the other sets (leave-one-set-out): "
+                          "predictive pulls beside the in-sample ones (one more fit per set)")
     cal.add_argument("--plot", metavar="FILE.png", help="lambda against (v0/omega0)^2: table, default, calibrated")
     json_option(cal)
     cal.set_defaults(func=_calibrate)

@@ -224,7 +224,7 @@ def add_simulate(sub) -> None:
     sim.add_argument("--fmi-version", choices=("2", "3"), default="3", help="FMI version of the FMU (default 3)")
     sim.add_argument("--preset", help="a disk and its typical throw: m, r, d and the launch (v0 along x, the spin, "
                      "the height); beer_mat (the paper's set 1), beer_mat_calibrated (also the full model's calibrated "
-                     "c_magnus, c_lever, c_dyn: see 'calibrate'), playing_card, cd, frisbee, discus; --rpm and "
+                     "c_magnus, c_lever, c_dyn, c_drag0: see 'calibrate'), playing_card, cd, frisbee, discus; --rpm and "
                      "--set override")
     sim.add_argument("--set", action="append", metavar="NAME=VALUE", help="a parameter or start value (repeatable)")
     sim.add_argument("--stop-time", type=float, default=2.0, help="s (default 2)")

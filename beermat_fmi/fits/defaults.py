@@ -3,4 +3,4 @@
 #: the full-model coefficients `identify full` fits unless told otherwise
 FULL_FIT_COEFFICIENTS = ("c_magnus", "c_drag0", "c_dyn")
 #: the full-model coefficients `calibrate` fits unless told otherwise
-CALIBRATION_COEFFICIENTS = ("c_magnus", "c_lever", "c_dyn")
+CALIBRATION_COEFFICIENTS = ("c_magnus", "c_lever", "c_dyn", "c_drag0")

@@ -12,6 +12,8 @@ from beermat_fmi.fits.identify import paper_table
 from beermat_fmi.output_files import atomic
 
 TABLE_COLUMNS = ("fit", "set", "lambda_per_s", "lambda_err_per_s", "t_i_s", "t_i_err_s", "u_l_rpm", "u_r_rpm")
+#: optional: the rms residual of the row's closed-form fit (mm), the yardstick of the calibration's shape test
+RMS_COLUMN = "rms_residual_mm"
 
 
 class CalibrationError(ValueError):
@@ -29,6 +31,7 @@ class TableRow:
     lam_err: float
     t_i: float
     t_i_err: float
+    rms: float | None = None      # m, the rms residual of the filmed flight's closed-form fit (if given)
 
 
 def paper_rows() -> list[TableRow]:
@@ -50,17 +53,27 @@ def _row(raw: dict, line: int, source: str) -> TableRow:
     for name in ("lambda_per_s", "lambda_err_per_s", "t_i_s", "t_i_err_s"):
         if values[name] <= 0:
             raise CalibrationError(f"{source}, line {line}: {name} must be > 0, got {values[name]:g}")
+    rms = None
+    if raw.get(RMS_COLUMN) not in (None, ""):
+        try:
+            rms = float(raw[RMS_COLUMN]) / 1e3
+        except ValueError:
+            raise CalibrationError(f"{source}, line {line}: {RMS_COLUMN} must be a number, got "
+                                   f"{raw[RMS_COLUMN]!r}") from None
+        if not (math.isfinite(rms) and rms > 0):
+            raise CalibrationError(f"{source}, line {line}: {RMS_COLUMN} must be > 0, got {raw[RMS_COLUMN]!r}")
     if values["u_l_rpm"] == values["u_r_rpm"]:
         raise CalibrationError(f"{source}, line {line}: u_l_rpm = u_r_rpm throws without spin")
     if values["u_l_rpm"] == -values["u_r_rpm"]:
         raise CalibrationError(f"{source}, line {line}: u_l_rpm = -u_r_rpm throws without forward speed (v0 = 0): "
                                "no flight to fit")
     return TableRow(str(raw["fit"]), str(raw["set"]), values["u_l_rpm"], values["u_r_rpm"], values["lambda_per_s"],
-                    values["lambda_err_per_s"], values["t_i_s"], values["t_i_err_s"])
+                    values["lambda_err_per_s"], values["t_i_s"], values["t_i_err_s"], rms)
 
 
 def read_table(path: str | Path) -> list[TableRow]:
-    """A user's table: CSV with the columns TABLE_COLUMNS (the paper's fit table plus the sets' rpm)."""
+    """A user's table: CSV with the columns TABLE_COLUMNS (the paper's fit table plus the sets' rpm) and
+    optionally RMS_COLUMN."""
     path = Path(path)
     if not path.is_file():
         raise CalibrationError(f"no table file {path}")
@@ -79,11 +92,14 @@ def read_table(path: str | Path) -> list[TableRow]:
 
 
 def write_table(rows: list[TableRow], path: str | Path) -> Path:
-    """rows as a CSV table in TABLE_COLUMNS (what read_table and `calibrate --table` read)."""
+    """rows as a CSV table in TABLE_COLUMNS, and RMS_COLUMN where every row has it (what read_table and
+    `calibrate --table` read)."""
     path = Path(path)
+    with_rms = bool(rows) and all(r.rms is not None for r in rows)
     with atomic(path) as tmp, tmp.open("w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(TABLE_COLUMNS)
+        w.writerow(TABLE_COLUMNS + ((RMS_COLUMN,) if with_rms else ()))
         for r in rows:
-            w.writerow([r.fit, r.set, r.lam, r.lam_err, r.t_i, r.t_i_err, r.u_l, r.u_r])
+            w.writerow([r.fit, r.set, r.lam, r.lam_err, r.t_i, r.t_i_err, r.u_l, r.u_r]
+                       + ([f"{1e3 * r.rms:.15g}"] if with_rms else []))
     return path

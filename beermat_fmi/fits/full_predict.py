@@ -9,10 +9,14 @@ from pathlib import Path
 
 import numpy as np
 
-from beermat_fmi.fits.calibrate import DIFF_STEP, Launch, throw_fit
+from beermat_fmi.fits.calibrate import DIFF_STEP, Launch, shape_problem, throw_fit
 from beermat_fmi.fits.flight_tables import CalibrationError
 from beermat_fmi.fits.full_fit import FITTABLE
 from beermat_fmi.model import FullParameters
+
+
+#: s: a predicted flight is flown to its landing or for this long (a frisbee glides for seconds)
+PREDICTED_FLIGHT = 60.0
 
 
 @dataclass(frozen=True)
@@ -71,17 +75,20 @@ def predict_full(disk, v0: float, omega0: float, height: float, coefficients: Ca
     does, with standard errors from the coefficients' covariance (forward differences, linear propagation).
     tau is None where the flight does not have the closed form's shape."""
     params = FullParameters(disk=disk).replace(**coefficients.values)
-    launch = Launch(height=height)
+    launch = Launch(height=height, max_flight=PREDICTED_FLIGHT)
     out = {"model": "full", "coefficients": coefficients.values, "coefficients_from": coefficients.source,
            "v0": v0, "omega0": omega0, "h": height}
     fit = throw_fit(params, v0, omega0, launch)
-    if fit is None:
+    problem = ("the closed-form fit of its y(t) fails" if fit is None
+               else shape_problem(fit.lam, fit.t_i, fit.rms, launch))
+    if problem:
         return {**out, "tau": None, "tau_err": None, "lambda": None, "lambda_err": None, "t_i": None,
-                "note": "the full model's flight does not have the closed form's shape: no tau"}
+                "note": f"the full model's flight does not have the closed form's shape ({problem}): no tau"}
     grads = []
     for name, value in coefficients.values.items():
         step = 10 * DIFF_STEP * max(abs(value), 1e-2)
-        moved = throw_fit(params.replace(**{name: value + step}), v0, omega0, launch)
+        moved = throw_fit(params.replace(**{name: value + step}), v0, omega0, launch,
+                          start=(fit.tau, fit.t_i, fit.c2eps))
         grads.append(np.nan if moved is None else (moved.tau - fit.tau) / step)
     g = np.array(grads)
     var = float(g @ coefficients.covariance() @ g) if np.all(np.isfinite(g)) else math.nan

@@ -12,6 +12,7 @@ lambda1 = 10.61 instead; weighting by the per-flight errors gives 13.3, 8.1.
 from __future__ import annotations
 
 import csv
+import contextlib
 import functools
 import math
 from dataclasses import dataclass
@@ -197,12 +198,14 @@ def _fit_functions(kind: str, n: int):
     return solver, ca.Function(f"jac_{kind}", [q, p], [ca.jacobian(r, q), r])
 
 
-def _parameters(t, data, extra) -> tuple[np.ndarray, int]:
-    """The solver's parameter vector (t, data, weights, extra), padded to the bucket of len(t)."""
+def _parameters(t, data, extra, weights=None) -> tuple[np.ndarray, int]:
+    """The solver's parameter vector (t, data, weights, extra), padded to the bucket of len(t); weights
+    multiply the residuals (default 1)."""
     n = len(t)
     size = _bucket(n)
     pad = size - n
-    return np.concatenate([t, np.full(pad, t[-1]), data, np.zeros(pad), np.ones(n), np.zeros(pad), extra]), size
+    w = np.ones(n) if weights is None else np.asarray(weights, float)
+    return np.concatenate([t, np.full(pad, t[-1]), data, np.zeros(pad), w, np.zeros(pad), extra]), size
 
 
 def _scaled_covariance(J: np.ndarray, rss: float, n: int) -> np.ndarray:
@@ -217,9 +220,11 @@ def _covariance(kind: str, t, data, extra, q) -> np.ndarray:
     return _scaled_covariance(J, float(r.ravel() @ r.ravel()), len(t))
 
 
-def _least_squares(kind: str, t, data, extra, starts, lbq, ubq) -> tuple[np.ndarray, np.ndarray, float]:
-    """Minimise |model(q) - data|^2 with IPOPT from each start; (q, covariance scaled by RSS/dof, RSS)."""
-    p, size = _parameters(t, data, extra)
+def _least_squares(kind: str, t, data, extra, starts, lbq, ubq,
+                   weights=None) -> tuple[np.ndarray, np.ndarray, float]:
+    """Minimise |weights (model(q) - data)|^2 with IPOPT from each start; (q, covariance scaled by RSS/dof,
+    RSS)."""
+    p, size = _parameters(t, data, extra, weights)
     solver, jac = _fit_functions(kind, size)
     best = None
     for q0 in starts:
@@ -260,18 +265,36 @@ def y_by_projection(t: np.ndarray, y: np.ndarray, g: float = G) -> list[float]:
     return [float(tau[i, 0, 0]), float(t_i[0, j, 0]), float(c2eps[i, j])]
 
 
-def fit_flight(data, g: float = G, eps_interval: bool = True) -> FlightFit:
+def fit_flight(data, g: float = G, eps_interval: bool = True, weights=None, start=None) -> FlightFit:
     """Fit y(t) = -c2 g eps tau t_i log(1 + exp((t - tau)/t_i)) (and x(t) if present) by least squares:
     IPOPT from the best point of a grid over (tau, t_i) (y_by_projection) and from the data's late
-    straight line (y_start_values)."""
+    straight line (y_start_values). weights (per sample, in [0, 1]) multiply the y(t) residuals: the
+    calibration's last frame enters with the fraction of its frame interval flown. start (tau, t_i,
+    c2eps): IPOPT from there alone (the calibration's fit of a nearby flight, 3x faster), the grid and
+    the line where it fails or ends on a bound."""
     t, y = np.asarray(data.t, float), np.asarray(data.y, float)
     if t.size < 6:
         raise ValueError(f"{t.size} samples: at least 6 are needed to fit 3 parameters")
+    if weights is not None:
+        weights = np.asarray(weights, float)
+        if weights.shape != t.shape or not np.all((weights >= 0) & (weights <= 1)):
+            raise ValueError(f"weights: one per sample, each in [0, 1]; got shape {weights.shape}")
     lower, upper = [1e-4, 1e-5, -100.0], [10 * t[-1], 2 * t[-1], 100.0]
-    qhat, cov, rss = _least_squares("y", t, y, [g], [y_by_projection(t, y, g), list(y_start_values(t, y))],
-                                    lower, upper)
-    at_bounds = tuple(name for name, q, lo, hi in zip(("tau", "t_i", "c2eps"), qhat, lower, upper)
-                      if min(abs(q - lo), abs(hi - q)) <= 1e-6 * max(abs(lo), abs(hi), 1.0))
+
+    def on_bounds(q):
+        return tuple(name for name, v, lo, hi in zip(("tau", "t_i", "c2eps"), q, lower, upper)
+                     if min(abs(v - lo), abs(hi - v)) <= 1e-6 * max(abs(lo), abs(hi), 1.0))
+    found = None
+    if start is not None and all(lo < v < hi for v, lo, hi in zip(start, lower, upper)):
+        with contextlib.suppress(RuntimeError):
+            found = _least_squares("y", t, y, [g], [list(map(float, start))], lower, upper, weights)
+        if found is not None and on_bounds(found[0]):
+            found = None
+    if found is None:
+        found = _least_squares("y", t, y, [g], [y_by_projection(t, y, g), list(y_start_values(t, y))],
+                               lower, upper, weights)
+    qhat, cov, rss = found
+    at_bounds = on_bounds(qhat)
     dof = t.size - 3
     err = np.sqrt(np.maximum(np.diag(cov), 0))
     tau_x = tau_x_err = None

@@ -18,12 +18,13 @@ from beermat_fmi.runtime.native import full_native
 def fly(params: FullParameters, t_end: float, initial: InitialConditions | tuple | None = None, *,
         method: str = "auto", rtol: float = 1e-6, atol: float = 1e-9, t_eval=None,
         floor: bool = False, laminar: str = "invariant", wind=(0.0, 0.0, 0.0),
-        log_steps: int = 0) -> Flight:
+        log_steps: int = 0, extension: str | None = None, extra: dict | None = None) -> Flight:
     """Fly the full model to t_end (s) or, with ``floor``, to the landing (z = 0).
 
     Samples at ``t_eval`` (default 2 ms apart, the paper's 500 fps) come from
     the solver's dense output, as in the Co-Simulation FMU. Stats and (with
-    ``log_steps``) the accepted steps are in ``flight.native``.
+    ``log_steps``) the accepted steps are in ``flight.native``. extension: one of
+    ``model.full.EXTENSIONS``, its parameters' values in ``extra`` (name -> value; default theirs).
     """
     if not (math.isfinite(t_end) and t_end > 0):
         raise ValueError(f"t_end must be a positive finite time in s, got {t_end!r}")
@@ -31,8 +32,17 @@ def fly(params: FullParameters, t_end: float, initial: InitialConditions | tuple
     chart, x0 = initial_state(initial) if isinstance(initial, InitialConditions) else initial
     t_eval = np.arange(int(round(t_end / 0.002)) + 1) * 0.002 if t_eval is None else np.asarray(t_eval, float)
     t_out = t_eval[t_eval > 0]
-    lib = full_native(laminar)
-    res = lib.integrate(x0, params.vector(), t_out, u=wind, chart=chart, method=method, rtol=rtol,
+    lib = full_native(laminar, extension)
+    p = list(params.vector())
+    if extension is not None:
+        from beermat_fmi.model.full import EXTENSIONS
+        values = dict(extra or {})
+        p += [float(values.pop(name, default)) for name, default, *_ in EXTENSIONS[extension]]
+        if values:
+            raise ValueError(f"{', '.join(values)}: not parameters of the extension {extension}")
+    elif extra:
+        raise ValueError(f"{', '.join(extra)}: parameters of an extension, but no extension given")
+    res = lib.integrate(x0, p, t_out, u=wind, chart=chart, method=method, rtol=rtol,
                        atol=atol, stop_at_event=floor, log_steps=log_steps)
     t = np.concatenate([[0.0], res.t]) if t_eval.size and t_eval[0] == 0 else res.t
     X = np.vstack([x0, res.x]) if t.size > res.t.size else res.x

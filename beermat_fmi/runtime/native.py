@@ -218,9 +218,12 @@ def native_model(key: str, make_spec: Callable[[], codegen.ModelSpec]) -> Native
         return lib
 
 
-def full_native(laminar: str = "invariant") -> NativeModel:
-    """The full model with the embedded solvers."""
+def full_native(laminar: str = "invariant", extension: str | None = None) -> NativeModel:
+    """The full model with the embedded solvers (with an extension of model.full.EXTENSIONS: its
+    parameters after FullParameters' in p)."""
     from beermat_fmi.model import full
     full.laminar_form(laminar)
-    return native_model(f"BeerMat-{laminar}", lambda: full.model(laminar).spec())
+    full.extension_parameters(extension)
+    key = f"BeerMat-{laminar}" + (f"-{extension}" if extension else "")
+    return native_model(key, lambda: full.model(laminar, extension).spec())
 
