@@ -6,9 +6,22 @@ load_model ('path/file.py:function' or 'package.module:function'). This package 
 the disk models of beermat_fmi.model are OdeModel descriptions like any user's.
 """
 
-from .fmu import BuildError, build_fmu, build_fmus, load_interface
-from .interface import FmuInterface, Variable
-from .ode import OdeModel, load_model
+import importlib
+
+#: the public API, each name imported from its module on first use (PEP 562): a command that only finds
+#: or compiles FMUs (the compiler, the platforms) does not import CasADi
+_LAZY = {"OdeModel": "ode", "load_model": "ode", "build_fmus": "fmu", "build_fmu": "fmu", "load_interface": "fmu",
+         "BuildError": "fmu", "FmuInterface": "interface", "Variable": "interface"}
 
 __all__ = ["OdeModel", "build_fmus", "build_fmu", "load_model", "load_interface", "FmuInterface", "Variable",
            "BuildError"]
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        return getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(list(globals()) + list(_LAZY))
