@@ -143,12 +143,12 @@ def test_the_flat_layouts_module_names_still_import_the_same_modules():
 
 @pytest.mark.parametrize("module", ["beermat_fmi.runtime.simulate", "beermat_fmi.runtime.fmu_files",
                                     "beermat_fmi.fmu_build", "beermat_fmi.cli"])
-def test_running_fmus_does_not_import_casadi(module):
-    """Running an FMU through FMPy needs no CasADi: these import without it (a fresh interpreter), and the
-    builder's public names still resolve on first use."""
+def test_running_fmus_does_not_import_casadi(module, tmp_path):
+    """Running an FMU through FMPy needs no CasADi: these import without it (a fresh interpreter, outside
+    the source tree: the installed package), and the builder's public names still resolve on first use."""
     import subprocess
     import sys
     code = (f"import sys, {module}; assert 'casadi' not in sys.modules, 'casadi imported'; "
             "from beermat_fmi.fmu_build import OdeModel, build_fmu, FmuInterface; assert 'casadi' in sys.modules")
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
