@@ -128,10 +128,10 @@ def shape_problem(lam: float, t_i: float, rms: float, launch: Launch, table_rms:
 
 def _split(flat: dict) -> tuple[FullParameters, str | None, dict]:
     """(FullParameters, the extension, its parameters' values) of a flat dict of parameter values."""
-    from beermat_fmi.model.full import EXTENSIONS
+    from beermat_fmi.model.full import EXTENSIONS, extension_parameters
     names = set(FullParameters.names())
     extra = {n: v for n, v in flat.items() if n not in names}
-    extension = next((e for e, ps in EXTENSIONS.items() if set(extra) <= {p[0] for p in ps}), None) if extra else None
+    extension = next((e for e in EXTENSIONS if set(extra) <= set(extension_parameters(e))), None) if extra else None
     return FullParameters().replace(**{n: v for n, v in flat.items() if n in names}), extension, extra
 
 
