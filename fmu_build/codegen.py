@@ -64,6 +64,7 @@ class ModelSpec:
     output_names: tuple = ()
     resets: dict = field(default_factory=dict)
     extra: list = field(default_factory=list)   # further Functions to generate (FMI derivatives)
+    nominals: tuple = ()                        # each state's typical size (> 0; empty: all 1)
 
     def __post_init__(self):
         bad = [i for i in self.resets if not 0 <= i < self.n_event or i in (self.stop_event, self.chart_event)]
@@ -378,6 +379,8 @@ def generate(spec: ModelSpec, out_dir: Path) -> list[Path]:
               _chart_update_c(spec)]
     glue.append(f"const int model_jac_active[{max(len(active), 1)}] = {{{', '.join(map(str, active)) or '0'}}};\n")
     glue.append(f"const int model_n_jac_active = {len(active)};\n")
+    nominals = spec.nominals or (1.0,) * spec.n_x
+    glue.append(f"const double model_nominals[{spec.n_x}] = {{{', '.join(repr(float(v)) for v in nominals)}}};\n")
     model_c = out_dir / f"{ident}_model.c"
     model_c.write_text("".join(glue))
     write_namespace(out_dir, ident, [model_c, *(C_DIR / n for n in INTERNAL_C)])

@@ -141,7 +141,6 @@ def _fmu_header(itf: FmuInterface) -> str:
 #define FMU_NIC {len(itf.ic_names)}
 #define FMU_TOKEN "{token(itf)}"
 extern const FmuVar fmu_vars[FMU_NVARS];
-extern const double fmu_nominals[MODEL_NX];
 extern const int fmu_state_output_index[MODEL_NX];
 extern const int fmu_setting_vr[FMU_N_SETTINGS];
 int fmu_model_initial_state(const double *ic, const double *p, int *chart, double *x);
@@ -178,7 +177,6 @@ def _fmu_c(itf: FmuInterface, dd, ad, od, init) -> tuple[str, str]:
     spec = itf.spec
     rows, option_arrays = _variable_table(itf)
     state_out = [spec.output_names.index(n) if n in spec.output_names else -1 for n in spec.state_names]
-    nominals = [v.nominal or 1.0 for v in itf.by_kind("state")]
     codes = {v.index: vr for vr, v in enumerate(itf.variables) if v.kind == "setting"}
     setting_vr = [codes.get(code, -1) for code in range(len(SETTINGS))]
     cases_dd = "".join(f"    case {k}: return call_{f.name()}(arg, res);\n" for k, f in enumerate(dd))
@@ -195,7 +193,6 @@ def _fmu_c(itf: FmuInterface, dd, ad, od, init) -> tuple[str, str]:
 const FmuVar fmu_vars[FMU_NVARS] = {{
 {chr(10).join(rows)}
 }};
-const double fmu_nominals[MODEL_NX] = {{{", ".join(_c_number(n) for n in nominals)}}};
 const int fmu_state_output_index[MODEL_NX] = {{{", ".join(map(str, state_out))}}};
 const int fmu_setting_vr[FMU_N_SETTINGS] = {{{", ".join(map(str, setting_vr))}}};   /* by setting code */
 {_initial_state_c(init)}

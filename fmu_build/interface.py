@@ -107,9 +107,9 @@ def solver_settings() -> list[Variable]:
                  f"{r_hi:g}; an importer's tolerance sets it unless it is set explicitly)",
                  low=r_lo, high=r_hi),
         _setting("atol", "Float64", DEFAULT_ATOL, f"absolute tolerance of the Co-Simulation solver ({a_lo:g} .. "
-                 f"{a_hi:g}, in the units of each state)", low=a_lo, high=a_hi),
-        _setting("solver", "String", "auto", "Co-Simulation solver: auto (DOPRI54, switching to ROW23 when stiff, "
-                 "to RODAS4 when stiff and rtol < 1e-5), ROW23, DOPRI54 or RODAS4", options=SOLVER_METHODS)]
+                 f"{a_hi:g}; state i's absolute tolerance is atol times its nominal)", low=a_lo, high=a_hi),
+        _setting("solver", "String", "auto", "Co-Simulation solver: auto (DOPRI54, switching to RODAS4 when stiff, to ROW23 "
+                 "when stiff and rtol >= 1e-2), ROW23, DOPRI54 or RODAS4", options=SOLVER_METHODS)]
 
 
 def statistic_variables() -> list[Variable]:

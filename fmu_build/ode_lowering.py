@@ -122,7 +122,8 @@ def model_spec(m) -> ModelSpec:
                      stop_event=stop_event, chart_next=chart_next, chart_change=chart_change,
                      chart_event=len(m.events) if m.rule else None, resets=resets,
                      variant_params=tuple((n_param + j, len(o.values)) for j, o in enumerate(m.options)),
-                     state_names=tuple(e.name for e in m.states), output_names=output_names)
+                     state_names=tuple(e.name for e in m.states), output_names=output_names,
+                     nominals=tuple(e.nominal or 1.0 for e in m.states))
 
 
 def _initial_functions(m):

@@ -1,5 +1,6 @@
 """The disk FMUs, built from their OdeModel descriptions, fly the trajectories of the FMUs as they were
-assembled by hand before (tests/data/disk_reference_trajectories.csv, made at commit 8521eac by FMPy):
+assembled by hand before (tests/data/disk_reference_trajectories.csv, made at commit 8521eac by FMPy; its
+Co-Simulation rows flown again when the embedded solvers began to weigh atol by the nominals, see its header):
 the same variables, value references, units and start values, and the same flights to 1e-12 m."""
 
 import csv

@@ -35,8 +35,8 @@ def test_relative_tolerance_reaches_cvode_and_the_embedded_solver(build_dir):
     assert distance(interface="me") > 1e-6                     # CVode at the DefaultExperiment's 1e-4
     assert distance(interface="me", relative_tolerance=1e-9) < 5e-9
     assert distance(interface="cs") > 5e-8
-    assert distance(interface="cs", relative_tolerance=1e-9) < 1e-9
-    assert distance(output_times=times, relative_tolerance=1e-9) < 1e-9
+    assert distance(interface="cs", relative_tolerance=1e-9) < 2e-9   # atol keeps its 1e-7 (times each nominal)
+    assert distance(output_times=times, relative_tolerance=1e-9) < 2e-9
     assert distance(interface="cs", relative_tolerance=1e-9, values={"rtol": 1e-4}) > 5e-8   # rtol set: it wins
     from beermat_fmi.runtime.simulate import SimulationError
     with pytest.raises(SimulationError, match=r"FMPy's CVode failed in Model Exchange: At t = 0\.\d+, mxstep steps "
@@ -53,7 +53,7 @@ def test_model_exchange_changes_chart_where_the_importer_locates_the_crossing(bu
     step, so 2 ms and 20 ms steps fly the same flight as SciPy's (its own event location). The rule kept
     the chart at the root where the indicator is exactly 0.0 and changed it at the next communication
     point: 2 cm and 3.7 degrees apart after 1 s at 20 ms. Co-Simulation changes chart after the embedded
-    solver's step past the boundary (not located): 1.4 mm off within the second."""
+    solver's step past the boundary (not located): 5.9 mm off within the second."""
     import re
     import numpy as np
     from beermat_fmi.model import InitialConditions
@@ -75,7 +75,7 @@ def test_model_exchange_changes_chart_where_the_importer_locates_the_crossing(bu
     cs = simulate("full", relative_tolerance=1e-10, stop_time=1.0, output_interval=0.02,
                   values={**start, "laminar": "paper", "floor": False}, outputs=["x", "y", "z"])
     off = np.max(np.abs(np.stack([cs[c] for c in "xyz"], 1) - reference.position))
-    assert off == pytest.approx(1.4e-3, rel=0.15)   # the README's number: CS changes chart after its step
+    assert off == pytest.approx(5.9e-3, rel=0.15)   # docs/fmus.md's number: CS changes chart after its step
 
 
 @pytest.mark.slow

@@ -215,15 +215,19 @@ def test_rodas4_matches_radau_on_stiff_problems_with_fewer_steps_than_row23():
 STIFF = dict(c_dyn=2e4)      # the full model's stiff variant: laminar rate ~4e5 /s
 
 
-def test_auto_takes_rodas4_when_stiff_and_tight_and_row23_when_loose():
+def test_auto_takes_rodas4_when_stiff_and_row23_only_when_very_loose():
+    """RODAS4 wins by work-precision on the stiff variant from rtol 1e-2 down (docs/solvers.md); ROW23 only
+    above; auto starts stiff here (DOPRI54's first step would lie outside its stability region)."""
     from beermat_fmi.fmu_build.shared_lists import SOLVER_METHODS
     from beermat_fmi.runtime.integrate import fly
     from beermat_fmi.model import FullParameters
     rodas, row = SOLVER_METHODS.index("RODAS4"), SOLVER_METHODS.index("ROW23")
-    methods = {rtol: set(fly(FullParameters().replace(**STIFF), 0.3, rtol=rtol, atol=rtol * 1e-3,
-                             log_steps=10 ** 5).native.step_method) for rtol in (1e-8, 1e-4)}
-    assert rodas in methods[1e-8] and row not in methods[1e-8]
-    assert row in methods[1e-4] and rodas not in methods[1e-4]
+    logs = {rtol: fly(FullParameters().replace(**STIFF), 0.3, rtol=rtol, atol=rtol * 1e-3, log_steps=10 ** 5).native
+            for rtol in (1e-8, 1e-4, 3e-2)}
+    methods = {rtol: set(native.step_method) for rtol, native in logs.items()}
+    assert methods[1e-8] == methods[1e-4] == {rodas}
+    assert methods[3e-2] == {row}
+    assert all(native.step_method[0] != SOLVER_METHODS.index("DOPRI54") for native in logs.values())
 
 
 @pytest.mark.parametrize("solver", ["auto", "RODAS4"])

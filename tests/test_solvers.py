@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
+from beermat_fmi.fmu_build.shared_lists import SOLVER_METHODS
 from beermat_fmi.runtime.integrate import fly
 from beermat_fmi.model import FullParameters, InitialConditions
 from beermat_fmi.model.scipy_flight import fly_scipy
@@ -59,12 +60,14 @@ def test_van_der_pol_stiff():
         assert r.x[-1][0] == pytest.approx(ref.y[0, -1], rel=1e-4), m
     auto = runs["auto"]
     assert auto.stats["steps"] * 50 < runs["DOPRI54"].stats["steps"]
-    # switch points: auto leaves ROW23 for the fast jumps of y1 (where |y2| is large) and returns
+    # switch points: auto starts stiff (at x = 2 the slow manifold: DOPRI54's first step would lie outside
+    # its stability region), leaves the Rosenbrock method for the fast jumps of y1 (where |y2| is large)
+    # and returns
     switch_t = auto.step_t[np.nonzero(np.diff(auto.step_method))[0]]
-    assert auto.step_method[0] == 2 and len(switch_t) >= 5
+    assert auto.step_method[0] == SOLVER_METHODS.index("RODAS4") and len(switch_t) >= 5
     jumps = [t for t in np.linspace(1, 3000, 300000) if abs(ref.sol(t)[1]) > 10]
     jump_starts = [jumps[0]] + [b for a, b in zip(jumps, jumps[1:]) if b - a > 1]
-    to_dopri = switch_t[1::2]
+    to_dopri = switch_t[0::2]
     for tj in jump_starts:       # a DOPRI54 phase starts at each jump (period 1614 s; within 5 s)
         assert np.min(np.abs(to_dopri - tj)) < 5.0
     assert len(to_dopri) == len(jump_starts)

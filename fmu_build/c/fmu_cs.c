@@ -55,7 +55,7 @@ static int solver_failure(Instance *inst) {
         int fastest = 0;
         double worst = -1;
         for (int i = 0; i < MODEL_NX; i++) {
-            double scale = inst->solver.atol + inst->solver.rtol * fabs(inst->x[i]);
+            double scale = inst->solver.abstol[i] + inst->solver.rtol * fabs(inst->x[i]);
             double rate = fabs(dx[i]) / scale;
             if (!(rate <= worst)) { worst = rate; fastest = i; }
         }

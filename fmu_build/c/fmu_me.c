@@ -65,7 +65,7 @@ int fmu_get_nominals(Instance *inst, double *nominals, size_t n) {
     if (fmu_check(inst, F_GET_NOMINALS)) return ST_ERROR;
     if (n != MODEL_NX) return fmu_error(inst, "%s: expected %d, got %zu", fn, MODEL_NX, n);
     if (!nominals) return fmu_error(inst, "%s: null pointer", fn);
-    memcpy(nominals, fmu_nominals, sizeof(double) * MODEL_NX);
+    memcpy(nominals, model_nominals, sizeof(double) * MODEL_NX);
     return ST_OK;
 }
 

@@ -38,5 +38,7 @@ int model_chart_update(int *chart, double *x);
 /* columns of J that may be non-zero */
 extern const int model_jac_active[];
 extern const int model_n_jac_active;
+/* each state's typical size (> 0): scales the embedded solvers' absolute tolerance */
+extern const double model_nominals[MODEL_NX];
 
 #endif

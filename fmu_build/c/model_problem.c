@@ -67,7 +67,8 @@ static double ctx_event(void *c, double t, const double *x) {
 OdeProblem model_problem(SolverContext *ctx) {
     OdeProblem prob = {MODEL_NX, ctx, ctx_rhs, ctx_jac, model_jac_active, model_n_jac_active,
                        MODEL_NCHART > 1 ? ctx_hook : 0,
-                       ((ctx->stop_event && MODEL_STOP_EVENT >= 0) || MODEL_RESET_MASK) ? ctx_event : 0};
+                       ((ctx->stop_event && MODEL_STOP_EVENT >= 0) || MODEL_RESET_MASK) ? ctx_event : 0,
+                       model_nominals};
     return prob;
 }
 

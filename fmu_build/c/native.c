@@ -1,8 +1,6 @@
 /* The Python toolkit's entry point into the embedded solvers (loaded with ctypes).
  * Same solver.c and generated model code as the Co-Simulation FMUs. */
-#define _POSIX_C_SOURCE 199309L
 #include <math.h>
-#include <time.h>
 #include <stdio.h>
 #include <string.h>
 
@@ -10,11 +8,7 @@
 #include "model_problem.h"
 #include "solver.h"
 
-#if defined(_WIN32)
-#define BM_EXPORT __declspec(dllexport)
-#else
-#define BM_EXPORT __attribute__((visibility("default")))
-#endif
+#include "native.h"
 
 BM_EXPORT int bm_sizes(int *sizes) {
     sizes[0] = MODEL_NX; sizes[1] = MODEL_NU; sizes[2] = MODEL_NP;
@@ -75,31 +69,6 @@ BM_EXPORT int bm_simulate(int method, double rtol, double atol, double h_fixed,
     return rows;
 }
 
-static double now(void) {
-    struct timespec ts;
-    clock_gettime(CLOCK_MONOTONIC, &ts);
-    return ts.tv_sec + 1e-9 * ts.tv_nsec;
-}
-
-/* Benchmark support: seconds per flight from t0 to t_end (repeated in C, no Python in
- * the loop), with the solver's statistics of one flight; -1 on failure. */
-BM_EXPORT double bm_time_flight(int repeats, int method, double rtol, double atol, int chart,
-                                const double *x0, const double *u, const double *p, double t_end,
-                                int stop_at_event, double *x_end, long *stats) {
-    Solver solver, *s = &solver;
-    double start = now();
-    for (int r = 0; r < repeats; r++) {
-        SolverContext ctx = {chart, chart, u, p, stop_at_event, 0, 0, 0.0, 0, 0, 0.0};
-        OdeProblem prob = model_problem(&ctx);
-        if (solver_init(s, &prob, method, rtol, atol, 0.0, 0.0, x0) != 0) return -1;
-        if (solver_advance(s, t_end) == SOLVER_ERROR) return -1;
-    }
-    double elapsed = (now() - start) / repeats;
-    memcpy(x_end, s->x_out, sizeof(double) * MODEL_NX);
-    for (int i = 0; i < SOLVER_N_STATS; i++) stats[i] = s->stats[i];
-    return elapsed;
-}
-
 /* One attempted step of size h from (t0, x0) with fixed step h (no error control): the new
  * state y1 and the method's error estimate err (both NX); 0, or -1 with msg. For tests of the
  * methods' stability functions and error estimates. */
@@ -116,17 +85,4 @@ BM_EXPORT int bm_one_step(int method, double h, double t0, int chart, const doub
     memcpy(y1, s->x, sizeof(double) * MODEL_NX);
     memcpy(err, s->err, sizeof(double) * MODEL_NX);
     return 0;
-}
-
-/* seconds per call of the right-hand side (times[0]) and of the Jacobian (times[1]) */
-BM_EXPORT int bm_time_functions(int repeats, int chart, const double *x, const double *u, const double *p,
-                                double *times) {
-    double dx[MODEL_NX], J[MODEL_NX * MODEL_NX], T[MODEL_NX], sink = 0;
-    double start = now();
-    for (int r = 0; r < repeats; r++) { model_rhs(chart, 0.0, x, u, p, dx); sink += dx[0]; }
-    times[0] = (now() - start) / repeats;
-    start = now();
-    for (int r = 0; r < repeats; r++) { model_jac(chart, 0.0, x, u, p, J, T); sink += J[0]; }
-    times[1] = (now() - start) / repeats;
-    return sink == sink ? 0 : 1;
 }

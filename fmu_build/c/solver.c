@@ -8,8 +8,9 @@
 #include <stdio.h>
 #include <string.h>
 
-/* auto switches to RODAS4 (not ROW23) below this rtol */
-#define RODAS_RTOL 1e-5
+/* auto switches to RODAS4 (not ROW23) below this rtol: ROW23 wins by work-precision only at
+ * tolerances this loose (see docs/solvers.md) */
+#define RODAS_RTOL 1e-2
 /* a Rosenbrock method goes back to DOPRI54 after ROW_RELAX_CHECKS checks in a row (one every
  * ROW_CHECK_EVERY steps) find h rho(J) below ROW_RELAX_HRHO */
 #define ROW_CHECK_EVERY 10
@@ -23,6 +24,14 @@
 /* octaves of a step's dense output searched for the near side after starting on the far side */
 #define EVENT_SCAN_OCTAVES 40
 
+/* the PI controller's memory: the last accepted error norm (at least FACOLD_MIN) and its logarithm */
+#define FACOLD_MIN 1e-4
+#define LOG_FACOLD_MIN (-9.210340371976184)   /* log(FACOLD_MIN) */
+static void set_facold(Solver *s, double facold, double log_facold) {
+    s->facold = facold > FACOLD_MIN ? facold : FACOLD_MIN;
+    s->log_facold = facold > FACOLD_MIN ? log_facold : LOG_FACOLD_MIN;
+}
+
 static int fail(Solver *s, const char *what) {
     snprintf(s->msg, sizeof s->msg, "%s at t = %.17g s", what, s->t);
     return -1;
@@ -33,6 +42,16 @@ const char *solver_message(const Solver *s) { return s->msg; }
 const char *solver_method_name(int method) {
     static const char *const names[SOLVER_N_METHODS] = SOLVER_METHOD_NAMES;
     return (method >= 0 && method < SOLVER_N_METHODS) ? names[method] : "unknown";
+}
+
+/* the absolute tolerance of each state: atol scaled by its nominal; 0, or -1 if a nominal is not > 0 */
+static int scale_tolerances(Solver *s) {
+    for (int i = 0; i < s->prob.n; i++) {
+        double nominal = s->prob.nominal ? s->prob.nominal[i] : 1.0;
+        if (!(nominal > 0) || !isfinite(nominal)) return -1;
+        s->abstol[i] = s->atol * nominal;
+    }
+    return 0;
 }
 
 static void partition_active(Solver *s) {
@@ -53,8 +72,9 @@ void solver_reset_state(Solver *s, double t, const double *x) {
     memcpy(s->x_out, x, sizeof(double) * s->prob.n);
     s->f0_valid = s->J_valid = s->W_valid = 0;
     s->last_rejected = 0;
-    s->facold = 1e-4;
+    set_facold(s, FACOLD_MIN, LOG_FACOLD_MIN);
     s->dense_method = -1;
+    s->dense_pending = 0;
     s->dense_rebased = s->out_rebased = s->event_pending = 0;
     s->g_prev = s->prob.event ? s->prob.event(s->prob.ctx, t, x) : 0.0;
 }
@@ -80,6 +100,7 @@ int solver_init(Solver *s, const OdeProblem *prob, SolverMethod method,
     s->stiff_method = rtol < RODAS_RTOL ? SOLVER_RODAS4 : SOLVER_ROW23;
     s->rtol = rtol;
     s->atol = atol;
+    if (scale_tolerances(s)) return fail(s, "a state's nominal is not > 0");
     s->h_fixed = h_fixed;
     s->max_steps = 10000000L;
     s->h = 0;
@@ -93,7 +114,7 @@ static int initial_step(Solver *s, int order, double *h_out) {
     int n = s->prob.n;
     double d0 = 0, d1 = 0, d2 = 0;
     for (int i = 0; i < n; i++) {
-        double sk = s->atol + s->rtol * fabs(s->x[i]);
+        double sk = s->abstol[i] + s->rtol * fabs(s->x[i]);
         d0 += (s->x[i] / sk) * (s->x[i] / sk);
         d1 += (s->f0[i] / sk) * (s->f0[i] / sk);
     }
@@ -105,7 +126,7 @@ static int initial_step(Solver *s, int order, double *h_out) {
     if (r < 0) return -1;
     if (r == 0) {
         for (int i = 0; i < n; i++) {
-            double sk = s->atol + s->rtol * fabs(s->x[i]);
+            double sk = s->abstol[i] + s->rtol * fabs(s->x[i]);
             double q = (s->k[1][i] - s->f0[i]) / sk;
             d2 += q * q;
         }
@@ -186,7 +207,8 @@ static void set_output(Solver *s, double t, const double *x, int rebased) {
 static double err_norm(const Solver *s, const double *e, const double *y0, const double *y1) {
     double sum = 0;
     for (int i = 0; i < s->prob.n; i++) {
-        double sk = s->atol + s->rtol * fmax(fabs(y0[i]), fabs(y1[i]));
+        double a = fabs(y0[i]), b = fabs(y1[i]);     /* finite: no fmax call needed */
+        double sk = s->abstol[i] + s->rtol * (a > b ? a : b);
         double q = e[i] / sk;
         sum += q * q;
     }
@@ -197,29 +219,53 @@ static double err_norm(const Solver *s, const double *e, const double *y0, const
  * error norm err is accepted, 0 if not; *h_new is the next proposal. Fixed steps are always taken. */
 static int control(Solver *s, const Method *m, double h, double err, double *h_new) {
     if (s->h_fixed > 0) { *h_new = s->h_fixed; return 1; }
-    double fac11 = pow(err, 1.0 / (m->error_order + 1) - m->beta * 0.75);
+    /* err^alpha / facold^beta as one exponential (log facold kept from the last accepted step) */
+    double alpha = 1.0 / (m->error_order + 1) - m->beta * 0.75, log_err = log(err);
     if (err > 1.0) {
-        *h_new = h / fmin(m->q_reject_max, fac11 / m->safety);
+        *h_new = h / fmin(m->q_reject_max, exp(alpha * log_err) / m->safety);
         return 0;
     }
-    double q = m->beta > 0 ? fac11 / pow(s->facold, m->beta) : fac11;
+    double q = exp(m->beta > 0 ? alpha * log_err - m->beta * s->log_facold : alpha * log_err);
     *h_new = h / fmax(m->q_min, fmin(m->q_max, q / m->safety));
-    if (m->beta > 0) s->facold = fmax(err, 1e-4);
+    if (m->beta > 0) set_facold(s, err, log_err);
     return 1;
 }
 
-int solver_dense(const Solver *s, double t, double *x) {
+/* the last accepted step's dense output made whole (its stages are still in the work arrays) */
+static void complete_dense(Solver *s) {
+    if (!s->dense_pending) return;
+    solver_methods[s->dense_method].complete_dense(s, s->cont);
+    s->dense_pending = 0;
+}
+
+int solver_dense(Solver *s, double t, double *x) {
     if (s->dense_method < 0) {
         if (t == s->t) { memcpy(x, s->x, sizeof(double) * s->prob.n); return 0; }
         return -1;
     }
+    complete_dense(s);
     solver_methods[s->dense_method].dense(s, (t - s->t_prev) / s->h_prev, x);
     return 0;
 }
 
+
 static int underflow(Solver *s, double h, double h_min) {
     snprintf(s->msg, sizeof s->msg, "step size underflow (h = %.3g s < %.3g s) at t = %.17g s", h, h_min, s->t);
     return -1;
+}
+
+/* AUTO at its first step: if DOPRI54's first step (Hairer's estimate, from accuracy alone) would lie
+ * outside its stability region (h rho(J) above STIFF_HRHO), start with the Rosenbrock method instead of
+ * finding out over STIFF_STEPS steps. 1 switched, 0 not, -1 the Jacobian failed. */
+static int stiff_at_start(Solver *s) {
+    if (s->method != SOLVER_AUTO || s->current != SOLVER_DOPRI54 || s->stats[STAT_STEPS] > 0) return 0;
+    int r = solver_jacobian(s);
+    if (r < 0) return -1;
+    if (r > 0 || !(s->h * solver_spectral_radius(s) > STIFF_HRHO)) return 0;
+    s->current = s->stiff_method;
+    s->stiff_count = s->nonstiff_count = s->row_checks_ok = 0;
+    s->stats[STAT_NSWITCH]++;
+    return 1;
 }
 
 /* Before a step: f0 at (t, x), a proposal, and the step to try (*last: it ends at t_target exactly,
@@ -231,8 +277,10 @@ static int next_step(Solver *s, double t_target, int interpolating, double *h_ou
         s->f0_valid = 1;
     }
     if (s->h_fixed > 0) s->h = s->h_fixed;
-    else if (s->h <= 0 && initial_step(s, solver_methods[s->current].order, &s->h) != 0)
-        return fail(s, "right-hand side failed");
+    else if (s->h <= 0) {
+        if (initial_step(s, solver_methods[s->current].order, &s->h) != 0) return fail(s, "right-hand side failed");
+        if (stiff_at_start(s) < 0) return fail(s, "Jacobian failed");
+    }
     double h = s->h, h_min = 16.0 * DBL_EPSILON * fmax(1.0, fabs(s->t));
     *last = 0;
     if (!interpolating && s->t + 1.01 * h >= t_target) { h = t_target - s->t; *last = 1; }
@@ -246,6 +294,8 @@ static int next_step(Solver *s, double t_target, int interpolating, double *h_ou
  * proposal), 0 rejected (s->h is the retry), -1 failed with the message. */
 static int attempt(Solver *s, double h, double *h_new) {
     const Method *m = &solver_methods[s->current];
+    s->dense_pending = 0;   /* the attempt overwrites the stages: a dense output not completed by now (an
+                               output time, an event, a save would have) is not needed any more */
     int r = m->attempt(s, h);
     if (r == -1) return fail(s, "right-hand side failed");
     if (r == -2) return fail(s, "non-finite Jacobian");
@@ -337,7 +387,7 @@ static int after_step(Solver *s) {
     } else if (is_rosenbrock(s->current) && s->row_checks_ok >= ROW_RELAX_CHECKS) {
         s->current = SOLVER_DOPRI54;
         s->row_checks_ok = s->stiff_count = s->nonstiff_count = 0;
-        s->facold = 1e-4;
+        set_facold(s, FACOLD_MIN, LOG_FACOLD_MIN);
         s->stats[STAT_NSWITCH]++;
     }
     return 0;
@@ -408,7 +458,14 @@ void solver_save(const Solver *s, StateWriter *w) {
     sw_f64(w, s->facold);
     sw_int(w, s->stiff_count); sw_int(w, s->nonstiff_count); sw_int(w, s->row_checks_ok);
     sw_f64(w, s->t_prev); sw_f64(w, s->h_prev); sw_int(w, s->dense_method);
-    for (int j = 0; j < 5; j++) sw_f64s(w, s->cont[j], n);
+    if (s->dense_pending) {                 /* saved whole: the stages it needs are not saved */
+        double cont[5][SOLVER_MAX_N];
+        memcpy(cont, s->cont, sizeof cont);
+        solver_methods[s->dense_method].complete_dense(s, cont);
+        for (int j = 0; j < 5; j++) sw_f64s(w, cont[j], n);
+    } else {
+        for (int j = 0; j < 5; j++) sw_f64s(w, s->cont[j], n);
+    }
     sw_f64s(w, s->J, n * n); sw_f64s(w, s->T, n);
     sw_f64s(w, s->W, n * n); sw_f64(w, s->W_hd);
     for (int i = 0; i < n; i++) sw_int(w, s->piv[i]);
@@ -440,7 +497,7 @@ int solver_load(Solver *s, const OdeProblem *prob, StateReader *r) {
     s->rtol = sr_f64(r); s->atol = sr_f64(r); s->h_fixed = sr_f64(r);
     long long max_steps = sr_int(r);
     if (!(s->rtol > 0) || !isfinite(s->rtol)) return bad_field(s, "rtol");
-    if (!(s->atol > 0) || !isfinite(s->atol)) return bad_field(s, "atol");
+    if (!(s->atol > 0) || !isfinite(s->atol) || scale_tolerances(s)) return bad_field(s, "atol");
     if (!(s->h_fixed >= 0) || !isfinite(s->h_fixed)) return bad_field(s, "h_fixed");
     if (max_steps < 1) return bad_field(s, "max_steps");
     s->max_steps = (long)max_steps;
@@ -457,8 +514,9 @@ int solver_load(Solver *s, const OdeProblem *prob, StateReader *r) {
     s->f0_valid = (int)flags[0]; s->J_valid = (int)flags[1]; s->W_valid = (int)flags[2];
     s->last_rejected = (int)flags[3];
     if (s->f0_valid && !solver_all_finite(s->f0, n)) return bad_field(s, "f0 (not finite)");
-    s->facold = sr_f64(r);
-    if (!(s->facold > 0) || !isfinite(s->facold)) return bad_field(s, "facold");
+    double facold = sr_f64(r);
+    if (!(facold > 0) || !isfinite(facold)) return bad_field(s, "facold");
+    set_facold(s, facold, log(facold));
     long long counts[3];
     for (int i = 0; i < 3; i++) {
         counts[i] = sr_int(r);
@@ -484,6 +542,7 @@ int solver_load(Solver *s, const OdeProblem *prob, StateReader *r) {
         s->piv[i] = (int)p;
     }
     if (s->W_valid && (!solver_all_finite(s->W, n * n) || !isfinite(s->W_hd))) return bad_field(s, "W (not finite)");
+    if (s->W_valid) solver_derive_lu(s);
     s->g_prev = sr_f64(r);
     if (!isfinite(s->g_prev)) return bad_field(s, "g_prev");
     long long outflags[3];

@@ -33,7 +33,7 @@ typedef struct {
     void *ctx;                     /* passed to every callback */
     /* dx = f(t, x); return 0 on success */
     int (*rhs)(void *ctx, double t, const double *x, double *dx);
-    /* J = df/dx (dense, column-major n x n) and T = df/dt (may be NULL: autonomous) */
+    /* J = df/dx (dense, column-major n x n, every entry written) and T = df/dt (zeroed before the call) */
     int (*jac)(void *ctx, double t, const double *x, double *J, double *T);
     /* columns of J that may be non-zero (others are structurally zero); NULL: all */
     const int *active;
@@ -42,6 +42,9 @@ typedef struct {
     int (*step_hook)(void *ctx, double t, double *x);
     /* state event: a root where it falls from > 0 to <= 0; may be NULL */
     double (*event)(void *ctx, double t, const double *x);
+    /* each state's typical size (> 0): the error test's absolute tolerance of state i is
+     * atol * nominal[i], as CVODE's under FMPy; NULL: all 1 */
+    const double *nominal;
 } OdeProblem;
 
 typedef struct {
@@ -56,10 +59,11 @@ typedef struct {
     double t, h;                   /* current time, proposed step */
     double x[SOLVER_MAX_N], f0[SOLVER_MAX_N];
     int f0_valid, J_valid, W_valid, last_rejected;
-    double facold;
+    double facold, log_facold;     /* the step-size controller's memory (log_facold derived, not saved) */
     int stiff_count, nonstiff_count, row_checks_ok;
     double t_prev, h_prev;         /* dense output of the last accepted step on [t_prev, t_prev + h_prev] */
     int dense_method;              /* -1: none */
+    int dense_pending;             /* cont holds only what the method's complete_dense needs (not saved) */
     double cont[5][SOLVER_MAX_N];
     double J[SOLVER_MAX_N * SOLVER_MAX_N], T[SOLVER_MAX_N];
     double W[SOLVER_MAX_N * SOLVER_MAX_N], W_hd;   /* LU of I - W_hd J */
@@ -72,6 +76,10 @@ typedef struct {
     long stats[SOLVER_N_STATS];    /* indexed by STAT_* */
     /* ---- derived from prob ---- */
     int act[SOLVER_MAX_N], passive[SOLVER_MAX_N], n_act, n_pas;
+    double abstol[SOLVER_MAX_N];   /* atol * nominal[i]: the absolute tolerance of each state */
+    /* ---- derived from W, piv, J and W_hd (the solves' gather, 1 / U's diagonal, W_hd J's passive rows) ---- */
+    int lu_perm[SOLVER_MAX_N];
+    double lu_inv_diag[SOLVER_MAX_N], lu_passive[SOLVER_MAX_N * SOLVER_MAX_N];
     /* ---- scratch ---- */
     double k[7][SOLVER_MAX_N], y1[SOLVER_MAX_N], ytmp[SOLVER_MAX_N];
     double err[SOLVER_MAX_N];      /* error estimate of the last attempted step */
@@ -96,8 +104,8 @@ SolverStatus solver_advance(Solver *s, double t_target);
 /* Replace the state (e.g. after an input change or an event): restarts the method. */
 void solver_reset_state(Solver *s, double t, const double *x);
 
-/* State at time t inside the last accepted step (dense output). */
-int solver_dense(const Solver *s, double t, double *x);
+/* State at time t inside the last accepted step (dense output; completes it first if pending). */
+int solver_dense(Solver *s, double t, double *x);
 
 /* The solver's state as plain numbers (see state_io.h). */
 void solver_save(const Solver *s, StateWriter *w);

@@ -22,6 +22,9 @@ typedef struct {
     void (*accept)(Solver *s, double h);
     /* x at th in [0, 1] of the last accepted step */
     void (*dense)(const Solver *s, double th, double *x);
+    /* a method whose accept leaves its dense output pending (s->dense_pending; NULL: never): the
+     * coefficients into cont from what accept kept (cont may be s->cont itself) */
+    void (*complete_dense)(const Solver *s, double (*cont)[SOLVER_MAX_N]);
 } Method;
 
 /* indexed by SOLVER_*; SOLVER_AUTO is a policy, not a method (its entry is empty) */
@@ -30,6 +33,12 @@ extern const Method solver_methods[SOLVER_N_METHODS];
 /* dx = f(t, x): 0 ok, 1 non-finite result, -1 callback error (counts the evaluation) */
 int solver_eval_f(Solver *s, double t, const double *x, double *dx);
 int solver_all_finite(const double *v, int n);
+/* W = I - hd J (on the active block of J) factored with partial pivoting: 0, or -1 if singular */
+int solver_factor_W(Solver *s, double hd);
+/* the solves' derived arrays (lu_*) from W, piv, J and W_hd */
+void solver_derive_lu(Solver *s);
+/* J and T at (t, x) (sets J_valid): 0, 1 not finite, -1 the callback failed */
+int solver_jacobian(Solver *s);
 /* spectral radius of J by power iteration (switching a Rosenbrock method back to DOPRI54) */
 double solver_spectral_radius(const Solver *s);
 

@@ -7,6 +7,7 @@
 
 #include <float.h>
 #include <math.h>
+#include <stdint.h>
 #include <string.h>
 
 /* ---- Dormand-Prince 5(4) tableau (Hairer, Norsett, Wanner; dopri5): stages 0..6, stage 6 = solution ---- */
@@ -59,7 +60,23 @@ static const double RD_DENSE[2][RD_STAGES - 1] = {
 #define ROW_E32 (6.0 + 1.4142135623730951)
 
 /* ---- linear algebra for the Rosenbrock methods: W = I - hd J on the active block, LU with pivoting ---- */
-static int factor_W(Solver *s, double hd) {
+/* (solver_factor_W: see solver_internal.h) */
+/* what solve_W reads besides the factors: the row permutation as one gather, the reciprocals of U's
+ * diagonal, and W_hd J's passive rows (row-major); from W, piv, J and W_hd (also after solver_load) */
+void solver_derive_lu(Solver *s) {
+    int na = s->n_act, n = s->prob.n;
+    for (int r = 0; r < na; r++) s->lu_perm[r] = r;
+    for (int c = 0; c < na; c++) {           /* the factorisation's row swaps, in order, as one permutation */
+        int p = s->piv[c], tmp = s->lu_perm[c];
+        s->lu_perm[c] = s->lu_perm[p];
+        s->lu_perm[p] = tmp;
+    }
+    for (int c = 0; c < na; c++) s->lu_inv_diag[c] = 1.0 / s->W[c + c * na];
+    for (int q = 0; q < s->n_pas; q++)
+        for (int c = 0; c < na; c++) s->lu_passive[q * na + c] = s->W_hd * s->J[s->passive[q] + s->act[c] * n];
+}
+
+int solver_factor_W(Solver *s, double hd) {
     int na = s->n_act, n = s->prob.n;
     double *W = s->W;
     for (int c = 0; c < na; c++)
@@ -87,39 +104,37 @@ static int factor_W(Solver *s, double hd) {
     s->stats[STAT_NLU]++;
     s->W_hd = hd;
     s->W_valid = 1;
+    solver_derive_lu(s);
     return 0;
 }
 
 /* out = W^{-1} b, using W's block structure (passive columns are identity columns) */
-static void solve_W(const Solver *s, const double *b, double *out) {
-    int na = s->n_act, n = s->prob.n;
-    const double *W = s->W;
-    double z[SOLVER_MAX_N] = {0};
-    for (int r = 0; r < na; r++) z[r] = b[s->act[r]];
-    for (int c = 0; c < na; c++) {            /* P b: the row swaps of the factorisation, in order */
-        int p = s->piv[c];
-        if (p != c) { double tmp = z[c]; z[c] = z[p]; z[p] = tmp; }
+static void solve_W(const Solver *s, const double *restrict b, double *restrict out) {
+    const int na = s->n_act;
+    const double *restrict W = s->W, *restrict inv_diag = s->lu_inv_diag;
+    double z[SOLVER_MAX_N];
+    for (int r = 0; r < na; r++) z[r] = b[s->act[s->lu_perm[r]]];   /* P b */
+    for (int c = 0; c < na; c++) {            /* L (unit lower), by columns */
+        const double zc = z[c], *restrict col = W + c * na;
+        for (int r = c + 1; r < na; r++) z[r] -= col[r] * zc;
     }
-    for (int c = 0; c < na; c++)              /* L (unit lower) */
-        for (int r = c + 1; r < na; r++) z[r] -= W[r + c * na] * z[c];
-    for (int c = na - 1; c >= 0; c--) {
-        z[c] /= W[c + c * na];
-        for (int r = 0; r < c; r++) z[r] -= W[r + c * na] * z[c];
+    for (int c = na - 1; c >= 0; c--) {       /* U, by columns */
+        const double zc = z[c] * inv_diag[c], *restrict col = W + c * na;
+        z[c] = zc;
+        for (int r = 0; r < c; r++) z[r] -= col[r] * zc;
     }
     for (int r = 0; r < na; r++) out[s->act[r]] = z[r];
-    double hd = s->W_hd;
     for (int q = 0; q < s->n_pas; q++) {
-        int i = s->passive[q];
-        double acc = b[i];
-        for (int c = 0; c < na; c++) acc += hd * s->J[i + s->act[c] * n] * z[c];
-        out[i] = acc;
+        const double *restrict row = s->lu_passive + q * na;
+        double acc = b[s->passive[q]];
+        for (int c = 0; c < na; c++) acc += row[c] * z[c];
+        out[s->passive[q]] = acc;
     }
 }
 
-static int eval_jac(Solver *s) {
+int solver_jacobian(Solver *s) {
     int n = s->prob.n;
-    memset(s->J, 0, sizeof(double) * n * n);
-    memset(s->T, 0, sizeof(double) * n);
+    memset(s->T, 0, sizeof(double) * n);            /* (J is written in full by the callback) */
     s->stats[STAT_NJEV]++;
     if (s->prob.jac(s->prob.ctx, s->t, s->x, s->J, s->T) != 0) return -1;
     if (!solver_all_finite(s->J, n * n) || !solver_all_finite(s->T, n)) return 1;
@@ -155,9 +170,15 @@ double solver_spectral_radius(const Solver *s) {
 }
 
 int solver_all_finite(const double *v, int n) {
-    for (int i = 0; i < n; i++)
-        if (!isfinite(v[i])) return 0;
-    return 1;
+    /* not finite: all exponent bits set; checked without branches or a chain of dependent operations */
+    const uint64_t exponent = 0x7ff0000000000000ULL;
+    uint64_t bad = 0;
+    for (int i = 0; i < n; i++) {
+        uint64_t bits;
+        memcpy(&bits, v + i, sizeof bits);
+        bad |= (uint64_t)((bits & exponent) == exponent);
+    }
+    return bad == 0;
 }
 
 int solver_eval_f(Solver *s, double t, const double *x, double *dx) {
@@ -167,55 +188,90 @@ int solver_eval_f(Solver *s, double t, const double *x, double *dx) {
 }
 
 /* ---- DOPRI54 ---- */
+/* y = x + h (sum_j a[j] k_j) over the stages j < st, written out per stage (the tableau's zeros
+ * skipped, the sums in the tableau's order) so that the compiler keeps it in registers */
+static void dopri_stage(int n, int st, double h, const double *restrict x, double *const K[DP_STAGES],
+                        double *restrict y) {
+    const double *a = DP_A[st];
+    const double *restrict k0 = K[0], *restrict k1 = K[1], *restrict k2 = K[2], *restrict k3 = K[3],
+                 *restrict k4 = K[4], *restrict k5 = K[5];
+    switch (st) {
+    case 1: for (int i = 0; i < n; i++) y[i] = x[i] + h * (a[0] * k0[i]); break;
+    case 2: for (int i = 0; i < n; i++) y[i] = x[i] + h * (a[0] * k0[i] + a[1] * k1[i]); break;
+    case 3: for (int i = 0; i < n; i++) y[i] = x[i] + h * (a[0] * k0[i] + a[1] * k1[i] + a[2] * k2[i]); break;
+    case 4:
+        for (int i = 0; i < n; i++) y[i] = x[i] + h * (a[0] * k0[i] + a[1] * k1[i] + a[2] * k2[i] + a[3] * k3[i]);
+        break;
+    case 5:
+        for (int i = 0; i < n; i++)
+            y[i] = x[i] + h * (a[0] * k0[i] + a[1] * k1[i] + a[2] * k2[i] + a[3] * k3[i] + a[4] * k4[i]);
+        break;
+    default:   /* the solution: a[1] = 0 */
+        for (int i = 0; i < n; i++)
+            y[i] = x[i] + h * (a[0] * k0[i] + a[2] * k2[i] + a[3] * k3[i] + a[4] * k4[i] + a[5] * k5[i]);
+    }
+}
+
 static int dopri_attempt(Solver *s, double h) {
     int n = s->prob.n, r = 0;
-    double t = s->t, *x = s->x;
-    double *K[DP_STAGES] = {s->f0, s->k[1], s->k[2], s->k[3], s->k[4], s->k[5], s->k[6]};
+    double t = s->t;
+    double *const K[DP_STAGES] = {s->f0, s->k[1], s->k[2], s->k[3], s->k[4], s->k[5], s->k[6]};
     for (int st = 1; st < DP_STAGES; st++) {       /* stage 5's state stays in ytmp (stiffness test), 6 is y1 */
         double *y = st == DP_STAGES - 1 ? s->y1 : s->ytmp;
-        for (int i = 0; i < n; i++) {
-            double acc = DP_A[st][0] * K[0][i];
-            for (int j = 1; j < st; j++) acc += DP_A[st][j] * K[j][i];
-            y[i] = x[i] + h * acc;
-        }
+        dopri_stage(n, st, h, s->x, K, y);
         if ((r = solver_eval_f(s, t + DP_C[st] * h, y, K[st]))) return r < 0 ? -1 : 1;
     }
-    for (int i = 0; i < n; i++) {
-        double acc = DP_E[0] * K[0][i];
-        for (int j = 1; j < DP_STAGES; j++) acc += DP_E[j] * K[j][i];
-        s->err[i] = h * acc;
-    }
+    const double *restrict k0 = K[0], *restrict k2 = K[2], *restrict k3 = K[3], *restrict k4 = K[4],
+                 *restrict k5 = K[5], *restrict k6 = K[6];
+    double *restrict err = s->err;
+    for (int i = 0; i < n; i++)                    /* DP_E[1] = 0 */
+        err[i] = h * (DP_E[0] * k0[i] + DP_E[2] * k2[i] + DP_E[3] * k3[i] + DP_E[4] * k4[i] + DP_E[5] * k5[i]
+                      + DP_E[6] * k6[i]);
     return 0;
 }
 
+/* Hairer's stiffness test: h |lambda| estimated from the last two stages */
+static void dopri_stiffness(Solver *s, double h) {
+    const double *k7 = s->k[6], *k6 = s->k[5], *y1 = s->y1, *ysti = s->ytmp;
+    double num = 0, den = 0;
+    for (int i = 0; i < s->prob.n; i++) {
+        num += (k7[i] - k6[i]) * (k7[i] - k6[i]);
+        den += (y1[i] - ysti[i]) * (y1[i] - ysti[i]);
+    }
+    if (den > 0 && h * sqrt(num / den) > STIFF_HRHO) {
+        s->nonstiff_count = 0;
+        s->stiff_count++;
+    } else if (++s->nonstiff_count >= NONSTIFF_RESET) {
+        s->stiff_count = 0;
+    }
+}
+
+/* the dense output is left pending: accept keeps x (in cont[0]) and k1 (in cont[2]), which the step
+ * and FSAL overwrite; y1 and the other stages stay in their arrays until the next attempt */
 static void dopri_accept(Solver *s, double h) {
     int n = s->prob.n;
-    const double *x = s->x, *ysti = s->ytmp;
-    double *K[DP_STAGES] = {s->f0, s->k[1], s->k[2], s->k[3], s->k[4], s->k[5], s->k[6]};
-    const double *k7 = K[DP_STAGES - 1], *k6 = K[DP_STAGES - 2];
-    for (int i = 0; i < n; i++) {
-        double dy = s->y1[i] - x[i], bspl = h * K[0][i] - dy, acc = DP_D[0] * K[0][i];
-        for (int j = 1; j < DP_STAGES; j++) acc += DP_D[j] * K[j][i];
-        s->cont[0][i] = x[i];
-        s->cont[1][i] = dy;
-        s->cont[2][i] = bspl;
-        s->cont[3][i] = dy - h * k7[i] - bspl;
-        s->cont[4][i] = h * acc;
+    memcpy(s->cont[0], s->x, sizeof(double) * n);
+    memcpy(s->cont[2], s->f0, sizeof(double) * n);
+    s->dense_pending = 1;
+    if (s->method == SOLVER_AUTO) dopri_stiffness(s, h);
+    memcpy(s->f0, s->k[6], sizeof(double) * n);   /* FSAL */
+}
+
+/* Hairer's contd5 coefficients of the step [t_prev, t_prev + h_prev] */
+static void dopri_complete_dense(const Solver *s, double (*cont)[SOLVER_MAX_N]) {
+    const double h = s->h_prev, *restrict x = s->cont[0], *restrict k0 = s->cont[2], *restrict y1 = s->y1;
+    const double *restrict k2 = s->k[2], *restrict k3 = s->k[3], *restrict k4 = s->k[4], *restrict k5 = s->k[5],
+                 *restrict k6 = s->k[6];
+    for (int i = 0; i < s->prob.n; i++) {          /* DP_D[1] = 0; cont may be s->cont: read first */
+        double x0 = x[i], f0 = k0[i], dy = y1[i] - x0, bspl = h * f0 - dy;
+        double c4 = h * (DP_D[0] * f0 + DP_D[2] * k2[i] + DP_D[3] * k3[i] + DP_D[4] * k4[i] + DP_D[5] * k5[i]
+                         + DP_D[6] * k6[i]);
+        cont[0][i] = x0;
+        cont[1][i] = dy;
+        cont[2][i] = bspl;
+        cont[3][i] = dy - h * k6[i] - bspl;
+        cont[4][i] = c4;
     }
-    if (s->method == SOLVER_AUTO) {               /* Hairer's stiffness test: h |lambda| from the last stages */
-        double num = 0, den = 0;
-        for (int i = 0; i < n; i++) {
-            num += (k7[i] - k6[i]) * (k7[i] - k6[i]);
-            den += (s->y1[i] - ysti[i]) * (s->y1[i] - ysti[i]);
-        }
-        if (den > 0 && h * sqrt(num / den) > STIFF_HRHO) {
-            s->nonstiff_count = 0;
-            s->stiff_count++;
-        } else if (++s->nonstiff_count >= NONSTIFF_RESET) {
-            s->stiff_count = 0;
-        }
-    }
-    memcpy(s->f0, k7, sizeof(double) * n);   /* FSAL */
 }
 
 static void dopri_dense(const Solver *s, double th, double *x) {
@@ -228,12 +284,12 @@ static void dopri_dense(const Solver *s, double th, double *x) {
 /* J at (t, x) and W = I - hd J factored, as far as not valid yet: 0, 1 singular W, -1, -2 (as attempt) */
 static int prepare_W(Solver *s, double hd) {
     if (!s->J_valid) {
-        int r = eval_jac(s);
+        int r = solver_jacobian(s);
         if (r < 0) return -1;
         if (r > 0) return -2;
     }
     if (!s->W_valid || s->W_hd != hd)
-        if (factor_W(s, hd) != 0) return 1;
+        if (solver_factor_W(s, hd) != 0) return 1;
     return 0;
 }
 
@@ -276,32 +332,45 @@ static void row_dense(const Solver *s, double th, double *x) {
 }
 
 /* ---- RODAS4 ---- */
+/* acc = sum_{j < m} c[j] K_j (m <= 5), in the order of j, written out per m for the compiler */
+static void combine(int n, int m, const double *c, double *const K[], double *restrict acc) {
+    const double *restrict k0 = K[0], *restrict k1 = K[1], *restrict k2 = K[2], *restrict k3 = K[3],
+                 *restrict k4 = K[4];
+    switch (m) {
+    case 0: for (int i = 0; i < n; i++) acc[i] = 0.0; break;
+    case 1: for (int i = 0; i < n; i++) acc[i] = c[0] * k0[i]; break;
+    case 2: for (int i = 0; i < n; i++) acc[i] = c[0] * k0[i] + c[1] * k1[i]; break;
+    case 3: for (int i = 0; i < n; i++) acc[i] = c[0] * k0[i] + c[1] * k1[i] + c[2] * k2[i]; break;
+    case 4: for (int i = 0; i < n; i++) acc[i] = c[0] * k0[i] + c[1] * k1[i] + c[2] * k2[i] + c[3] * k3[i]; break;
+    default:
+        for (int i = 0; i < n; i++) acc[i] = c[0] * k0[i] + c[1] * k1[i] + c[2] * k2[i] + c[3] * k3[i] + c[4] * k4[i];
+    }
+}
+
 static int rodas_attempt(Solver *s, double h) {
     int n = s->prob.n, r = 0;
-    double t = s->t, *x = s->x, *y = s->ytmp, *F = s->y1, b[SOLVER_MAX_N] = {0}, *K[RD_STAGES];
-    double ghd = h * RD_GAMMA;
-    for (int st = 0; st < RD_STAGES; st++) K[st] = s->k[st];
+    double t = s->t, *restrict y = s->ytmp, *restrict F = s->y1, *restrict T = s->T;
+    double b[SOLVER_MAX_N], acc[SOLVER_MAX_N], ghd = h * RD_GAMMA, inv_h = 1.0 / h;
+    double *const K[RD_STAGES] = {s->k[0], s->k[1], s->k[2], s->k[3], s->k[4], s->k[5]};
+    const double *restrict x = s->x;
     if ((r = prepare_W(s, ghd))) return r;
     for (int st = 0; st < RD_STAGES; st++) {
-        const double *Fst = s->f0;
+        const double *restrict Fst = s->f0;
         if (st > 0) {
-            for (int i = 0; i < n; i++) {
-                double acc = 0;
-                for (int j = 0; j < st; j++) acc += RD_A[st][j] * K[j][i];
-                y[i] = x[i] + acc;
-            }
+            combine(n, st, RD_A[st], K, acc);
+            for (int i = 0; i < n; i++) y[i] = x[i] + acc[i];
             if ((r = solver_eval_f(s, t + RD_ALPHA[st] * h, y, F))) return r < 0 ? -1 : 1;
             Fst = F;
         }
-        for (int i = 0; i < n; i++) {
-            double acc = 0;
-            for (int j = 0; j < st; j++) acc += RD_C[st][j] * K[j][i];
-            b[i] = Fst[i] + h * RD_D[st] * s->T[i] + acc / h;
-        }
-        solve_W(s, b, K[st]);                          /* k = ((1/(gamma h)) I - J)^-1 b */
-        for (int i = 0; i < n; i++) K[st][i] *= ghd;
+        combine(n, st, RD_C[st], K, acc);
+        double hD = h * RD_D[st];
+        for (int i = 0; i < n; i++) b[i] = Fst[i] + hD * T[i] + acc[i] * inv_h;
+        double *restrict k = K[st];
+        solve_W(s, b, k);                              /* k = ((1/(gamma h)) I - J)^-1 b */
+        for (int i = 0; i < n; i++) k[i] *= ghd;
     }
-    for (int i = 0; i < n; i++) { s->y1[i] = y[i] + K[RD_STAGES - 1][i]; s->err[i] = K[RD_STAGES - 1][i]; }
+    const double *restrict last = K[RD_STAGES - 1];
+    for (int i = 0; i < n; i++) { s->y1[i] = y[i] + last[i]; s->err[i] = last[i]; }
     return 0;
 }
 
@@ -327,8 +396,9 @@ static void rodas_dense(const Solver *s, double th, double *x) {
 
 /* ---- the table ---- */
 const Method solver_methods[SOLVER_N_METHODS] = {
-    /*                 order, error order, implicit, safety, beta, q_min, q_max, q_reject_max */
-    [SOLVER_DOPRI54] = {5, 4, 0, 0.9, 0.04, 0.1, 5.0, 5.0, dopri_attempt, dopri_accept, dopri_dense},
-    [SOLVER_ROW23] = {2, 2, 1, 0.8, 0.0, 0.2, 5.0, 2.0, row_attempt, row_accept, row_dense},
-    [SOLVER_RODAS4] = {4, 3, 1, 0.9, 0.0, 1.0 / 6.0, 5.0, 5.0, rodas_attempt, rodas_accept, rodas_dense},
+    /*                 order, error order, implicit, safety, beta, q_min, q_max, q_reject_max, functions */
+    [SOLVER_DOPRI54] = {5, 4, 0, 0.9, 0.04, 0.1, 5.0, 5.0, dopri_attempt, dopri_accept, dopri_dense,
+                        dopri_complete_dense},
+    [SOLVER_ROW23] = {2, 2, 1, 0.8, 0.0, 0.2, 5.0, 2.0, row_attempt, row_accept, row_dense, 0},
+    [SOLVER_RODAS4] = {4, 3, 1, 0.9, 0.0, 1.0 / 6.0, 5.0, 5.0, rodas_attempt, rodas_accept, rodas_dense, 0},
 };
