@@ -27,7 +27,7 @@ C_DIR = Path(__file__).parent / "c"
 #: the FMU core, by concern (fmu_internal.h lists the parts)
 CORE_C = ("fmu_instance.c", "fmu_equations.c", "fmu_variables.c", "fmu_me.c", "fmu_cs.c", "fmu_derivatives.c", "fmu_state.c")
 #: the embedded solver: its driver and its table of methods
-SOLVER_C = ("solver.c", "solver_methods.c")
+SOLVER_C = ("solver.c", "solver_methods.c", "solver_state.c")
 INTERNAL_C = (*SOLVER_C, "model_problem.c", *CORE_C)
 
 

@@ -30,6 +30,16 @@ typedef struct {
 /* indexed by SOLVER_*; SOLVER_AUTO is a policy, not a method (its entry is empty) */
 extern const Method solver_methods[SOLVER_N_METHODS];
 
+/* the PI controller's memory: the last accepted error norm (at least FACOLD_MIN) and its logarithm */
+#define FACOLD_MIN 1e-4
+#define LOG_FACOLD_MIN (-9.210340371976184)   /* log(FACOLD_MIN) */
+void solver_set_facold(Solver *s, double facold, double log_facold);
+/* abstol = atol * nominal: 0, or -1 if a nominal is not > 0 */
+int solver_scale_tolerances(Solver *s);
+/* the active (structurally non-zero) columns of J and the passive rest */
+void solver_partition_active(Solver *s);
+int solver_is_rosenbrock(int method);
+
 /* dx = f(t, x): 0 ok, 1 non-finite result, -1 callback error (counts the evaluation) */
 int solver_eval_f(Solver *s, double t, const double *x, double *dx);
 int solver_all_finite(const double *v, int n);
