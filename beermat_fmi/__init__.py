@@ -15,7 +15,7 @@ __version__ = "0.1.0"
 
 #: the flat layout's module names -> where the modules live now
 MOVED = {**{name: f"beermat_fmi.runtime.{name}" for name in
-            ("simulate", "batch", "sweep", "instances", "native", "integrate", "fmu_files")},
+            ("simulate", "sweep", "instances", "native", "integrate", "fmu_files")},
          **{name: f"beermat_fmi.fits.{name}" for name in
             ("identify", "trajectory_fit", "full_fit", "shooting", "profiles", "calibrate", "flight_tables",
              "full_predict", "predict", "flightdata", "synthetic")},

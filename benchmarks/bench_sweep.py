@@ -1,131 +1,181 @@
-"""Sweep benchmark: throws per second of the full model (random orientations of the paper's throw,
-each flown to the landing or 2 s), and how well Dask workers use their cores.
+"""Sweep benchmark: throws per second of the full model (random orientations of the paper's throw, each flown
+to the landing or 2 s), how well Dask workers use their cores, and the first simulate(output_times=...).
 
-1. The paper's throw, flown the same way three ways: compiled alone (C, no FMI; the FMU's
-   default tolerances), through the FMU with FMPy's low-level API (reset, set, initialise,
-   doStep, get), and by the batch path (the FMU's own core driven from C for a whole batch,
-   `beermat_fmi.runtime.batch`).
-2. Sweeps of N throws in this process and on a running LocalCluster of 1 and 2 worker processes
-   (one thread each; the cluster's start is timed apart), for both backends. Per-core efficiency
-   = throughput / (workers x the in-process throughput of the same backend), measured in pairs
-   (each repetition times the in-process and the Dask sweep one after the other, so both see the
-   same load on this shared machine; the median of the 5 ratios), for a sweep of 1e5 throws
-   (a sweep costs Dask about 0.3 s besides the flights: task set-up, the rows' trip back);
-   target >= 0.85 for
-   the batch backend with 2 workers (the machine has 2 cores, shared with the client process and
-   Dask's scheduler; idle, the scheduler and each worker take 3-4 % of a core). Also printed: two
-   plain processes flying the same batch at once, the machine's own parallel efficiency.
-Every figure is the median of 5 repetitions in this run: compare the ratios, not the seconds.
+1. One throw, flown by the simplest FMPy loop (reset, one setFloat64 of the throw's values, initialise, one
+   doStep, one getFloat64 and getBoolean of the row's values) and by the sweep's own runner (the same
+   calls, the row made from them), per throw over the same 4000 throws: the sweep's backend should be no
+   slower (target ratio <= 1.0).
+2. A sweep of N = 60000 throws in this process and on a running 2-worker cluster (the toolkit's
+   local_cluster, started before the clock), measured in pairs (each repetition times the in-process and
+   the Dask sweep one after the other, so both see the same load on this shared machine; the median of
+   the ratios): per-core efficiency = Dask throughput / (2 x in-process throughput), target >= 0.95. Also
+   printed: a plain multiprocessing.Pool(2) flying the two halves, the machine's own parallel efficiency.
+3. The first simulate(output_times=...) in a fresh process with an empty cache (the FMU given as a
+   file): nothing to compile, target <= 1 s for the call (the imports before it are printed apart).
+Every figure is the median of REPEATS repetitions in this run: compare the ratios, not the seconds.
 
-Run: python3 benchmarks/bench_sweep.py   (about five minutes)
+Run: python3 benchmarks/bench_sweep.py   (about two minutes)
 """
 
 from __future__ import annotations
 
-import atexit
+import json
 import os
-import shutil
+import subprocess
+import sys
 import tempfile
 import time
 
 import numpy as np
 
-from beermat_fmi.runtime.batch import batch_library
-from beermat_fmi.fmu_build.interface import DEFAULT_ATOL, DEFAULT_RTOL
 from beermat_fmi.runtime.fmu_files import fmu_path
-from beermat_fmi.model import FullParameters, InitialConditions, initial_state
-from beermat_fmi.runtime.native import full_native
-from beermat_fmi.runtime.sweep import ThrowRunner, orientation_throws, sweep
+from beermat_fmi.runtime.sweep import ThrowRunner, local_cluster, orientation_throws, sweep
 
-N = {"batch": 100000, "fmpy": 4000}
+N = 60000
+N_PER_THROW = 4000
+STOP = 2.0
 REPEATS = 5
+ROW = ("t_landing", "x", "y", "vx", "vy", "backspin_angle", "spin")
 
 
-def median(fn, repeats=REPEATS):
+def median(fn, repeats=None):
     times = []
-    for _ in range(repeats):
+    for _ in range(repeats or REPEATS):
         t0 = time.perf_counter()
         fn()
         times.append(time.perf_counter() - t0)
     return float(np.median(times))
 
 
-def _fly_alone(n: int) -> float:
-    """Seconds for one process to fly n throws in one batch call (a pool worker)."""
-    lib = batch_library(fmu_path("full", 3))
-    throws = orientation_throws(n, seed=0)
+class NaiveLoop:
+    """The simplest FMPy loop over throws: one FMI 3 CS instance, reset between them."""
+
+    def __init__(self, path):
+        from fmpy import extract, instantiate_fmu, read_model_description
+        md = read_model_description(str(path))
+        self.vr = {v.name: v.valueReference for v in md.modelVariables}
+        self.dir = extract(str(path))
+        self.fmu = instantiate_fmu(self.dir, md, "CoSimulation")
+
+    def run(self, throws):
+        f, vr = self.fmu, self.vr
+        get_vr, landed_vr = [vr[n] for n in ROW], [vr["landed"]]
+        out = []
+        for t in throws:
+            f.reset()
+            f.setFloat64([vr[n] for n in t], list(t.values()))
+            f.enterInitializationMode(startTime=0.0)
+            f.exitInitializationMode()
+            f.doStep(0.0, STOP)
+            out.append((f.getFloat64(get_vr), f.getBoolean(landed_vr)))
+        return out
+
+    def close(self):
+        import shutil
+        self.fmu.freeInstance()
+        shutil.rmtree(self.dir, ignore_errors=True)
+
+
+def per_throw(path) -> tuple[float, float]:
+    throws = orientation_throws(N_PER_THROW, seed=1)
+    naive, runner = NaiveLoop(path), ThrowRunner(str(path), STOP)
+    try:
+        naive.run(throws[:10])
+        [runner.run(t) for t in throws[:10]]
+        pairs = [(median(lambda: naive.run(throws), 1), median(lambda: [runner.run(t) for t in throws], 1))
+                 for _ in range(REPEATS)]
+    finally:
+        naive.close()
+    a, b = (float(np.median(v)) / N_PER_THROW for v in zip(*pairs))
+    return a, b
+
+
+def _fly_half(args):
+    path, lo, hi = args
+    runner = ThrowRunner(str(path), STOP)
+    throws = orientation_throws(N, seed=0)[lo:hi]
     t0 = time.perf_counter()
-    lib.fly(throws, [0.0, 2.0], ["x"])
+    for t in throws:
+        runner.run(t)
     return time.perf_counter() - t0
 
 
-def machine_parallel_efficiency(n: int = 10000) -> float:
-    """Two plain processes flying the same batch at once against one alone (median of 5)."""
+def machine_parallel_efficiency(path) -> float:
+    """Two plain processes flying the two halves at once against one flying all (median)."""
     import multiprocessing
     with multiprocessing.get_context("spawn").Pool(2) as pool:
-        pool.map(_fly_alone, [100, 100])
+        pool.map(_fly_half, [(path, 0, 10), (path, 10, 20)])
         ratios = []
         for _ in range(REPEATS):
-            alone = pool.apply(_fly_alone, (n,))
-            both = max(pool.map(_fly_alone, [n, n]))
-            ratios.append(alone / both)
+            alone = pool.apply(_fly_half, ((path, 0, N),))
+            t0 = time.perf_counter()
+            pool.map(_fly_half, [(path, 0, N // 2), (path, N // 2, N)])
+            ratios.append(alone / (2 * (time.perf_counter() - t0)))
     return float(np.median(ratios))
 
 
+FIRST_CALL = """
+import json, sys, time
+t0 = time.perf_counter()
+from beermat_fmi.runtime.simulate import simulate
+t1 = time.perf_counter()
+r = simulate(sys.argv[1], output_times=[0.0, 0.25, 0.5, 0.75, 1.0], outputs=["x", "z"])
+t2 = time.perf_counter()
+print(json.dumps({"import": t1 - t0, "call": t2 - t1, "x": float(r["x"][-1])}))
+"""
+
+
+def first_output_times_call(path) -> dict:
+    """The first simulate(output_times=...) of a fresh process whose cache is empty (median of REPEATS)."""
+    runs = []
+    for _ in range(REPEATS):
+        with tempfile.TemporaryDirectory(prefix="beermat-bench-cache-") as cache:
+            env = {**os.environ, "BEERMAT_FMI_CACHE": cache}
+            proc = subprocess.run([sys.executable, "-c", FIRST_CALL, str(path)], capture_output=True, text=True,
+                                  env=env, cwd=cache, timeout=300)
+            if proc.returncode != 0:
+                raise SystemExit(f"the first simulate(output_times=...) failed:\n{proc.stderr[-2000:]}")
+            runs.append(json.loads(proc.stdout))
+            if os.listdir(cache):
+                raise SystemExit(f"simulate(output_times=...) wrote into the cache: {os.listdir(cache)}")
+    return {k: float(np.median([r[k] for r in runs])) for k in ("import", "call")}
+
+
 def main():
-    import dask
-    from dask.distributed import Client, LocalCluster
+    from dask.distributed import Client
     path = fmu_path("full", 3)
-    throws = orientation_throws(max(N.values()), seed=0)
-    chart, x0 = initial_state(InitialConditions())
-    compiled, _, _ = full_native().time_flight(x0, FullParameters().vector(), 2.0, chart=chart,
-                                               rtol=DEFAULT_RTOL, atol=DEFAULT_ATOL, stop_at_event=True,
-                                               repeats=500)
-    runner = ThrowRunner(str(path), 2.0)
-    runner.run({})
-    per_fmpy = median(lambda: [runner.run({}) for _ in range(1000)]) / 1000
-    lib = batch_library(path)
-    per_batch = median(lambda: lib.fly([{}] * 5000, [0.0, 2.0], ["x"])) / 5000
-    print(f"the paper's throw, compiled (C, no FMI):               {compiled * 1e3:8.3f} ms")
-    print(f"one throw, FMU through FMPy (reset, set, init, step):   {per_fmpy * 1e3:8.3f} ms  "
-          f"({per_fmpy / compiled:.2f}x the compiled flight)")
-    print(f"one throw, batch path (the FMU's core from C):          {per_batch * 1e3:8.3f} ms  "
-          f"({per_batch / compiled:.2f}x the compiled flight; {per_fmpy / per_batch:.1f}x faster than FMPy)")
-    efficiency = {}
-    scratch = tempfile.mkdtemp(prefix="beermat-bench-dask-")      # the workers' scratch, removed at exit
-    atexit.register(shutil.rmtree, scratch, True)
-    for workers in (1, 2):
-        t0 = time.perf_counter()
-        with dask.config.set({"temporary-directory": scratch}):
-            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
-                                   local_directory=scratch)
-        client = Client(cluster)
-        start = time.perf_counter() - t0
-        try:
-            for backend, n in N.items():
-                sample = throws[:n]
-                sweep(sample[:workers * 10], path, stop_time=2.0, scheduler=cluster.scheduler_address,
-                      backend=backend)                          # workers load the FMU and its library
-                pairs = []
-                for _ in range(REPEATS):     # paired: each repetition times both, under the same load
-                    serial = median(lambda: sweep(sample, path, stop_time=2.0, scheduler="serial",
-                                                  backend=backend), 1)
-                    parallel = median(lambda: sweep(sample, path, stop_time=2.0,
-                                                    scheduler=cluster.scheduler_address, backend=backend), 1)
-                    pairs.append((serial, parallel))
-                serial, parallel = (float(np.median(v)) for v in zip(*pairs))
-                eff = float(np.median([s_ / (workers * d_) for s_, d_ in pairs]))
-                efficiency[(backend, workers)] = eff
-                print(f"sweep of {n:6d} throws, {backend:5s}: in process {n / serial:7.0f} throws/s, "
-                      f"{workers} Dask worker(s) {n / parallel:7.0f} throws/s: per-core efficiency {eff:.2f}")
-        finally:
-            client.close()
-            cluster.close()
-        print(f"  (starting the cluster of {workers} took {start:.1f} s, not included above)")
-    print(f"two plain processes flying a batch at once (no Dask): efficiency {machine_parallel_efficiency():.2f}")
-    eff = efficiency[("batch", 2)]
-    print(f"target: batch per-core efficiency with 2 workers >= 0.85: {eff:.2f} "
-          f"({'met' if eff >= 0.85 else 'NOT met'}); os.cpu_count() = {os.cpu_count()}")
+    naive, backend = per_throw(path)
+    print(f"one throw, the simplest FMPy loop:        {naive * 1e6:7.1f} us")
+    print(f"one throw, the sweep's own runner (FMPy): {backend * 1e6:7.1f} us  (ratio {backend / naive:.2f}; "
+          f"target <= 1.0: {'met' if backend <= naive else 'NOT met'})")
+    throws = orientation_throws(N, seed=0)
+    t0 = time.perf_counter()
+    cluster = local_cluster(2)
+    client = Client(cluster)
+    started = time.perf_counter() - t0
+    try:
+        sweep(throws[:40], path, stop_time=STOP, scheduler=cluster.scheduler_address)     # workers load the FMU
+        pairs = []
+        for _ in range(REPEATS):     # paired: each repetition times both, under the same load
+            serial = median(lambda: sweep(throws, path, stop_time=STOP, scheduler="serial"), 1)
+            parallel = median(lambda: sweep(throws, path, stop_time=STOP, scheduler=cluster.scheduler_address), 1)
+            pairs.append((serial, parallel))
+    finally:
+        client.close()
+        cluster.close()
+    serial, parallel = (float(np.median(v)) for v in zip(*pairs))
+    eff = float(np.median([s / (2 * p) for s, p in pairs]))
+    print(f"sweep of {N} throws: in process {N / serial:6.0f} throws/s, 2 Dask workers {N / parallel:6.0f} "
+          f"throws/s: per-core efficiency {eff:.2f} (the {REPEATS} pairs: "
+          f"{', '.join(f'{s / (2 * p):.2f}' for s, p in pairs)}); the cluster's start ({started:.1f} s) not timed")
+    print(f"two plain processes (multiprocessing.Pool(2)) flying the halves: efficiency "
+          f"{machine_parallel_efficiency(path):.2f} (the machine's own)")
+    first = first_output_times_call(path)
+    print(f"first simulate(output_times=...) in a fresh process, empty cache: {first['call']:.2f} s "
+          f"(after {first['import']:.2f} s of imports); nothing compiled, nothing written to the cache")
+    print(f"targets: per-core efficiency with 2 workers >= 0.95: {eff:.2f} ({'met' if eff >= 0.95 else 'NOT met'}); "
+          f"first simulate(output_times=...) <= 1 s: {first['call']:.2f} s "
+          f"({'met' if first['call'] <= 1.0 else 'NOT met'}); os.cpu_count() = {os.cpu_count()}")
 
 
 if __name__ == "__main__":

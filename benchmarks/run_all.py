@@ -2,9 +2,9 @@
 
     python3 benchmarks/run_all.py [--doc docs/performance.md] [--out FILE]
 
-Each benchmark (bench_integrators, bench_rhs, bench_cosim, bench_sweep, bench_identify, bench_own_model,
-bench_calibrate, bench_model_fit) runs in its own
-process, one after the other; its standard output is kept verbatim. --out writes the report as a
+Each benchmark (bench_integrators, bench_overhead, bench_rhs, bench_cosim, bench_sweep, bench_identify,
+bench_own_model, bench_calibrate, bench_model_fit) runs in its own process, one after the other; its
+standard output is kept verbatim. --out writes the report as a
 text file; --doc (or --readme) replaces the page's section between the markers below with it, so the
 performance figures in docs/performance.md are exactly one run's output (about 15 minutes on 2 cores).
 """
@@ -20,8 +20,8 @@ import sys
 import time
 from pathlib import Path
 
-BENCHMARKS = ("bench_integrators", "bench_rhs", "bench_cosim", "bench_sweep", "bench_identify", "bench_own_model",
-              "bench_calibrate", "bench_model_fit")
+BENCHMARKS = ("bench_integrators", "bench_overhead", "bench_rhs", "bench_cosim", "bench_sweep", "bench_identify",
+              "bench_own_model", "bench_calibrate", "bench_model_fit")
 BEGIN, END = "<!-- benchmarks:begin (written by benchmarks/run_all.py) -->", "<!-- benchmarks:end -->"
 
 

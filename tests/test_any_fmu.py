@@ -71,17 +71,14 @@ def test_simulate_a_users_fmu_in_model_exchange_lists_its_events(user_fmus, tmp_
 @pytest.mark.slow
 def test_sweep_over_a_parameter_of_a_users_fmu(user_fmus, tmp_path):
     mus = np.linspace(0.5, 20.0, 4)
-    rows = {}
-    for backend in ("batch", "fmpy"):
-        proc = run("sweep", "--fmu", str(user_fmus["vdp"]), "--vary", "mu=0.5:20:4", "--set", "rtol=1e-10",
-                   "--set", "atol=1e-12", "--stop-time", "3", "--scheduler", "serial", "--backend", backend, "--json",
-                   cwd=tmp_path)
-        assert proc.returncode == 0, proc.stderr
-        rows[backend] = json.loads(proc.stdout)["rows"]
-    for row, mu in zip(rows["batch"], mus):
+    proc = run("sweep", "--fmu", str(user_fmus["vdp"]), "--vary", "mu=0.5:20:4", "--set", "rtol=1e-10",
+               "--set", "atol=1e-12", "--stop-time", "3", "--scheduler", "serial", "--json", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    for row, mu in zip(json.loads(proc.stdout)["rows"], mus):
         assert row["mu"] == pytest.approx(mu) and [row["final_x"], row["final_v"]] == pytest.approx(vdp_end(mu),
                                                                                                     abs=1e-6)
-    assert [r["final_x"] for r in rows["batch"]] == pytest.approx([r["final_x"] for r in rows["fmpy"]], abs=1e-12)
+    gone = run("sweep", "--fmu", str(user_fmus["vdp"]), "--vary", "mu=1:2:2", "--backend", "batch", cwd=tmp_path)
+    assert gone.returncode == 2 and "invalid choice: 'batch'" in gone.stderr
     (tmp_path / "throws.csv").write_text("mu,x\n1.0,1.0\n2.0,1.5\n")
     table = run("sweep", "--fmu", str(user_fmus["vdp"]), "--table", "throws.csv", "--stop-time", "3", "--set",
                 "rtol=1e-10", "--set", "atol=1e-12", "--scheduler", "serial", "--out", "rows.csv", cwd=tmp_path)

@@ -45,9 +45,11 @@ def test_the_sweep_benchmark_runs_through_at_a_small_size(build_dir, monkeypatch
     spec = importlib.util.spec_from_file_location("bench_sweep", ROOT / "benchmarks" / "bench_sweep.py")
     bench = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(bench)
-    monkeypatch.setattr(bench, "N", {"batch": 200, "fmpy": 40})
+    monkeypatch.setattr(bench, "N", 200)
+    monkeypatch.setattr(bench, "N_PER_THROW", 40)
     monkeypatch.setattr(bench, "REPEATS", 1)
-    monkeypatch.setattr(bench, "machine_parallel_efficiency", lambda n=0: 1.0)
+    monkeypatch.setattr(bench, "machine_parallel_efficiency", lambda path: 1.0)
     bench.main()
     out = capsys.readouterr().out
-    assert out.count("Dask worker(s)") == 4 and "target: batch per-core efficiency with 2 workers" in out
+    assert "2 Dask workers" in out and "targets: per-core efficiency with 2 workers >= 0.95" in out
+    assert "first simulate(output_times=...) in a fresh process, empty cache" in out

@@ -31,14 +31,13 @@ def test_all_forces_converge_to_backspin_and_stay(all_forces):
 
 @pytest.mark.slow
 def test_the_experiment_agrees_with_the_fmu(fmus, all_forces):
-    """SciPy DOP853 (the experiment) against the FMU's embedded solver (its own core through the batch
-    path), both tight: the backspin angle at every report time to 1e-5 degrees."""
-    from beermat_fmi.runtime.batch import batch_library
+    """SciPy DOP853 (the experiment) against the FMU's embedded solver (one doStep to each report time through
+    FMPy), both tight: the backspin angle at every report time to 1e-5 degrees."""
+    from beermat_fmi.runtime.simulate import simulate
     times = list(all_forces.report_times)
-    r = batch_library(fmus[("full", 3)]).fly([{"floor": False, "rtol": 1e-11, "atol": 1e-13}], [0.0, *times],
-                                            ["backspin_angle"])
-    assert r.errors == [None]
-    assert np.degrees(r.values[0, 1:, 0]) == pytest.approx(all_forces.backspin_deg, abs=1e-5)
+    r = simulate(fmus[("full", 3)], output_times=[0.0, *times], outputs=["backspin_angle"],
+                 values={"floor": False, "rtol": 1e-11, "atol": 1e-13})
+    assert np.degrees(r["backspin_angle"][1:]) == pytest.approx(all_forces.backspin_deg, abs=1e-5)
 
 
 def test_without_lever_there_is_no_torque_and_no_convergence():

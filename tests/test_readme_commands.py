@@ -46,10 +46,10 @@ def test_the_readmes_python_api_runs_as_shown(build_dir, tmp_path, monkeypatch):
     code = code.replace("n_workers=2", 'scheduler="serial"')
     assert code.count("import") >= 10 and "orientation_throws(4)" in code and 'scheduler="serial"' in code
     monkeypatch.chdir(tmp_path)
-    scope = {"path_to_fmu": str(build_dir / "BeerMat-fmi3.fmu")}
+    scope = {}
     exec(compile(code, "README.md", "exec"), scope)
     assert scope["r"].landing_time > 0 and (tmp_path / "f.csv").exists() and (tmp_path / "f.png").exists()
-    assert len(scope["rows"]) == 4 and scope["result"].values.shape == (2, 3, 2)
+    assert len(scope["rows"]) == 4 and scope["at"]["x"].shape == (3,) and list(scope["at"]["time"]) == [0.0, 0.5, 1.0]
 
 
 

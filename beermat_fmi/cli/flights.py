@@ -302,9 +302,8 @@ def add_sweep(sub) -> None:
     sw.add_argument("--output-interval", type=float, default=None, help="s: sample to find tau (slower)")
     sw.add_argument("--workers", type=int, default=None, help="local workers (default: all cores)")
     sw.add_argument("--scheduler", help="tcp://HOST:PORT of a running Dask scheduler, or serial")
-    sw.add_argument("--backend", choices=("auto", "batch", "fmpy"), default="auto",
-                    help="batch: the FMU's own core, one C call per task (FMUs made by beermat-fmi); "
-                         "fmpy: through FMPy (any FMU); auto: batch where possible")
+    sw.add_argument("--backend", choices=("auto", "fmpy"), default="auto",
+                    help="auto or fmpy (the same: FMPy, one instance per worker; the C batch path was removed)")
     sw.add_argument("--out", metavar="FILE", help="results table, .csv or .parquet")
     json_option(sw)
     sw.set_defaults(func=_sweep)

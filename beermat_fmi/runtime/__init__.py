@@ -1,3 +1,3 @@
-"""Running FMUs: simulate (FMPy, CS or ME), batch (many CS flights in one C call), sweep (Dask),
+"""Running FMUs: simulate (FMPy, CS or ME), sweep (Dask),
 instances (opening FMUs), native (the embedded solvers through ctypes), integrate (the disk's
 flights in-process) and fmu_files (finding and building the disk FMUs)."""

@@ -380,13 +380,9 @@ _DTYPES = {"Boolean": bool, "Integer": np.int32, "Int32": np.int32}
 
 
 def _simulate_at(path: Path, fmi_type: str, sv: dict, names: list, output_times, wind, variables) -> SimulationResult:
-    """One Co-Simulation flight sampled at output_times by the FMU's own core (beermat_fmi.runtime.batch)."""
-    from beermat_fmi.runtime.batch import batch_library, supports_batch
+    """One Co-Simulation flight sampled at output_times: one doStep to each (FMPy's low-level API)."""
     if fmi_type != "CoSimulation":
         raise ValueError("output_times needs interface cs (Model Exchange samples every output_interval)")
-    if not supports_batch(path):
-        raise ValueError(f"output_times needs an FMU made by beermat-fmi (with its sources); {path.name} is not: "
-                         "give output_interval instead")
     start = dict(sv)
     if wind is not None:
         w = np.asarray(wind, dtype=float)
@@ -396,14 +392,58 @@ def _simulate_at(path: Path, fmi_type: str, sv: dict, names: list, output_times,
     times = np.asarray(output_times, dtype=float).ravel()
     if not (times.size and np.all(np.isfinite(times)) and times[0] >= 0 and np.all(np.diff(times) > 0)):
         raise ValueError("output_times must be finite, strictly ascending times in s from 0")
-    result = batch_library(path).fly([start], times, names)
-    if result.errors[0] is not None:
-        raise RuntimeError(f"{path.name}: {result.errors[0]}")
+    strings = [n for n in names if variables[n].type == "String"]
+    if strings:
+        raise ValueError(f"output {strings[0]} is a String; give numeric outputs with output_times")
+    md = read_model_description(str(path))
+    with open_instance(path, md, fmi_type) as (_, fmu, log):
+        try:
+            values = _sampled(fmu, 2 if md.fmiVersion == "2.0" else 3, variables_by_name(md), start, names, times)
+        except FMICallException as err:
+            errors = [message for status, _, message in log if status >= 3] or [str(err)]
+            raise RuntimeError(f"{path.name}: {'; '.join(errors)}") from None
     columns = {"time": times.copy()}
     for k, n in enumerate(names):
-        values = result.values[0, :, k]
         kind = variables[n].type
-        if kind == "String":
-            raise ValueError(f"output {n} is a String; give numeric outputs with output_times")
-        columns[n] = values.astype(_DTYPES[kind]) if kind in _DTYPES else values
+        columns[n] = values[:, k].astype(_DTYPES[kind]) if kind in _DTYPES else values[:, k]
     return SimulationResult(columns, path, fmi_type, sv, float(times[-1]))
+
+
+def _getters(fmu, version: int) -> dict:
+    """FMPy's getter of each variable type (FMI 2 or 3)."""
+    if version == 2:
+        return {"Real": fmu.getReal, "Boolean": fmu.getBoolean, "Integer": fmu.getInteger}
+    return {"Float64": fmu.getFloat64, "Boolean": fmu.getBoolean, "Int32": fmu.getInt32}
+
+
+def _sampled(fmu, version: int, variables: dict, start: dict, names: list, times) -> np.ndarray:
+    """(times, names) values of an instantiated CS FMU set to `start`, initialised at 0 and stepped to each
+    time; after a terminal event (FMI 2: discard, FMI 3: terminateSimulation) the rows repeat the last state."""
+    for name, value in start.items():
+        set_value(fmu, version, variables[name], value)
+    if version == 2:
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+    else:
+        fmu.enterInitializationMode(startTime=0.0)
+    fmu.exitInitializationMode()
+    by_type: dict = {}
+    for k, n in enumerate(names):
+        by_type.setdefault(variables[n].type, []).append((k, variables[n].valueReference))
+    getters = _getters(fmu, version)
+    out = np.empty((times.size, len(names)))
+    now, ended = 0.0, False
+    for i, t in enumerate(times):
+        if t > now and not ended:
+            try:
+                result = fmu.doStep(now, t - now)
+                ended = version == 3 and bool(result[1])          # FMI 3: terminateSimulation
+            except FMICallException as err:
+                if not (version == 2 and err.status == 2):          # FMI 2: discard at the terminal event
+                    raise
+                ended = True
+            now = t
+        for kind, entries in by_type.items():
+            for (k, _), value in zip(entries, getters[kind]([vr for _, vr in entries])):
+                out[i, k] = float(value)
+    return out

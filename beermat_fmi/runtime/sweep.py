@@ -3,12 +3,9 @@
 A throw is a dict of start values (any parameters of the FMU). A disk FMU's row holds its landing, tilt
 and spin (RESULT_FIELDS); any other FMU's row holds every numeric output at the stop time (final_<name>).
 
-Two ways to fly a batch of throws, with the same rows: ``batch`` — the FMU's
-own C core driven for the whole batch in one call (``beermat_fmi.runtime.batch``;
-FMUs made by beermat-fmi, which carry their sources) — and ``fmpy`` — one
-FMPy instance per worker, reset between throws (any FMU). A failing throw is
-recorded with its error; the sweep goes on. Rows come back in the order of
-the throws, so results do not depend on the number of workers.
+Each worker keeps one FMPy instance per FMU, reset between throws, and flies its share of the throws
+in a few large tasks. A failing throw is recorded with its error; the sweep goes on. Rows come back in
+the order of the throws, so results do not depend on the number of workers.
 """
 
 from __future__ import annotations
@@ -26,9 +23,10 @@ import weakref
 from pathlib import Path
 
 import numpy as np
+from fmpy.fmi1 import FMICallException
 
 from beermat_fmi.runtime.fmu_files import fmu_path
-from beermat_fmi.runtime.instances import instantiate_logging, load_fmu, settable
+from beermat_fmi.runtime.instances import coerce, instantiate_logging, load_fmu, settable
 from beermat_fmi.runtime.simulate import halving_time, set_value, tilt_from_backspin, tilt_variable
 from beermat_fmi.output_files import atomic, check_file
 
@@ -49,7 +47,7 @@ def is_disk(variables) -> bool:
 def numeric_outputs(variables: dict) -> list[str]:
     """The names of the Float64, Int32 and Boolean outputs (FMPy variables by name)."""
     return [n for n, v in variables.items() if v.causality == "output" and v.type in _NUMERIC]
-BACKENDS = ("auto", "batch", "fmpy")
+BACKENDS = ("auto", "fmpy")
 _RUNNERS: dict = {}
 
 
@@ -93,15 +91,32 @@ class ThrowRunner:
         self.disk = is_disk(self.vars)
         self.outputs = numeric_outputs(self.vars)
         self._fresh = True
+        self._set_reals = self.fmu.setReal if self.version == 2 else self.fmu.setFloat64
+        self._get_reals = self.fmu.getReal if self.version == 2 else self.fmu.getFloat64
+        self._times = _output_times(stop_time, output_interval)
+        self._settable = {n: (v, v.type in ("Real", "Float64")) for n, v in self.vars.items() if settable(v)}
+        if self.disk:                       # what a row reads at the end, in one call per type
+            self._landed_vr = [self.vars["landed"].valueReference]
+            self._row_vr = [self.vars[n].valueReference for n in ("t_landing", "x", "y", "vx", "vy", self._tilt,
+                                                                 *([self._spin] if self._spin else []))]
 
-    def _set(self, name: str, value) -> None:
-        if name not in self.vars or not settable(self.vars[name]):
-            raise ValueError(f"unknown parameter {name!r}")
-        set_value(self.fmu, self.version, self.vars[name], value)
+    def _set_all(self, values: dict) -> None:
+        """The throw's start values, the Float64 ones in one call (as a plain FMPy loop would)."""
+        reals_vr, reals = [], []
+        for name, value in values.items():
+            var, real = self._settable.get(name, (None, False))
+            if var is None:
+                raise ValueError(f"unknown parameter {name!r}")
+            if real:
+                reals_vr.append(var.valueReference)
+                reals.append(coerce(var, value))
+            else:
+                set_value(self.fmu, self.version, var, value)
+        if reals_vr:
+            self._set_reals(reals_vr, reals)
 
     def _get(self, *names) -> list:
-        vrs = [self.vars[n].valueReference for n in names]
-        return (self.fmu.getReal if self.version == 2 else self.fmu.getFloat64)(vrs)
+        return self._get_reals([self.vars[n].valueReference for n in names])
 
     def _values(self, names) -> list:
         """The current values of numeric variables (each by its type)."""
@@ -119,65 +134,45 @@ class ThrowRunner:
     def _tilt_value(self) -> float:
         return float(tilt_from_backspin(self._tilt, self._get(self._tilt)[0]))
 
+    def _start(self, values: dict) -> None:
+        if not self._fresh:
+            self.fmu.reset()
+        self._fresh = False
+        self._set_all(values)
+        if self.version == 2:
+            self.fmu.setupExperiment(startTime=0.0)
+            self.fmu.enterInitializationMode()
+        else:
+            self.fmu.enterInitializationMode(startTime=0.0)
+        self.fmu.exitInitializationMode()
+
     def run(self, values: dict) -> dict:
         self.messages.clear()
         try:
-            if not self._fresh:
-                self.fmu.reset()
-            self._fresh = False
-            for name, value in values.items():
-                self._set(name, value)
-            if self.version == 2:
-                self.fmu.setupExperiment(startTime=0.0)
-                self.fmu.enterInitializationMode()
-            else:
-                self.fmu.enterInitializationMode(startTime=0.0)
-            self.fmu.exitInitializationMode()
-            times = _output_times(self.stop_time, self.interval)
+            self._start(values)
             if not self.disk:
-                for i in range(1, times.size):
-                    self.fmu.doStep(times[i - 1], times[i] - times[i - 1])
+                for i in range(1, self._times.size):
+                    self.fmu.doStep(self._times[i - 1], self._times[i] - self._times[i - 1])
                 return {**{f"final_{n}": v for n, v in zip(self.outputs, self._values(self.outputs))}, "error": None}
-            tilt = [self._tilt_value()]
-            for i in range(1, times.size):
-                self.fmu.doStep(times[i - 1], times[i] - times[i - 1])
+            tilt = []
+            if self.interval:                                   # the tilt at every sample (its halving time)
                 tilt.append(self._tilt_value())
-            landed = bool(self.fmu.getBoolean([self.vars["landed"].valueReference])[0])
-            t_land, x, y, vx, vy = self._get("t_landing", "x", "y", "vx", "vy")
-            spin = self._get(self._spin)[0] if self._spin else None
-            return _throw_row(landed, t_land, x, y, vx, vy, tilt, spin, times, bool(self.interval))
+                for i in range(1, self._times.size):
+                    self.fmu.doStep(self._times[i - 1], self._times[i] - self._times[i - 1])
+                    tilt.append(self._tilt_value())
+            else:
+                self.fmu.doStep(0.0, self.stop_time)
+            landed = bool(self.fmu.getBoolean(self._landed_vr)[0])
+            t_land, x, y, vx, vy, last_tilt, *spin = self._get_reals(self._row_vr)
+            if not self.interval:
+                tilt.append(float(tilt_from_backspin(self._tilt, last_tilt)))
+            return _throw_row(landed, t_land, x, y, vx, vy, tilt, spin[0] if spin else None, self._times,
+                              bool(self.interval))
+        except FMICallException as err:   # the FMU refused: its own words, else FMPy's
+            return _failed_row("; ".join(self.messages[-3:]) or str(err))
         except Exception as err:   # the throw failed: record why and go on
             detail = "; ".join(self.messages[-3:])
             return _failed_row(f"{err}" + (f": {detail}" if detail else ""))
-
-
-def _batch_rows(path, stop_time: float, interval, batch: list[dict]) -> list[dict]:
-    """The rows of a batch of throws flown by the FMU's own core in one call."""
-    from beermat_fmi.runtime.batch import batch_library
-    lib = batch_library(path)
-    if not is_disk(lib.variables):
-        names = numeric_outputs(lib.variables)
-        result = lib.fly(batch, _output_times(stop_time, interval), names)
-        kinds = [lib.variables[n].type for n in names]
-        return [_failed_row(error) if error is not None else
-                {**{f"final_{n}": (bool(x) if k == "Boolean" else int(x) if k in ("Integer", "Int32") else float(x))
-                    for n, k, x in zip(names, kinds, result.values[j, -1])}, "error": None}
-                for j, error in enumerate(result.errors)]
-    tilt_name = tilt_variable(lib.variables)
-    spin = ["spin"] if "spin" in lib.variables else []
-    names = ["landed", "t_landing", "x", "y", "vx", "vy", tilt_name, *spin]
-    times = _output_times(stop_time, interval)
-    result = lib.fly(batch, times, names)
-    rows = []
-    for j, error in enumerate(result.errors):
-        if error is not None:
-            rows.append(_failed_row(error))
-            continue
-        v = result.values[j]
-        last = v[-1]
-        rows.append(_throw_row(bool(last[0]), *last[1:6], tilt_from_backspin(tilt_name, v[:, 6]),
-                               last[7] if spin else None, times, bool(interval)))
-    return rows
 
 
 #: the environment variable naming the scratch folder (removed after the sweep, also when it is
@@ -205,15 +200,13 @@ def _worker_fmu(fmu_bytes: bytes) -> tuple[str, Path]:
     return key, _RUNNERS[key].path
 
 
-def run_batch(fmu, stop_time: float, interval, batch: list[dict], backend: str = "fmpy") -> list[dict]:
+def run_batch(fmu, stop_time: float, interval, batch: list[dict]) -> list[dict]:
     """Run a batch of throws (fmu: the FMU's path, or its bytes in a Dask worker)."""
     if isinstance(fmu, (bytes, bytearray)):
         key, path = _worker_fmu(bytes(fmu))
     else:
         path = Path(fmu)
         key = str(path.resolve())
-    if backend == "batch":
-        return _batch_rows(path, stop_time, interval, batch)
     runner_key = (key, stop_time, interval)
     if runner_key not in _RUNNERS:
         _RUNNERS[runner_key] = ThrowRunner(str(path), stop_time, interval)
@@ -233,12 +226,49 @@ def _numbered_rows(start: int, batch: list[dict], results: list[dict]) -> list[d
     return [{"throw": start + i, **values, **row} for i, (values, row) in enumerate(zip(batch, results))]
 
 
-def run_batch_packed(fmu, stop_time: float, interval, start: int, batch: _Throws, backend: str) -> bytes:
+def run_batch_packed(fmu, stop_time: float, interval, start: int, batch: _Throws) -> bytes:
     """The sweep's rows of a batch (numbered from start), pickled for the trip back from a Dask
     worker: Dask returns one bytes object at once, while a list of thousands of dicts costs it
-    more to send than flying the throws."""
-    rows = _numbered_rows(start, batch.throws, run_batch(fmu, stop_time, interval, batch.throws, backend))
+    more to send than flying the throws; the rows are made here, in parallel, not in the client."""
+    rows = _numbered_rows(start, batch.throws, run_batch(fmu, stop_time, interval, batch.throws))
     return pickle.dumps(rows, protocol=pickle.HIGHEST_PROTOCOL)
+
+
+#: Dask settings of the toolkit's LocalCluster, made for tasks that compute: no statistical profiler (it
+#: samples each worker's stack every 10 ms), the system and memory monitors and the event loop's tick rare
+COMPUTE_CONFIG = {"distributed.worker.profile.enabled": False, "distributed.admin.system-monitor.interval": "60s",
+                  "distributed.admin.tick.interval": "1s", "distributed.worker.memory.monitor-interval": "10s"}
+
+
+def local_cluster(n_workers: int, local_directory: str | None = None):
+    """A Dask LocalCluster of n_workers single-threaded worker processes with COMPUTE_CONFIG (what sweep
+    starts when given no scheduler; start one yourself to keep it between sweeps)."""
+    import dask
+    from dask.distributed import LocalCluster
+    settings = {**COMPUTE_CONFIG, **({"temporary-directory": local_directory} if local_directory else {})}
+    with dask.config.set(settings):
+        return LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True, dashboard_address=None,
+                            local_directory=local_directory)
+
+
+def _on_cluster(client, path: Path, stop_time: float, interval, throws: list[dict], batch_size, progress: bool):
+    """The rows of the throws flown by the client's workers, in the throws' order."""
+    from dask.distributed import as_completed, progress as show_progress
+
+    from beermat_fmi.progress import shown
+    workers = sum(w.get("nthreads", 1) for w in client.scheduler_info()["workers"].values())
+    shared = client.scatter(path.read_bytes(), broadcast=True)
+    futures = {}
+    for start, batch in _batches(throws, batch_size, max(workers, 1)):
+        future = client.submit(run_batch_packed, shared, stop_time, interval, start, _Throws(batch), pure=False)
+        futures[future.key] = (start, future)
+    if progress and shown():                      # Dask's bar, on the terminal's stderr (stdout stays data)
+        with contextlib.redirect_stdout(sys.stderr):
+            show_progress([f for _, f in futures.values()])
+    done = {}
+    for future, packed in as_completed([f for _, f in futures.values()], with_results=True):
+        done[futures[future.key][0]] = pickle.loads(packed)   # while the other tasks still fly
+    return [row for start in sorted(done) for row in done[start]]
 
 
 def _check_names(path: Path, throws: list[dict]) -> None:
@@ -253,32 +283,27 @@ def _check_names(path: Path, throws: list[dict]) -> None:
                          f"{', '.join(sorted(names))}{hint}")
 
 
-def choose_backend(path: Path, backend: str = "auto") -> str:
-    """'batch' for an FMU made by beermat-fmi (when its batch library builds), else 'fmpy'."""
-    from beermat_fmi.runtime.batch import BatchError, batch_library, supports_batch
-    from beermat_fmi.fmu_build.compiler import CompileError
+def check_backend(backend: str) -> str:
+    """The backend by name: every throw flies through FMPy ('auto' and 'fmpy' alike). The C batch path
+    ('batch') was removed: it flew a throw only 1.2 times as fast as this one and compiled at first use."""
+    if backend == "batch":
+        raise ValueError("the batch backend was removed (the FMPy backend flies within 20 % of it and needs no "
+                         "compiler): use backend 'auto' or 'fmpy'")
     if backend not in BACKENDS:
         raise ValueError(f"unknown backend {backend!r}; valid: {', '.join(BACKENDS)}")
-    if backend == "fmpy":
-        return backend
-    if backend == "auto" and not supports_batch(path):
-        return "fmpy"
-    try:
-        batch_library(path)            # build it once here, not in every worker
-    except (BatchError, CompileError):
-        if backend == "batch":
-            raise
-        return "fmpy"
-    return "batch"
+    return "fmpy"
 
 
-def _batches(throws: list[dict], batch_size: int | None, workers: int, backend: str) -> list[tuple]:
-    """(index of the first throw, throws) of tasks of batch_size throws; by default one task per
-    worker (batch: a C call per task costs nothing, and fewer tasks cost Dask less), at most 200
-    throws per task for fmpy."""
+#: tasks per worker: few and large (each costs Dask a few ms and a trip of its rows back), enough of them
+#: for the workers to finish together when throws differ in cost
+TASKS_PER_WORKER = 4
+
+
+def _batches(throws: list[dict], batch_size: int | None, workers: int) -> list[tuple]:
+    """(index of the first throw, throws) of tasks of batch_size throws (default: TASKS_PER_WORKER tasks
+    per worker)."""
     if batch_size is None:
-        per_worker = max(1, math.ceil(len(throws) / workers))
-        batch_size = per_worker if backend == "batch" else min(200, per_worker)
+        batch_size = max(1, math.ceil(len(throws) / (workers * TASKS_PER_WORKER)))
     return [(i, throws[i:i + batch_size]) for i in range(0, len(throws), batch_size)]
 
 
@@ -289,13 +314,13 @@ def sweep(throws: list[dict], fmu: str | Path = "full", *, fmi_version: int = 3,
     """Fly every throw (a dict of start values, merged over ``common``); one result row per throw.
 
     scheduler: None for a LocalCluster on this machine's cores (n_workers >= 1), "serial" for this
-    process, or the address of a running Dask scheduler ("tcp://HOST:PORT"). backend: "batch"
-    (the FMU's own core, one C call per batch; FMUs made by beermat-fmi), "fmpy" (any FMU), or
-    "auto" (batch where possible). batch_size: throws per task (default: one task per worker for
-    batch, at most 200 throws per task for fmpy).
+    process, or the address of a running Dask scheduler ("tcp://HOST:PORT"). backend: "auto" or
+    "fmpy" (the same: FMPy's low-level API, one instance per worker). batch_size: throws per task
+    (default: TASKS_PER_WORKER tasks per worker).
     """
     if not throws:
         raise ValueError("no throws to sweep")
+    check_backend(backend)
     if not (math.isfinite(stop_time) and stop_time > 0):
         raise ValueError(f"stop_time must be a positive time in s, got {stop_time!r}")
     if output_interval is not None and not (math.isfinite(output_interval) and 0 < output_interval <= stop_time):
@@ -307,25 +332,16 @@ def sweep(throws: list[dict], fmu: str | Path = "full", *, fmi_version: int = 3,
     path = fmu_path(fmu, fmi_version)                 # an FMU archive, checked (after the arguments: it may build)
     merged = [{**(common or {}), **t} for t in throws]
     _check_names(path, merged)
-    backend = choose_backend(path, backend)
     if scheduler == "serial":
-        rows = []
-        for start, batch in _batches(merged, batch_size, 1, backend):
-            rows += _numbered_rows(start, batch, run_batch(path, stop_time, output_interval, batch, backend))
-        return rows
-    import dask
-    from dask.distributed import Client, LocalCluster, progress as show_progress
-
-    from beermat_fmi.progress import shown
+        return _numbered_rows(0, merged, run_batch(path, stop_time, output_interval, merged))
+    from dask.distributed import Client
     cluster = scratch = None
     if scheduler is None:         # Dask's scratch folder of our own, removed after (its default one stays behind)
         scratch = tempfile.mkdtemp(prefix="beermat-sweep-dask-")
         before = os.environ.get(SCRATCH_ENV)
         os.environ[SCRATCH_ENV] = scratch           # inherited by the worker processes
         try:
-            with dask.config.set({"temporary-directory": scratch}):
-                cluster = LocalCluster(n_workers=n_workers or os.cpu_count() or 1, threads_per_worker=1,
-                                       processes=True, dashboard_address=None, local_directory=scratch)
+            cluster = local_cluster(n_workers or os.cpu_count() or 1, scratch)
         finally:
             if before is None:
                 os.environ.pop(SCRATCH_ENV, None)
@@ -335,15 +351,7 @@ def sweep(throws: list[dict], fmu: str | Path = "full", *, fmi_version: int = 3,
     else:
         client = Client(scheduler)
     try:
-        workers = sum(w.get("nthreads", 1) for w in client.scheduler_info()["workers"].values())
-        shared = client.scatter(path.read_bytes(), broadcast=True)
-        futures = [client.submit(run_batch_packed, shared, stop_time, output_interval, start, _Throws(b), backend,
-                                 pure=False)
-                   for start, b in _batches(merged, batch_size, max(workers, 1), backend)]
-        if progress and shown():                      # Dask's bar, on the terminal's stderr (stdout stays data)
-            with contextlib.redirect_stdout(sys.stderr):
-                show_progress(futures)
-        return [row for packed in client.gather(futures) for row in pickle.loads(packed)]
+        return _on_cluster(client, path, stop_time, output_interval, merged, batch_size, progress)
     finally:
         client.close()
         if cluster is not None:
@@ -452,5 +460,5 @@ def table_throws(path: str | Path) -> list[dict]:
     return throws
 
 
-__all__ = ["sweep", "write_table", "ThrowRunner", "orientation_throws", "grid_throws", "vary_throws", "parse_vary",
+__all__ = ["sweep", "local_cluster", "write_table", "ThrowRunner", "orientation_throws", "grid_throws", "vary_throws", "parse_vary",
            "table_throws", "halving_time", "RESULT_FIELDS", "BACKENDS"]
