@@ -152,3 +152,22 @@ def test_running_fmus_does_not_import_casadi(module, tmp_path):
             "from beermat_fmi.fmu_build import OdeModel, build_fmu, FmuInterface; assert 'casadi' in sys.modules")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
+
+
+def test_the_clis_simulate_of_a_built_fmu_does_not_import_casadi(build_dir, tmp_path):
+    """beermat-fmi simulate full (the FMU built, found by the sources' key) and simulate FILE.fmu: no CasADi,
+    so the command starts in the time of its imports and FMPy alone."""
+    import os
+    import subprocess
+    import sys
+    code = ("import sys, io, contextlib; from beermat_fmi import cli\n"
+            "with contextlib.redirect_stdout(io.StringIO()):\n"
+            "    assert cli.main(['simulate', sys.argv[1], '--stop-time', '0.05']) == 0\n"
+            "assert 'casadi' not in sys.modules, 'casadi imported'\n")
+    env = {k: v for k, v in os.environ.items() if k != "BEERMAT_FMI_BUILD"}
+    subprocess.run([sys.executable, "-m", "beermat_fmi", "simulate", "full", "--stop-time", "0.01"], env=env,
+                   capture_output=True, timeout=600, cwd=tmp_path)              # 'full' built once into the cache
+    for fmu in ("full", str(build_dir / "BeerMat-fmi3.fmu")):
+        proc = subprocess.run([sys.executable, "-c", code, fmu], capture_output=True, text=True, timeout=120,
+                              cwd=tmp_path, env=env)
+        assert proc.returncode == 0, proc.stderr

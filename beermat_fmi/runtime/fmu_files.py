@@ -75,11 +75,23 @@ def current_disk_fmus(build_dir: Path, notes: list | None = None) -> list[Path]:
     return paths
 
 
+def source_key() -> str:
+    """A digest of the model and code-generation sources (names the cached libraries and FMUs they build),
+    found without importing CasADi (a simulate of a built FMU does not need it)."""
+    import importlib.metadata
+    import importlib.util
+    import beermat_fmi.fmu_build as builder              # its public names load on first use (no CasADi)
+    model_dir = Path(importlib.util.find_spec("beermat_fmi.model").submodule_search_locations[0])
+    build_dir = Path(builder.__file__).parent
+    files = sorted(model_dir.glob("*.py")) + sorted(build_dir.glob("*.py")) + sorted((build_dir / "c").glob("*"))
+    return compiler.digest([f for f in files if f.is_file()], importlib.metadata.version("casadi"),
+                           " ".join(compiler.CFLAGS))
+
+
 def default_build_dir() -> Path:
     """$BEERMAT_FMI_BUILD, else a folder in the cache keyed by the sources."""
     if os.environ.get("BEERMAT_FMI_BUILD"):
         return Path(os.environ["BEERMAT_FMI_BUILD"])
-    from beermat_fmi.runtime.native import source_key
     return compiler.cache_dir() / f"fmus-{source_key()}"
 
 

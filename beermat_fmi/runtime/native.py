@@ -15,12 +15,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
-import casadi as ca
 import numpy as np
 
-from beermat_fmi import fmu_build, model as _model_pkg
 from beermat_fmi.fmu_build import codegen, compiler
 from beermat_fmi.fmu_build.shared_lists import SOLVER_METHODS, SOLVER_STATS
+from beermat_fmi.runtime.fmu_files import source_key
 
 METHODS = {name: code for code, name in enumerate(SOLVER_METHODS)}
 _STAT_NAMES = SOLVER_STATS
@@ -54,13 +53,6 @@ class NativeResult:
     step_t: np.ndarray            # accepted steps: time after the step
     step_h: np.ndarray            # and its size (s)
     step_method: np.ndarray       # 1 ROW23, 2 DOPRI54
-
-
-def source_key() -> str:
-    """A digest of the model and code-generation sources (names the cached libraries and FMUs they build)."""
-    files = sorted(Path(_model_pkg.__file__).parent.glob("*.py")) + \
-        sorted(Path(fmu_build.__file__).parent.glob("*.py")) + sorted(codegen.C_DIR.glob("*"))
-    return compiler.digest([f for f in files if f.is_file()], ca.__version__, " ".join(compiler.CFLAGS))
 
 
 class NativeModel:
