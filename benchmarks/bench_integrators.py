@@ -5,15 +5,27 @@ Run: python3 benchmarks/bench_integrators.py   (a few minutes)
 For each problem and accuracy level (1e-6 m, and 1e-9 m for the stiff
 variant) every method runs at the loosest tolerance (rtol from 1e-3 down to
 1e-13, atol = rtol/1000) whose final state is within that level of a
-DOP853 rtol 1e-12 reference; it prints wall time per flight, the ratio to the
+DOP853 rtol 1e-13 reference; it prints wall time per flight, the ratio to the
 compiled default (auto), f/J evaluations, LU factorisations and, for the
 compiled solvers, the share of time spent outside the f and J evaluations.
+What each row times: "compiled" the embedded solver in a C loop (no Python, no FMI); "toolkit
+(ctypes)" the same solver called from Python once per flight (NativeModel.integrate); "CasADi
+cvodes adams/bdf" CVODES with its right-hand side and Jacobian JIT-compiled by CasADi, called from
+Python once per flight (in chunks with a chart check between them where the flight needs one);
+"scipy" solve_ivp on the same compiled right-hand side through ctypes (Radau and BDF with CasADi's
+Jacobian), its tolerance scan down to 1e-13 unless one attempt takes 20 s. The like-for-like
+comparisons (the targets) are toolkit against CVODES: both called from Python once per flight.
 All times are measured in the same run: compare the ratios, not the seconds.
 """
 
 from __future__ import annotations
 
 import argparse
+import atexit
+import ctypes
+import os
+import shutil
+import tempfile
 import time
 
 import casadi as ca
@@ -89,32 +101,70 @@ def toolkit(problem, method):
     return None
 
 
+def compiled_rhs():
+    """(chart, x, wind, p) -> xdot: the embedded solvers' compiled right-hand side through ctypes, its
+    argument arrays prepared once (SciPy's peer of the compiled solvers: the same rhs, not CasADi's VM)."""
+    lib = full_native()
+    fn, out = lib._lib.bm_rhs, np.empty(lib.n_x)
+    dp = ctypes.POINTER(ctypes.c_double)
+
+    def rhs(chart, x, wind, p):
+        x, wind, p = (np.ascontiguousarray(a, dtype=float) for a in (x, wind, p))
+        fn(chart, 0.0, x.ctypes.data_as(dp), wind.ctypes.data_as(dp), p.ctypes.data_as(dp), out.ctypes.data_as(dp))
+        return out.copy()
+    return rhs
+
+
+SCIPY_BUDGET = 20.0      # s: the tolerance scan of one SciPy method stops after an attempt this long
+
+
 def scipy_method(problem, method):
-    for rtol in RTOLS[:8]:
+    rhs = compiled_rhs()
+
+    def flight(rtol):
+        return fly_scipy(problem.params, problem.t_end, t_eval=np.array([0.0, problem.t_end]), method=method,
+                         rtol=rtol, atol=rtol * 1e-3, compiled_rhs=rhs)
+    for rtol in RTOLS:
         t0 = time.perf_counter()
-        f = fly_scipy(problem.params, problem.t_end, t_eval=np.array([0.0, problem.t_end]), method=method,
-                      rtol=rtol, atol=rtol * 1e-3)
+        f = flight(rtol)
+        sec = time.perf_counter() - t0
         if problem.reached(f.position[-1]):
-            sec = time.perf_counter() - t0
             if sec < 2.0:
-                sec, f = timed(lambda: fly_scipy(problem.params, problem.t_end, t_eval=np.array([0.0, problem.t_end]),
-                                                 method=method, rtol=rtol, atol=rtol * 1e-3), min_time=1.0, max_repeats=5)
+                sec, f = timed(lambda: flight(rtol), min_time=1.0, max_repeats=5)
             return dict(rtol=rtol, sec=sec, err=problem.error(f.position[-1]), nfev=f.nfev, njev=None, nlu=None,
-                        outside=None, note="")
-        if time.perf_counter() - t0 > 60:
+                        outside=None, note="compiled rhs (ctypes)")
+        if sec > SCIPY_BUDGET:
             break
     return None
 
 
+_JIT = []
+
+
+def _jit_folder() -> str:
+    """One scratch folder for CasADi's JIT files (removed at exit: CasADi deletes its files after compiling)."""
+    if not _JIT:
+        _JIT.append(tempfile.mkdtemp(prefix="beermat-bench-jit-"))
+        atexit.register(shutil.rmtree, _JIT[0], True)
+    return _JIT[0]
+
+
 def _cvodes_integrators(rtol, chunk, multistep="bdf"):
-    out = []
-    for k in range(3):
-        m = full_model(k)
-        x, p = ca.SX.sym("x", 12), ca.SX.sym("p", len(FullParameters.names()))
-        ode = m.rhs(x, ca.DM.zeros(3), p)
-        out.append(ca.integrator(f"cv{k}", "cvodes", {"x": x, "p": p, "ode": ode}, 0.0, chunk,
-                                 {"abstol": rtol * 1e-3, "reltol": rtol, "max_num_steps": 10 ** 6,
-                                  "linear_multistep_method": multistep}))
+    """CVODES per chart, its right-hand side and Jacobian JIT-compiled by CasADi (its best settings; the
+    compiler's files in a temporary folder of their own)."""
+    out, here = [], os.getcwd()
+    os.chdir(_jit_folder())
+    try:
+        for k in range(3):
+            m = full_model(k)
+            x, p = ca.SX.sym("x", 12), ca.SX.sym("p", len(FullParameters.names()))
+            ode = m.rhs(x, ca.DM.zeros(3), p)
+            out.append(ca.integrator(f"cv{k}", "cvodes", {"x": x, "p": p, "ode": ode}, 0.0, chunk,
+                                     {"abstol": rtol * 1e-3, "reltol": rtol, "max_num_steps": 10 ** 6,
+                                      "linear_multistep_method": multistep, "jit": True, "compiler": "shell",
+                                      "jit_options": {"flags": ["-O2"], "verbose": False}}))
+    finally:
+        os.chdir(here)
     return out
 
 
@@ -137,13 +187,15 @@ def cvodes_flight(problem, integrators, chunk):
 
 def cvodes(problem, multistep="bdf"):
     chunk = problem.t_end if problem.t_end <= 1.0 else 0.1
+    integrators = _cvodes_integrators(RTOLS[0], chunk, multistep)
+    cvodes_flight(problem, integrators, chunk)          # the JIT's compiler runs once, outside the timing
     for rtol in RTOLS:
         integrators = _cvodes_integrators(rtol, chunk, multistep)
         x, stats = cvodes_flight(problem, integrators, chunk)
         if problem.reached(x[0:3]):
             sec, (x, stats) = timed(lambda: cvodes_flight(problem, integrators, chunk))
             return dict(rtol=rtol, sec=sec, err=problem.error(x[0:3]), nfev=stats["nfev"], njev=stats["njev"],
-                        nlu=stats["nlu"], outside=None, note=f"{multistep}, chunks of {chunk:g} s")
+                        nlu=stats["nlu"], outside=None, note=f"{multistep}, JIT rhs, chunks of {chunk:g} s")
     return None
 
 
@@ -178,7 +230,8 @@ def main():
         stiff_problem = prob.params is stiff_params
         rows = {f"compiled {m}": compiled(prob, m) for m in ("auto", "ROW23", "RODAS4", "DOPRI54")}
         rows["toolkit (ctypes) auto"] = toolkit(prob, "auto")
-        rows["CasADi cvodes"] = cvodes(prob, "bdf" if stiff_problem else "adams")
+        rows["CasADi cvodes adams"] = cvodes(prob, "adams")
+        rows["CasADi cvodes bdf"] = cvodes(prob, "bdf")
         if not args.quick:
             for m in (("Radau", "BDF") if stiff_problem else ("DOP853", "RK45")):
                 rows[f"scipy {m}"] = scipy_method(prob, m)
@@ -190,18 +243,18 @@ def main():
 
     def ratio(rows, a, b):
         return rows[a]["sec"] / rows[b]["sec"] if rows.get(a) and rows.get(b) else float("nan")
-    lines = [("paper's throw: cvodes (Adams) / compiled auto", ratio(throw, "CasADi cvodes", "compiled auto"), 5),
-             ("stiff: compiled DOPRI54 / compiled ROW23", ratio(stiff, "compiled DOPRI54", "compiled ROW23"), 10),
-             ("stiff 1e-6 m: cvodes (BDF) / compiled auto", ratio(stiff, "CasADi cvodes", "compiled auto"), 1),
-             ("stiff 1e-9 m: cvodes (BDF) / compiled auto", ratio(stiff9, "CasADi cvodes", "compiled auto"), 1),
-             ("stiff 1e-9 m: cvodes (BDF) / compiled RODAS4", ratio(stiff9, "CasADi cvodes", "compiled RODAS4"), 1),
-             # like with like: both called from Python, one flight per call
-             ("stiff 1e-6 m: cvodes / toolkit auto (both Python)", ratio(stiff, "CasADi cvodes", "toolkit (ctypes) auto"), 1),
-             ("stiff 1e-9 m: cvodes / toolkit auto (both Python)", ratio(stiff9, "CasADi cvodes", "toolkit (ctypes) auto"), 1)]
+
+    def best_cvodes(rows):
+        return min(("CasADi cvodes adams", "CasADi cvodes bdf"), key=lambda k: rows[k]["sec"] if rows.get(k) else 1e9)
+    # like with like: CVODES (JIT rhs, its faster method) and the toolkit both called from Python once per flight
+    lines = [(f"{name}: best cvodes / toolkit auto (both Python)", ratio(rows, best_cvodes(rows), "toolkit (ctypes) auto"), 1)
+             for name, rows in (("throw 1e-6 m", throw), ("stiff 1e-6 m", stiff), ("stiff 1e-9 m", stiff9))]
+    lines += [("stiff: compiled DOPRI54 / compiled RODAS4", ratio(stiff, "compiled DOPRI54", "compiled RODAS4"), 10),
+              ("stiff 1e-6 m: compiled RODAS4 / compiled auto", ratio(stiff, "compiled RODAS4", "compiled auto"), 0.9)]
     for text, value, target in lines:
-        print(f"{text:<48}{value:>9.1f}x   target >= {target}x   {'met' if value >= target else 'NOT met'}")
+        print(f"{text:<56}{value:>9.1f}x   target >= {target}x   {'met' if value >= target else 'NOT met'}")
     share = throw["compiled auto"]["outside"]
-    print(f"{'paper throw: time outside f and J (compiled auto)':<48}{100 * share:>8.0f} %   target <= 50 %   "
+    print(f"{'paper throw: time outside f and J (compiled auto)':<56}{100 * share:>8.0f} %   target <= 50 %   "
           f"{'met' if share <= 0.5 else 'NOT met'}")
 
 

@@ -14,7 +14,7 @@ DaeBuilder.export_fmu + compile_fmu + pack_fmu. Printed:
    - Co-Simulation (beermat-fmi only; CasADi's FMU has none), solver auto and DOPRI54, rtol = atol
      1e-4 .. 1e-10.
 3. Ratios at equal measured accuracy: for each accuracy level, each peer's fastest run reaching
-   it. What differs besides the tool: ME runs are integrated by FMPy's CVode (BDF) in a Python
+   it (each FMU extracted once beforehand, so that no time includes FMPy's unzipping). What differs besides the tool: ME runs are integrated by FMPy's CVode (BDF) in a Python
    loop calling the FMU; CS runs integrate inside the FMU with its embedded solvers.
 
 Run: python3 benchmarks/bench_own_model.py   (about a minute)
@@ -71,9 +71,9 @@ def reference() -> np.ndarray:
 
 
 def flight(path, x_ref, **kw):
-    """(seconds, error, note) of one simulate_fmu flight, or (None, None, why) if it fails. FMPy extracts
-    the FMU into the temp folder and leaves it there when the simulation raises: the temp folder is a
-    scratch folder of our own meanwhile, removed afterwards (the timed calls are unchanged)."""
+    """(seconds, error, note) of one simulate_fmu flight of an extracted FMU (path: its folder, so that
+    no run times FMPy's unzipping), or (None, None, why) if it fails. The temp folder is a scratch folder
+    of our own meanwhile, removed afterwards (the timed calls are unchanged)."""
     scratch, previous = tempfile.mkdtemp(), tempfile.tempdir
     tempfile.tempdir = scratch
     try:
@@ -113,9 +113,10 @@ def main() -> None:
                   f"fmpy validate: {len(problems)} problem(s)"
                   + (f" ({problems[0].splitlines()[0][:70]} ...)" if problems else ""))
         runs = {}
-        print(f"\n2. Van der Pol mu = {MU:g}, {T_END:g} s, max |x - x_ref| over {len(x_ref)} points; median of 3")
+        print(f"\n2. Van der Pol mu = {MU:g}, {T_END:g} s, max |x - x_ref| over {len(x_ref)} points; median of 3 "
+              f"(each FMU extracted once: no run times the unzipping)")
         print(f"  {'peer':42s} {'tol':>7s} {'time/s':>8s} {'error':>9s}")
-        ours3 = ours[1]
+        ours3, theirs = fmpy.extract(str(ours[1]), str(tmp / "ours")), fmpy.extract(str(theirs), str(tmp / "theirs"))
         for tol in TOLS:
             peers = [("beermat-fmi ME (FMPy CVode)", ours3, dict(fmi_type="ModelExchange", relative_tolerance=tol)),
                      ("CasADi ME (FMPy CVode)", theirs, dict(fmi_type="ModelExchange", relative_tolerance=tol)),

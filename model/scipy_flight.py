@@ -70,10 +70,12 @@ def fly_scipy(params: FullParameters, t_end: float, initial: InitialConditions |
         *, laminar: str = "invariant", wind=(0.0, 0.0, 0.0), t_eval=None,
         method: str = "DOP853", rtol: float = 1e-10, atol: float = 1e-12,
         switch_threshold: float = SWITCH_THRESHOLD, floor: bool = False,
-        max_segments: int = 100_000) -> Flight:
+        max_segments: int = 100_000, compiled_rhs=None) -> Flight:
     """Integrate the full model from ``initial`` (InitialConditions or (chart, x)) to t_end (s).
 
-    Samples are taken at ``t_eval`` (default: 501 points) up to landing.
+    Samples are taken at ``t_eval`` (default: 501 points) up to landing. compiled_rhs: None (CasADi's
+    Functions), or a callable (chart, x, wind, p) -> xdot evaluating the same right-hand side compiled
+    (benchmarks: SciPy with the rhs the embedded solvers use).
     """
     if not (math.isfinite(t_end) and t_end > 0):
         raise ValueError(f"t_end must be a positive finite time in s, got {t_end!r}")
@@ -88,7 +90,9 @@ def fly_scipy(params: FullParameters, t_end: float, initial: InitialConditions |
     for _ in range(max_segments):
         model = full_model(chart, laminar)
 
-        def rhs(_t, y, model=model):
+        def rhs(_t, y, model=model, chart=chart):
+            if compiled_rhs is not None:
+                return compiled_rhs(chart, y, wind, p)
             return np.asarray(model.rhs(y, wind, p)).ravel()
 
         def jac(_t, y, model=model):
