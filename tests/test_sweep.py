@@ -72,3 +72,11 @@ def test_sweep_summary_counts_backspin_within_ten_degrees_of_the_flown_throws():
             {"error": "m must be > 0", "final_tilt_deg": float("nan")}, {"error": "m must be > 0", "final_tilt_deg": 0.0}]
     assert summary(rows) == {"throws": 4, "failed": 2, "backspin_fraction": 0.5, "errors": ["m must be > 0"]}
     assert summary([])["backspin_fraction"] == 0.0
+
+
+def test_the_removed_batch_backend_is_named_before_any_work():
+    from beermat_fmi.runtime.sweep import sweep
+    with pytest.raises(ValueError, match="the batch backend was removed .* use backend 'auto' or 'fmpy'"):
+        sweep([{}], "/no/such.fmu", backend="batch")
+    with pytest.raises(ValueError, match="unknown backend 'fast'; valid: auto, fmpy"):
+        sweep([{}], "/no/such.fmu", backend="fast")

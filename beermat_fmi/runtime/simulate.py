@@ -317,8 +317,7 @@ def simulate(fmu: str | Path = "full", *, interface: str = "cs", fmi_version: in
     passes it to the FMU, whose embedded solver takes it as rtol unless values set rtol.
 
     output_times: the times (s, ascending, from 0) to sample instead of every output_interval up
-    to stop_time; Co-Simulation of an FMU made by beermat-fmi only, flown by its own core in one
-    C call (beermat_fmi.runtime.batch), with a constant wind (wx, wy, wz) at most.
+    to stop_time; Co-Simulation, one doStep to each time, with a constant wind (wx, wy, wz) at most.
     """
     if interface.lower() not in INTERFACES:
         raise ValueError(f"unknown interface {interface!r}; valid: cs, me")

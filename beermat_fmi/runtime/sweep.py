@@ -285,10 +285,10 @@ def _check_names(path: Path, throws: list[dict]) -> None:
 
 def check_backend(backend: str) -> str:
     """The backend by name: every throw flies through FMPy ('auto' and 'fmpy' alike). The C batch path
-    ('batch') was removed: it flew a throw only 1.2 times as fast as this one and compiled at first use."""
+    ('batch') was removed: it flew a throw only 1.2-1.3 times as fast as FMPy and compiled at first use."""
     if backend == "batch":
-        raise ValueError("the batch backend was removed (the FMPy backend flies within 20 % of it and needs no "
-                         "compiler): use backend 'auto' or 'fmpy'")
+        raise ValueError("the batch backend was removed (it flew a throw only 1.2-1.3 times as fast as FMPy and "
+                         "compiled at first use): use backend 'auto' or 'fmpy'")
     if backend not in BACKENDS:
         raise ValueError(f"unknown backend {backend!r}; valid: {', '.join(BACKENDS)}")
     return "fmpy"
