@@ -8,7 +8,7 @@ from scipy.integrate import solve_ivp
 
 from beermat_fmi.fmu_build.shared_lists import SOLVER_METHODS
 from beermat_fmi.runtime.integrate import fly
-from beermat_fmi.model import FullParameters, InitialConditions
+from beermat_fmi.model import FullParameters, InitialConditions, initial_state
 from beermat_fmi.model.scipy_flight import fly_scipy
 from beermat_fmi.runtime.native import SolverError, full_native
 from solver_problems import blow_up, limit_cycle, robertson, time_dependent, van_der_pol
@@ -187,3 +187,18 @@ def test_papers_experiments_on_the_embedded_solvers_agree_with_dop853(experiment
     assert np.abs(r.position - ref.flight.position).max() < 1e-6
     assert np.abs(r.axis - ref.flight.axis).max() < 1e-7
     assert np.degrees(r["backspin_angle"][-1]) == pytest.approx(ref.backspin_deg[-1], abs=1e-4)
+
+
+def test_the_benchmark_floor_records_the_flight_it_times():
+    """flight_floor (benchmarks/bench_overhead.py) times the flight bm_time_flight flies, with the same
+    statistics, and gives every evaluation it counts a positive cost (no Jacobian: none timed)."""
+    lib = full_native()
+    chart, x0 = initial_state(InitialConditions())
+    for params, method in ((FullParameters(), "DOPRI54"), (FullParameters().replace(c_dyn=2e4), "RODAS4")):
+        _, _, stats = lib.time_flight(x0, params.vector(), 0.5, chart=chart, method=method, rtol=1e-5,
+                                      atol=1e-8, repeats=1)
+        times, floor_stats = lib.flight_floor(x0, params.vector(), 0.5, chart=chart, method=method, rtol=1e-5,
+                                              atol=1e-8, repeats=2, min_time=0.01)
+        assert floor_stats == stats
+        assert times["flight"] > 0 and times["rhs"] > 0
+        assert (times["jac"] > 0 and times["lu"] >= 0) if stats["njev"] else times["jac"] == times["lu"] == 0

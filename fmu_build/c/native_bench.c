@@ -49,55 +49,60 @@ BM_EXPORT int bm_time_functions(int repeats, int chart, const double *x, const d
     return sink == sink ? 0 : 1;
 }
 
+/* keeps the timed evaluations' results alive (the compiler may not drop the calls) */
+static volatile double bench_sink;
+
 /* the points (t, chart, x) a flight evaluated its right-hand side or its Jacobian at */
 typedef struct {
-    OdeProblem inner;
-    SolverContext *ctx;
     long n, cap;
     double *t, *x;
     int *chart;
 } Points;
 
-static void record(Points *pts, double t, const double *x) {
+/* a problem that forwards to `inner` and records where its rhs and Jacobian are evaluated */
+typedef struct {
+    OdeProblem inner;
+    const SolverContext *ctx;       /* inner's context: the chart of each point */
+    Points f, jac;
+} Recorder;
+
+static void record(Points *pts, int chart, double t, const double *x) {
     if (pts->n >= pts->cap) return;
     pts->t[pts->n] = t;
-    pts->chart[pts->n] = pts->ctx->chart;
+    pts->chart[pts->n] = chart;
     memcpy(pts->x + pts->n * MODEL_NX, x, sizeof(double) * MODEL_NX);
     pts->n++;
 }
 
-typedef struct { Points f, jac; } Recorder;
-
 static int recording_rhs(void *c, double t, const double *x, double *dx) {
     Recorder *r = (Recorder *)c;
-    record(&r->f, t, x);
-    return r->f.inner.rhs(r->f.inner.ctx, t, x, dx);
+    record(&r->f, r->ctx->chart, t, x);
+    return r->inner.rhs(r->inner.ctx, t, x, dx);
 }
 
 static int recording_jac(void *c, double t, const double *x, double *J, double *T) {
     Recorder *r = (Recorder *)c;
-    record(&r->jac, t, x);
-    return r->f.inner.jac(r->f.inner.ctx, t, x, J, T);
+    record(&r->jac, r->ctx->chart, t, x);
+    return r->inner.jac(r->inner.ctx, t, x, J, T);
 }
-
-static void *forward_ctx(Recorder *r) { return r->f.inner.ctx; }
 
 static int recording_hook(void *c, double t, double *x) {
     Recorder *r = (Recorder *)c;
-    return r->f.inner.step_hook(forward_ctx(r), t, x);
+    return r->inner.step_hook(r->inner.ctx, t, x);
 }
 
 static double recording_event(void *c, double t, const double *x) {
     Recorder *r = (Recorder *)c;
-    return r->f.inner.event(forward_ctx(r), t, x);
+    return r->inner.event(r->inner.ctx, t, x);
 }
 
 static int alloc_points(Points *pts, long cap) {
+    long size = cap > 0 ? cap : 1;
     pts->n = 0;
     pts->cap = cap;
-    pts->t = malloc(sizeof(double) * (cap > 0 ? cap : 1));
-    pts->x = malloc(sizeof(double) * MODEL_NX * (cap > 0 ? cap : 1));
-    pts->chart = malloc(sizeof(int) * (cap > 0 ? cap : 1));
+    pts->t = malloc(sizeof(double) * size);
+    pts->x = malloc(sizeof(double) * MODEL_NX * size);
+    pts->chart = malloc(sizeof(int) * size);
     return pts->t && pts->x && pts->chart ? 0 : -1;
 }
 
@@ -106,34 +111,34 @@ static void free_points(Points *pts) { free(pts->t); free(pts->x); free(pts->cha
 /* seconds per evaluation over the recorded points (repeated until `min_time`), through the
  * problem's own callbacks (as the solver calls them) */
 static double time_rhs(const OdeProblem *prob, SolverContext *ctx, const Points *pts, double min_time) {
-    double dx[MODEL_NX], sink = 0, start = now(), elapsed = 0;
+    double dx[MODEL_NX], start = now(), elapsed = 0;
     long calls = 0;
     if (pts->n == 0) return 0.0;
     do {
         for (long k = 0; k < pts->n; k++) {
             ctx->chart = pts->chart[k];
             prob->rhs(ctx, pts->t[k], pts->x + k * MODEL_NX, dx);
-            sink += dx[0];
+            bench_sink = dx[0];
         }
         calls += pts->n;
     } while ((elapsed = now() - start) < min_time);
-    return sink == sink ? elapsed / calls : elapsed / calls * 1.0000001;
+    return elapsed / calls;
 }
 
-/* seconds per Jacobian over the recorded points, and with factor_W (hd) after each: its LU time */
+/* seconds per Jacobian over the recorded points, with factor_W (hd) after each if `factor` */
 static double time_jac(Solver *s, SolverContext *ctx, const Points *pts, double hd, int factor, double min_time) {
-    double start = now(), elapsed = 0, sink = 0;
+    double start = now(), elapsed = 0;
     long calls = 0;
     if (pts->n == 0) return 0.0;
     do {
         for (long k = 0; k < pts->n; k++) {
             ctx->chart = pts->chart[k];
             s->prob.jac(ctx, pts->t[k], pts->x + k * MODEL_NX, s->J, s->T);
-            sink += factor ? solver_factor_W(s, hd) : s->J[0];
+            bench_sink = factor ? solver_factor_W(s, hd) : s->J[0];
         }
         calls += pts->n;
     } while ((elapsed = now() - start) < min_time);
-    return sink == sink ? elapsed / calls : elapsed / calls * 1.0000001;
+    return elapsed / calls;
 }
 
 /* One flight (0 to t_end) timed, and its floor: times = {seconds per flight (the mean of
@@ -148,7 +153,7 @@ BM_EXPORT int bm_flight_floor(int repeats, int method, double rtol, double atol,
     Solver solver, *s = &solver;
     SolverContext ctx = {chart, chart, u, p, stop_at_event, 0, 0, 0.0, 0, 0, 0.0};
     OdeProblem inner = model_problem(&ctx), rec = inner;
-    Recorder r = {{inner, &ctx, 0, 0, 0, 0, 0}, {inner, &ctx, 0, 0, 0, 0, 0}};
+    Recorder r = {inner, &ctx, {0, 0, 0, 0, 0}, {0, 0, 0, 0, 0}};
     int ok = alloc_points(&r.f, stats[STAT_NFEV]) == 0 && alloc_points(&r.jac, stats[STAT_NJEV]) == 0;
     rec.ctx = &r;
     rec.rhs = recording_rhs;
