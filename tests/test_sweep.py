@@ -80,3 +80,5 @@ def test_the_removed_batch_backend_is_named_before_any_work():
         sweep([{}], "/no/such.fmu", backend="batch")
     with pytest.raises(ValueError, match="unknown backend 'fast'; valid: auto, fmpy"):
         sweep([{}], "/no/such.fmu", backend="fast")
+    with pytest.raises(ValueError, match="each throw must be a dict of start values by name, got 5"):
+        sweep([{}, 5], "/no/such.fmu")

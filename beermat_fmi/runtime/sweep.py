@@ -329,8 +329,11 @@ def sweep(throws: list[dict], fmu: str | Path = "full", *, fmi_version: int = 3,
         raise ValueError(f"batch_size must be a positive integer, got {batch_size!r}")
     if n_workers is not None and not (isinstance(n_workers, int) and n_workers >= 1):
         raise ValueError(f"the number of workers (--workers) must be an integer >= 1, got {n_workers!r}")
+    bad = next((t for t in throws if not isinstance(t, dict)), None)
+    if bad is not None:
+        raise ValueError(f"each throw must be a dict of start values by name, got {bad!r}")
     path = fmu_path(fmu, fmi_version)                 # an FMU archive, checked (after the arguments: it may build)
-    merged = [{**(common or {}), **t} for t in throws]
+    merged = [{**common, **t} for t in throws] if common else list(throws)   # the throws' dicts stay the caller's
     _check_names(path, merged)
     if scheduler == "serial":
         return _numbered_rows(0, merged, run_batch(path, stop_time, output_interval, merged))
