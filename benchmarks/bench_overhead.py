@@ -22,6 +22,7 @@ import os
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")   # no idle BLAS threads spinning beside the timed loop
 
 import gc
+import shutil
 import time
 
 import numpy as np
@@ -139,7 +140,6 @@ def main():
                       f"{fmpy_sec * 1e3:>7.3f} ms{r_f:>7.2f}")
     finally:
         cs.close()
-        import shutil
         shutil.rmtree(unzipdir, ignore_errors=True)
     print("\ntargets: time / floor (floor = n_rhs t_rhs + n_jac t_jac + n_lu t_lu, measured in this run)")
     for text, ratio, target in verdicts:

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -71,7 +72,6 @@ class NaiveLoop:
         return out
 
     def close(self):
-        import shutil
         self.fmu.freeInstance()
         shutil.rmtree(self.dir, ignore_errors=True)
 
@@ -86,6 +86,7 @@ def per_throw(path) -> tuple[float, float]:
                  for _ in range(REPEATS)]
     finally:
         naive.close()
+        runner.close()
     a, b = (float(np.median(v)) / N_PER_THROW for v in zip(*pairs))
     return a, b
 
@@ -93,11 +94,14 @@ def per_throw(path) -> tuple[float, float]:
 def _fly_half(args):
     path, lo, hi = args
     runner = ThrowRunner(str(path), STOP)
-    throws = orientation_throws(N, seed=0)[lo:hi]
-    t0 = time.perf_counter()
-    for t in throws:
-        runner.run(t)
-    return time.perf_counter() - t0
+    try:
+        throws = orientation_throws(N, seed=0)[lo:hi]
+        t0 = time.perf_counter()
+        for t in throws:
+            runner.run(t)
+        return time.perf_counter() - t0
+    finally:
+        runner.close()
 
 
 def machine_parallel_efficiency(path) -> float:
@@ -163,6 +167,7 @@ def main():
     finally:
         client.close()
         cluster.close()
+        cluster.remove_scratch()
     serial, parallel = (float(np.median(v)) for v in zip(*pairs))
     eff = float(np.median([s / (2 * p) for s, p in pairs]))
     print(f"sweep of {N} throws: in process {N / serial:6.0f} throws/s, 2 Dask workers {N / parallel:6.0f} "

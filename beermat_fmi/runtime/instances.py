@@ -72,6 +72,23 @@ def instantiate_logging(fmu, version: int, on_message, logging_on: bool = False,
     return log3
 
 
+def initialize(fmu, version: int, start_time: float = 0.0) -> None:
+    """Initialise an instantiated FMPy FMU (its start values set) at start_time, FMI 2 or 3."""
+    if version == 2:
+        fmu.setupExperiment(startTime=start_time)
+        fmu.enterInitializationMode()
+    else:
+        fmu.enterInitializationMode(startTime=start_time)
+    fmu.exitInitializationMode()
+
+
+def getters(fmu, version: int) -> dict:
+    """FMPy's getter of each numeric variable type of an FMU instance (FMI 2 or 3)."""
+    if version == 2:
+        return {"Real": fmu.getReal, "Boolean": fmu.getBoolean, "Integer": fmu.getInteger}
+    return {"Float64": fmu.getFloat64, "Boolean": fmu.getBoolean, "Int32": fmu.getInt32}
+
+
 def variables_by_name(md) -> dict:
     """An FMPy model description's variables by name."""
     return {v.name: v for v in md.modelVariables}

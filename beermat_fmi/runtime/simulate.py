@@ -12,7 +12,7 @@ from fmpy import read_model_description, simulate_fmu
 from fmpy.fmi1 import FMICallException
 
 from beermat_fmi.runtime.fmu_files import fmu_path
-from beermat_fmi.runtime.instances import coerce, open_instance, settable, variables_by_name
+from beermat_fmi.runtime.instances import coerce, getters, initialize, open_instance, settable, variables_by_name
 from beermat_fmi.model import preset as disk_preset
 from beermat_fmi.model.throws import LAUNCH_HEIGHT, rpm_to_throw
 from beermat_fmi.output_files import atomic, save_figure
@@ -408,28 +408,16 @@ def _simulate_at(path: Path, fmi_type: str, sv: dict, names: list, output_times,
     return SimulationResult(columns, path, fmi_type, sv, float(times[-1]))
 
 
-def _getters(fmu, version: int) -> dict:
-    """FMPy's getter of each variable type (FMI 2 or 3)."""
-    if version == 2:
-        return {"Real": fmu.getReal, "Boolean": fmu.getBoolean, "Integer": fmu.getInteger}
-    return {"Float64": fmu.getFloat64, "Boolean": fmu.getBoolean, "Int32": fmu.getInt32}
-
-
 def _sampled(fmu, version: int, variables: dict, start: dict, names: list, times) -> np.ndarray:
     """(times, names) values of an instantiated CS FMU set to `start`, initialised at 0 and stepped to each
     time; after a terminal event (FMI 2: discard, FMI 3: terminateSimulation) the rows repeat the last state."""
     for name, value in start.items():
         set_value(fmu, version, variables[name], value)
-    if version == 2:
-        fmu.setupExperiment(startTime=0.0)
-        fmu.enterInitializationMode()
-    else:
-        fmu.enterInitializationMode(startTime=0.0)
-    fmu.exitInitializationMode()
+    initialize(fmu, version)
     by_type: dict = {}
     for k, n in enumerate(names):
         by_type.setdefault(variables[n].type, []).append((k, variables[n].valueReference))
-    getters = _getters(fmu, version)
+    get = getters(fmu, version)
     out = np.empty((times.size, len(names)))
     now, ended = 0.0, False
     for i, t in enumerate(times):
@@ -443,6 +431,6 @@ def _sampled(fmu, version: int, variables: dict, start: dict, names: list, times
                 ended = True
             now = t
         for kind, entries in by_type.items():
-            for (k, _), value in zip(entries, getters[kind]([vr for _, vr in entries])):
+            for (k, _), value in zip(entries, get[kind]([vr for _, vr in entries])):
                 out[i, k] = float(value)
     return out

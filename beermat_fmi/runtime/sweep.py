@@ -26,7 +26,7 @@ import numpy as np
 from fmpy.fmi1 import FMICallException
 
 from beermat_fmi.runtime.fmu_files import fmu_path
-from beermat_fmi.runtime.instances import coerce, instantiate_logging, load_fmu, settable
+from beermat_fmi.runtime.instances import coerce, getters, initialize, instantiate_logging, load_fmu, settable
 from beermat_fmi.runtime.simulate import halving_time, set_value, tilt_from_backspin, tilt_variable
 from beermat_fmi.output_files import atomic, check_file
 
@@ -71,6 +71,17 @@ def _output_times(stop_time: float, interval) -> np.ndarray:
     return np.arange(n + 1) * interval
 
 
+#: the environment variable naming local_cluster's scratch folder (removed after the sweep, also when it
+#: is interrupted), in which its workers keep the sweep's FMU and its extraction
+SCRATCH_ENV = "BEERMAT_SWEEP_SCRATCH"
+
+
+def _scratch() -> str | None:
+    """The scratch folder of the local_cluster this process works for, else None (the temp folder)."""
+    base = os.environ.get(SCRATCH_ENV)
+    return base if base and os.path.isdir(base) else None
+
+
 class ThrowRunner:
     """One CS instance of an FMU (FMPy's low-level API), reset between throws."""
 
@@ -81,11 +92,12 @@ class ThrowRunner:
         self.vars = {v.name: v for v in self.md.modelVariables}
         self.stop_time, self.interval = stop_time, output_interval
         self.messages: list[str] = []
-        self._dir = extract(path)
-        weakref.finalize(self, shutil.rmtree, self._dir, True)     # the extraction goes with the runner
+        messages = self.messages     # the logger holds the list, not the runner: dropped, the runner goes at once
+        self._dir = extract(path, unzipdir=tempfile.mkdtemp(dir=_scratch()))
+        self._remove = weakref.finalize(self, shutil.rmtree, self._dir, True)   # the extraction goes with it
         self.fmu = load_fmu(self._dir, self.md, self.version, "cs", "sweep")
         self._callbacks = instantiate_logging(self.fmu, self.version,
-                                              lambda status, category, message: self.messages.append(message))
+                                              lambda status, category, message: messages.append(message))
         self._tilt = tilt_variable(self.vars)
         self._spin = "spin" if "spin" in self.vars else None
         self.disk = is_disk(self.vars)
@@ -120,16 +132,10 @@ class ThrowRunner:
 
     def _values(self, names) -> list:
         """The current values of numeric variables (each by its type)."""
-        out = []
-        for n in names:
-            v = self.vars[n]
-            if v.type == "Boolean":
-                out.append(bool(self.fmu.getBoolean([v.valueReference])[0]))
-            elif v.type in ("Integer", "Int32"):
-                out.append(int((self.fmu.getInteger if self.version == 2 else self.fmu.getInt32)([v.valueReference])[0]))
-            else:
-                out.append(float(self._get(n)[0]))
-        return out
+        get = getters(self.fmu, self.version)
+        kinds = {"Boolean": bool, "Integer": int, "Int32": int}
+        return [kinds.get(self.vars[n].type, float)(get[self.vars[n].type]([self.vars[n].valueReference])[0])
+                for n in names]
 
     def _tilt_value(self) -> float:
         return float(tilt_from_backspin(self._tilt, self._get(self._tilt)[0]))
@@ -139,12 +145,13 @@ class ThrowRunner:
             self.fmu.reset()
         self._fresh = False
         self._set_all(values)
-        if self.version == 2:
-            self.fmu.setupExperiment(startTime=0.0)
-            self.fmu.enterInitializationMode()
-        else:
-            self.fmu.enterInitializationMode(startTime=0.0)
-        self.fmu.exitInitializationMode()
+        initialize(self.fmu, self.version)
+
+    def close(self) -> None:
+        """Free the instance and remove the extraction now (else when the runner is dropped)."""
+        if self._remove.alive:
+            self.fmu.freeInstance()
+            self._remove()
 
     def run(self, values: dict) -> dict:
         self.messages.clear()
@@ -175,19 +182,12 @@ class ThrowRunner:
             return _failed_row(f"{err}" + (f": {detail}" if detail else ""))
 
 
-#: the environment variable naming the scratch folder (removed after the sweep, also when it is
-#: interrupted) in which LocalCluster workers keep the sweep's FMU
-SCRATCH_ENV = "BEERMAT_SWEEP_SCRATCH"
-
-
 class _WorkerFile:
     """The sweep's FMU written into a temporary folder of this worker process (removed with it,
     at the latest when the process ends)."""
 
     def __init__(self, data: bytes):
-        base = os.environ.get(SCRATCH_ENV)          # the sweep's own scratch folder on a LocalCluster
-        self.folder = Path(tempfile.mkdtemp(prefix=f"beermat-sweep-{os.getpid()}-",
-                                            dir=base if base and os.path.isdir(base) else None))
+        self.folder = Path(tempfile.mkdtemp(prefix=f"beermat-sweep-{os.getpid()}-", dir=_scratch()))
         self.path = self.folder / "sweep.fmu"
         self.path.write_bytes(data)
         weakref.finalize(self, shutil.rmtree, self.folder, True)
@@ -240,15 +240,31 @@ COMPUTE_CONFIG = {"distributed.worker.profile.enabled": False, "distributed.admi
                   "distributed.admin.tick.interval": "1s", "distributed.worker.memory.monitor-interval": "10s"}
 
 
-def local_cluster(n_workers: int, local_directory: str | None = None):
+def local_cluster(n_workers: int):
     """A Dask LocalCluster of n_workers single-threaded worker processes with COMPUTE_CONFIG (what sweep
-    starts when given no scheduler; start one yourself to keep it between sweeps)."""
+    starts when given no scheduler; start one yourself to keep it between sweeps). Dask's files and the
+    workers' copies and extractions of FMUs go into a scratch folder of its own, even if a worker is
+    killed; ``cluster.remove_scratch()`` removes it after ``cluster.close()`` (else it goes with the
+    cluster object, at the latest when this process ends)."""
     import dask
     from dask.distributed import LocalCluster
-    settings = {**COMPUTE_CONFIG, **({"temporary-directory": local_directory} if local_directory else {})}
-    with dask.config.set(settings):
-        return LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True, dashboard_address=None,
-                            local_directory=local_directory)
+    scratch = tempfile.mkdtemp(prefix="beermat-sweep-dask-")
+    before = os.environ.get(SCRATCH_ENV)
+    os.environ[SCRATCH_ENV] = scratch           # inherited by the worker processes
+    try:
+        with dask.config.set({**COMPUTE_CONFIG, "temporary-directory": scratch}):
+            cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True, dashboard_address=None,
+                                   local_directory=scratch)
+    except BaseException:
+        shutil.rmtree(scratch, ignore_errors=True)
+        raise
+    finally:
+        if before is None:
+            os.environ.pop(SCRATCH_ENV, None)
+        else:
+            os.environ[SCRATCH_ENV] = before
+    cluster.remove_scratch = weakref.finalize(cluster, shutil.rmtree, scratch, True)
+    return cluster
 
 
 def _on_cluster(client, path: Path, stop_time: float, interval, throws: list[dict], batch_size, progress: bool):
@@ -338,29 +354,15 @@ def sweep(throws: list[dict], fmu: str | Path = "full", *, fmi_version: int = 3,
     if scheduler == "serial":
         return _numbered_rows(0, merged, run_batch(path, stop_time, output_interval, merged))
     from dask.distributed import Client
-    cluster = scratch = None
-    if scheduler is None:         # Dask's scratch folder of our own, removed after (its default one stays behind)
-        scratch = tempfile.mkdtemp(prefix="beermat-sweep-dask-")
-        before = os.environ.get(SCRATCH_ENV)
-        os.environ[SCRATCH_ENV] = scratch           # inherited by the worker processes
-        try:
-            cluster = local_cluster(n_workers or os.cpu_count() or 1, scratch)
-        finally:
-            if before is None:
-                os.environ.pop(SCRATCH_ENV, None)
-            else:
-                os.environ[SCRATCH_ENV] = before
-        client = Client(cluster)
-    else:
-        client = Client(scheduler)
+    cluster = local_cluster(n_workers or os.cpu_count() or 1) if scheduler is None else None
+    client = Client(cluster if cluster is not None else scheduler)
     try:
         return _on_cluster(client, path, stop_time, output_interval, merged, batch_size, progress)
     finally:
         client.close()
         if cluster is not None:
             cluster.close()
-        if scratch is not None:
-            shutil.rmtree(scratch, ignore_errors=True)
+            cluster.remove_scratch()
 
 
 #: a throw "ends in backspin" when its final tilt is within this of the backspin orientation (rad)

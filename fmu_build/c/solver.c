@@ -246,7 +246,6 @@ int solver_dense(Solver *s, double t, double *x) {
     return 0;
 }
 
-
 static int underflow(Solver *s, double h, double h_min) {
     snprintf(s->msg, sizeof s->msg, "step size underflow (h = %.3g s < %.3g s) at t = %.17g s", h, h_min, s->t);
     return -1;
