@@ -190,8 +190,9 @@ def test_papers_experiments_on_the_embedded_solvers_agree_with_dop853(experiment
 
 
 def test_the_benchmark_floor_records_the_flight_it_times():
-    """flight_floor (benchmarks/bench_overhead.py) times the flight bm_time_flight flies, with the same
-    statistics, and gives every evaluation it counts a positive cost (no Jacobian: none timed)."""
+    """flight_floor (benchmarks/bench_overhead.py) records the flight bm_time_flight flies: its recording
+    problem leaves the steps as they are (the same statistics as a separate plain flight), it records every
+    rhs and Jacobian evaluation the statistics count, and gives each a positive cost (no Jacobian: none)."""
     lib = full_native()
     chart, x0 = initial_state(InitialConditions())
     for params, method in ((FullParameters(), "DOPRI54"), (FullParameters().replace(c_dyn=2e4), "RODAS4")):
@@ -200,5 +201,6 @@ def test_the_benchmark_floor_records_the_flight_it_times():
         times, floor_stats = lib.flight_floor(x0, params.vector(), 0.5, chart=chart, method=method, rtol=1e-5,
                                               atol=1e-8, repeats=2, min_time=0.01)
         assert floor_stats == stats
+        assert times["points"] == (stats["nfev"], stats["njev"])
         assert times["flight"] > 0 and times["rhs"] > 0
         assert (times["jac"] > 0 and times["lu"] >= 0) if stats["njev"] else times["jac"] == times["lu"] == 0

@@ -97,19 +97,21 @@ class NativeModel:
                      rtol: float = 1e-6, atol: float = 1e-9, stop_at_event: bool = False, repeats: int = 100,
                      min_time: float = 0.2) -> tuple[dict, dict]:
         """({"flight", "rhs", "jac", "lu"}: seconds per flight and per evaluation, the evaluations timed on
-        the points that flight visited; stats) -- the floor n_rhs t_rhs + n_jac t_jac + n_lu t_lu (benchmarks)."""
+        the points that flight visited, and "points": how many rhs and Jacobian points it recorded; the stats
+        of that flight) -- the floor n_rhs t_rhs + n_jac t_jac + n_lu t_lu (benchmarks)."""
         lib = self._lib
         lib.bm_flight_floor.restype = ctypes.c_int
         lib.bm_flight_floor.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.c_double, ctypes.c_double, ctypes.c_int,
                                         _DP, _DP, _DP, ctypes.c_double, ctypes.c_int, ctypes.c_double, _DP, _LP]
         x0, p = self._vec(x0, self.n_x, "x0"), self._vec(p, self.n_p, "p")
         u = self._vec(np.zeros(self.n_u) if u is None else u, self.n_u, "u")
-        times, stats = np.zeros(4), np.zeros(len(SOLVER_STATS), dtype=np.int_)
+        times, stats = np.zeros(6), np.zeros(len(SOLVER_STATS), dtype=np.int_)
         if lib.bm_flight_floor(int(repeats), solver_method(method), rtol, atol, int(chart), x0.ctypes.data_as(_DP),
                                u.ctypes.data_as(_DP), p.ctypes.data_as(_DP), float(t_end), int(stop_at_event),
                                float(min_time), times.ctypes.data_as(_DP), stats.ctypes.data_as(_LP)) != 0:
             raise SolverError("benchmark flight failed")
-        return dict(zip(("flight", "rhs", "jac", "lu"), map(float, times))), dict(zip(_STAT_NAMES, map(int, stats)))
+        timed = dict(zip(("flight", "rhs", "jac", "lu"), map(float, times[:4])))
+        return {**timed, "points": (int(times[4]), int(times[5]))}, dict(zip(_STAT_NAMES, map(int, stats)))
 
     def time_functions(self, x, p, *, u=None, chart: int = 0, repeats: int = 100000) -> tuple[float, float]:
         """Seconds per call of the compiled right-hand side and Jacobian."""

@@ -143,7 +143,8 @@ static double time_jac(Solver *s, SolverContext *ctx, const Points *pts, double 
 
 /* One flight (0 to t_end) timed, and its floor: times = {seconds per flight (the mean of
  * `repeats`), seconds per rhs, per Jacobian and per LU factorisation, each timed on the points of
- * that flight (rhs and Jacobian through the problem's callbacks)}; stats as bm_time_flight. 0, or -1. */
+ * that flight (rhs and Jacobian through the problem's callbacks), the numbers of rhs and Jacobian
+ * points recorded}; stats: those of the recorded flight (as bm_time_flight's). 0, or -1. */
 BM_EXPORT int bm_flight_floor(int repeats, int method, double rtol, double atol, int chart,
                               const double *x0, const double *u, const double *p, double t_end,
                               int stop_at_event, double min_time, double *times, long *stats) {
@@ -163,6 +164,9 @@ BM_EXPORT int bm_flight_floor(int repeats, int method, double rtol, double atol,
     ok = ok && solver_init(s, &rec, method, rtol, atol, 0.0, 0.0, x0) == 0 && solver_advance(s, t_end) != SOLVER_ERROR;
     double h_mean = s->stats[STAT_STEPS] > 0 ? t_end / s->stats[STAT_STEPS] : 1e-3;
     if (ok) {
+        for (int i = 0; i < SOLVER_N_STATS; i++) stats[i] = s->stats[i];
+        times[4] = (double)r.f.n;
+        times[5] = (double)r.jac.n;
         s->prob = inner;
         times[1] = time_rhs(&inner, &ctx, &r.f, min_time);
         times[2] = time_jac(s, &ctx, &r.jac, 0.25 * h_mean, 0, min_time);
