@@ -77,9 +77,12 @@ typedef struct {
     /* ---- derived from prob ---- */
     int act[SOLVER_MAX_N], passive[SOLVER_MAX_N], n_act, n_pas;
     double abstol[SOLVER_MAX_N];   /* atol * nominal[i]: the absolute tolerance of each state */
-    /* ---- derived from W, piv, J and W_hd (the solves' gather, 1 / U's diagonal, W_hd J's passive rows) ---- */
-    int lu_perm[SOLVER_MAX_N];
-    double lu_inv_diag[SOLVER_MAX_N], lu_passive[SOLVER_MAX_N * SOLVER_MAX_N];
+    /* ---- derived from W, piv, J and W_hd: what the solves read, by rows, W's exact zeros left out ---- */
+    int lu_src[SOLVER_MAX_N];      /* P b: row r is b[lu_src[r]] */
+    int lu_end[2 * SOLVER_MAX_N];  /* where the rows end in lu_col/lu_val: L's, U's (last first), the passive ones */
+    int lu_col[SOLVER_MAX_N * SOLVER_MAX_N];
+    double lu_val[SOLVER_MAX_N * SOLVER_MAX_N];   /* L, U off the diagonal, W_hd J's passive rows */
+    double lu_inv_diag[SOLVER_MAX_N];
     /* ---- scratch ---- */
     double k[7][SOLVER_MAX_N], y1[SOLVER_MAX_N], ytmp[SOLVER_MAX_N];
     double err[SOLVER_MAX_N];      /* error estimate of the last attempted step */

@@ -61,19 +61,40 @@ static const double RD_DENSE[2][RD_STAGES - 1] = {
 
 /* ---- linear algebra for the Rosenbrock methods: W = I - hd J on the active block, LU with pivoting ---- */
 /* (solver_factor_W: see solver_internal.h) */
-/* what solve_W reads besides the factors: the row permutation as one gather, the reciprocals of U's
- * diagonal, and W_hd J's passive rows (row-major); from W, piv, J and W_hd (also after solver_load) */
+/* what solve_W reads: the gather P b, 1 / U's diagonal, and by rows the non-zero entries of L, of U off its
+ * diagonal (last row first) and of W_hd J's passive rows; from W, piv, J and W_hd (also after solver_load).
+ * The rows keep the order of a column-wise substitution's operations, so leaving out the zeros changes no
+ * result. */
+static int keep(Solver *s, int e, int col, double val) {
+    if (val == 0.0) return e;
+    s->lu_col[e] = col;
+    s->lu_val[e] = val;
+    return e + 1;
+}
+
 void solver_derive_lu(Solver *s) {
-    int na = s->n_act, n = s->prob.n;
-    for (int r = 0; r < na; r++) s->lu_perm[r] = r;
+    int na = s->n_act, n = s->prob.n, perm[SOLVER_MAX_N], e = 0;
+    const double *W = s->W;
+    for (int r = 0; r < na; r++) perm[r] = r;
     for (int c = 0; c < na; c++) {           /* the factorisation's row swaps, in order, as one permutation */
-        int p = s->piv[c], tmp = s->lu_perm[c];
-        s->lu_perm[c] = s->lu_perm[p];
-        s->lu_perm[p] = tmp;
+        int p = s->piv[c], tmp = perm[c];
+        perm[c] = perm[p];
+        perm[p] = tmp;
     }
-    for (int c = 0; c < na; c++) s->lu_inv_diag[c] = 1.0 / s->W[c + c * na];
-    for (int q = 0; q < s->n_pas; q++)
-        for (int c = 0; c < na; c++) s->lu_passive[q * na + c] = s->W_hd * s->J[s->passive[q] + s->act[c] * n];
+    for (int r = 0; r < na; r++) {
+        s->lu_src[r] = s->act[perm[r]];
+        s->lu_inv_diag[r] = 1.0 / W[r + r * na];
+        for (int c = 0; c < r; c++) e = keep(s, e, c, W[r + c * na]);
+        s->lu_end[r] = e;
+    }
+    for (int r = na - 1; r >= 0; r--) {
+        for (int c = na - 1; c > r; c--) e = keep(s, e, c, W[r + c * na]);
+        s->lu_end[na + (na - 1 - r)] = e;
+    }
+    for (int q = 0; q < s->n_pas; q++) {
+        for (int c = 0; c < na; c++) e = keep(s, e, c, s->W_hd * s->J[s->passive[q] + s->act[c] * n]);
+        s->lu_end[2 * na + q] = e;
+    }
 }
 
 int solver_factor_W(Solver *s, double hd) {
@@ -108,27 +129,27 @@ int solver_factor_W(Solver *s, double hd) {
     return 0;
 }
 
-/* out = W^{-1} b, using W's block structure (passive columns are identity columns) */
-static void solve_W(const Solver *s, const double *restrict b, double *restrict out) {
-    const int na = s->n_act;
-    const double *restrict W = s->W, *restrict inv_diag = s->lu_inv_diag;
+/* out = scale W^{-1} b, using W's block structure (passive columns are identity columns) */
+static void solve_W(const Solver *s, const double *restrict b, double scale, double *restrict out) {
+    const int na = s->n_act, *restrict col = s->lu_col, *restrict end = s->lu_end;
+    const double *restrict val = s->lu_val;
     double z[SOLVER_MAX_N];
-    for (int r = 0; r < na; r++) z[r] = b[s->act[s->lu_perm[r]]];   /* P b */
-    for (int c = 0; c < na; c++) {            /* L (unit lower), by columns */
-        const double zc = z[c], *restrict col = W + c * na;
-        for (int r = c + 1; r < na; r++) z[r] -= col[r] * zc;
+    int e = 0;
+    for (int r = 0; r < na; r++) {            /* L y = P b (L unit lower) */
+        double acc = b[s->lu_src[r]];
+        for (; e < end[r]; e++) acc -= val[e] * z[col[e]];
+        z[r] = acc;
     }
-    for (int c = na - 1; c >= 0; c--) {       /* U, by columns */
-        const double zc = z[c] * inv_diag[c], *restrict col = W + c * na;
-        z[c] = zc;
-        for (int r = 0; r < c; r++) z[r] -= col[r] * zc;
+    for (int r = na - 1; r >= 0; r--) {       /* U z = y */
+        double acc = z[r];
+        for (; e < end[na + (na - 1 - r)]; e++) acc -= val[e] * z[col[e]];
+        z[r] = acc * s->lu_inv_diag[r];
     }
-    for (int r = 0; r < na; r++) out[s->act[r]] = z[r];
+    for (int r = 0; r < na; r++) out[s->act[r]] = z[r] * scale;
     for (int q = 0; q < s->n_pas; q++) {
-        const double *restrict row = s->lu_passive + q * na;
         double acc = b[s->passive[q]];
-        for (int c = 0; c < na; c++) acc += row[c] * z[c];
-        out[s->passive[q]] = acc;
+        for (; e < end[2 * na + q]; e++) acc += val[e] * z[col[e]];
+        out[s->passive[q]] = acc * scale;
     }
 }
 
@@ -301,16 +322,16 @@ static int row_attempt(Solver *s, double h) {
     double b[SOLVER_MAX_N] = {0}, hdT = h * ROW_D;
     if ((r = prepare_W(s, hdT))) return r;
     for (int i = 0; i < n; i++) b[i] = F0[i] + hdT * s->T[i];
-    solve_W(s, b, k1);
+    solve_W(s, b, 1.0, k1);
     for (int i = 0; i < n; i++) s->ytmp[i] = x[i] + 0.5 * h * k1[i];
     if ((r = solver_eval_f(s, t + 0.5 * h, s->ytmp, F1))) return r < 0 ? -1 : 1;
     for (int i = 0; i < n; i++) b[i] = F1[i] - k1[i];
-    solve_W(s, b, k2);
+    solve_W(s, b, 1.0, k2);
     for (int i = 0; i < n; i++) { k2[i] += k1[i]; s->y1[i] = x[i] + h * k2[i]; }
     if ((r = solver_eval_f(s, t + h, s->y1, F2))) return r < 0 ? -1 : 1;
     for (int i = 0; i < n; i++)
         b[i] = F2[i] - ROW_E32 * (k2[i] - F1[i]) - 2.0 * (k1[i] - F0[i]) + hdT * s->T[i];
-    solve_W(s, b, k3);
+    solve_W(s, b, 1.0, k3);
     for (int i = 0; i < n; i++) s->err[i] = h / 6.0 * (k1[i] - 2.0 * k2[i] + k3[i]);
     return 0;
 }
@@ -332,42 +353,51 @@ static void row_dense(const Solver *s, double th, double *x) {
 }
 
 /* ---- RODAS4 ---- */
-/* acc = sum_{j < m} c[j] K_j (m <= 5), in the order of j, written out per m for the compiler */
-static void combine(int n, int m, const double *c, double *const K[], double *restrict acc) {
+/* out = base + (sum_{j < m} c[j] K_j) scale (1 <= m <= 5), the sum in the order of j, written out per m for
+ * the compiler */
+static void combine(int n, int m, const double *c, double *const K[], const double *restrict base, double scale,
+                    double *restrict out) {
     const double *restrict k0 = K[0], *restrict k1 = K[1], *restrict k2 = K[2], *restrict k3 = K[3],
                  *restrict k4 = K[4];
     switch (m) {
-    case 0: for (int i = 0; i < n; i++) acc[i] = 0.0; break;
-    case 1: for (int i = 0; i < n; i++) acc[i] = c[0] * k0[i]; break;
-    case 2: for (int i = 0; i < n; i++) acc[i] = c[0] * k0[i] + c[1] * k1[i]; break;
-    case 3: for (int i = 0; i < n; i++) acc[i] = c[0] * k0[i] + c[1] * k1[i] + c[2] * k2[i]; break;
-    case 4: for (int i = 0; i < n; i++) acc[i] = c[0] * k0[i] + c[1] * k1[i] + c[2] * k2[i] + c[3] * k3[i]; break;
+    case 1: for (int i = 0; i < n; i++) out[i] = base[i] + (c[0] * k0[i]) * scale; break;
+    case 2: for (int i = 0; i < n; i++) out[i] = base[i] + (c[0] * k0[i] + c[1] * k1[i]) * scale; break;
+    case 3:
+        for (int i = 0; i < n; i++) out[i] = base[i] + (c[0] * k0[i] + c[1] * k1[i] + c[2] * k2[i]) * scale;
+        break;
+    case 4:
+        for (int i = 0; i < n; i++)
+            out[i] = base[i] + (c[0] * k0[i] + c[1] * k1[i] + c[2] * k2[i] + c[3] * k3[i]) * scale;
+        break;
     default:
-        for (int i = 0; i < n; i++) acc[i] = c[0] * k0[i] + c[1] * k1[i] + c[2] * k2[i] + c[3] * k3[i] + c[4] * k4[i];
+        for (int i = 0; i < n; i++)
+            out[i] = base[i] + (c[0] * k0[i] + c[1] * k1[i] + c[2] * k2[i] + c[3] * k3[i] + c[4] * k4[i]) * scale;
     }
 }
 
 static int rodas_attempt(Solver *s, double h) {
-    int n = s->prob.n, r = 0;
+    int n = s->prob.n, r = 0, autonomous = 1;
     double t = s->t, *restrict y = s->ytmp, *restrict F = s->y1, *restrict T = s->T;
-    double b[SOLVER_MAX_N], acc[SOLVER_MAX_N], ghd = h * RD_GAMMA, inv_h = 1.0 / h;
+    double b[SOLVER_MAX_N], base[SOLVER_MAX_N], ghd = h * RD_GAMMA, inv_h = 1.0 / h;
     double *const K[RD_STAGES] = {s->k[0], s->k[1], s->k[2], s->k[3], s->k[4], s->k[5]};
     const double *restrict x = s->x;
     if ((r = prepare_W(s, ghd))) return r;
+    for (int i = 0; i < n; i++) autonomous &= T[i] == 0.0;     /* then the stages leave out h D T (exactly 0) */
     for (int st = 0; st < RD_STAGES; st++) {
         const double *restrict Fst = s->f0;
         if (st > 0) {
-            combine(n, st, RD_A[st], K, acc);
-            for (int i = 0; i < n; i++) y[i] = x[i] + acc[i];
+            combine(n, st, RD_A[st], K, x, 1.0, y);           /* y = x + sum a K */
             if ((r = solver_eval_f(s, t + RD_ALPHA[st] * h, y, F))) return r < 0 ? -1 : 1;
             Fst = F;
         }
-        combine(n, st, RD_C[st], K, acc);
-        double hD = h * RD_D[st];
-        for (int i = 0; i < n; i++) b[i] = Fst[i] + hD * T[i] + acc[i] * inv_h;
-        double *restrict k = K[st];
-        solve_W(s, b, k);                              /* k = ((1/(gamma h)) I - J)^-1 b */
-        for (int i = 0; i < n; i++) k[i] *= ghd;
+        const double *restrict rhs = Fst;
+        if (!autonomous) {
+            double hD = h * RD_D[st];
+            for (int i = 0; i < n; i++) base[i] = Fst[i] + hD * T[i];
+            rhs = base;
+        }
+        if (st > 0) combine(n, st, RD_C[st], K, rhs, inv_h, b);   /* b = F + h D T + (sum c K) / h */
+        solve_W(s, st > 0 ? b : rhs, ghd, K[st]);            /* K_st = ((1/(gamma h)) I - J)^-1 b */
     }
     const double *restrict last = K[RD_STAGES - 1];
     for (int i = 0; i < n; i++) { s->y1[i] = y[i] + last[i]; s->err[i] = last[i]; }
@@ -376,16 +406,24 @@ static int rodas_attempt(Solver *s, double h) {
 
 static void rodas_accept(Solver *s, double h) {
     (void)h;
+    int n = s->prob.n;
+    memcpy(s->cont[0], s->x, sizeof(double) * n);
+    memcpy(s->cont[1], s->y1, sizeof(double) * n);
+    s->dense_pending = 1;                     /* the rest when an output time, an event or a save needs it */
+    s->f0_valid = 0;                          /* not FSAL: f(y1) at the start of the next step */
+    s->J_valid = 0;
+}
+
+/* the dense output's stage sums of the step [t_prev, t_prev + h_prev] (its stages are in s->k) */
+static void rodas_complete_dense(const Solver *s, double (*cont)[SOLVER_MAX_N]) {
     for (int i = 0; i < s->prob.n; i++) {
         double d2 = 0, d3 = 0;
         for (int j = 0; j < RD_STAGES - 1; j++) { d2 += RD_DENSE[0][j] * s->k[j][i]; d3 += RD_DENSE[1][j] * s->k[j][i]; }
-        s->cont[0][i] = s->x[i];
-        s->cont[1][i] = s->y1[i];
-        s->cont[2][i] = d2;
-        s->cont[3][i] = d3;
+        cont[0][i] = s->cont[0][i];
+        cont[1][i] = s->cont[1][i];
+        cont[2][i] = d2;
+        cont[3][i] = d3;
     }
-    s->f0_valid = 0;                          /* not FSAL: f(y1) at the start of the next step */
-    s->J_valid = 0;
 }
 
 static void rodas_dense(const Solver *s, double th, double *x) {
@@ -400,5 +438,6 @@ const Method solver_methods[SOLVER_N_METHODS] = {
     [SOLVER_DOPRI54] = {5, 4, 0, 0.9, 0.04, 0.1, 5.0, 5.0, dopri_attempt, dopri_accept, dopri_dense,
                         dopri_complete_dense},
     [SOLVER_ROW23] = {2, 2, 1, 0.8, 0.0, 0.2, 5.0, 2.0, row_attempt, row_accept, row_dense, 0},
-    [SOLVER_RODAS4] = {4, 3, 1, 0.9, 0.0, 1.0 / 6.0, 5.0, 5.0, rodas_attempt, rodas_accept, rodas_dense, 0},
+    [SOLVER_RODAS4] = {4, 3, 1, 0.9, 0.0, 1.0 / 6.0, 5.0, 5.0, rodas_attempt, rodas_accept, rodas_dense,
+                        rodas_complete_dense},
 };
