@@ -11,7 +11,8 @@ compiled solvers, the share of time spent outside the f and J evaluations.
 What each row times: "compiled" the embedded solver in a C loop (no Python, no FMI); "toolkit
 (ctypes)" the same solver called from Python once per flight (NativeModel.integrate); "CasADi
 cvodes adams/bdf" CVODES with its right-hand side and Jacobian JIT-compiled by CasADi, called from
-Python once per flight (in chunks with a chart check between them where the flight needs one);
+Python once per flight, one call per chart (the times where the chart changes found beforehand, with
+the chart rule checked every 0.1 s, and given to it: it has no chart rule of its own);
 "scipy" solve_ivp on the same compiled right-hand side through ctypes (Radau and BDF with CasADi's
 Jacobian), its tolerance scan down to 1e-13 unless one attempt takes 20 s. The like-for-like
 comparisons (the targets) are toolkit against CVODES: both called from Python once per flight.
@@ -149,53 +150,77 @@ def _jit_folder() -> str:
     return _JIT[0]
 
 
-def _cvodes_integrators(rtol, chunk, multistep="bdf"):
-    """CVODES per chart, its right-hand side and Jacobian JIT-compiled by CasADi (its best settings; the
-    compiler's files in a temporary folder of their own)."""
-    out, here = [], os.getcwd()
+def _cvodes_integrators(rtol, segments, multistep="bdf"):
+    """CVODES for each (chart, length) of the segments, its right-hand side and Jacobian JIT-compiled by
+    CasADi (its best settings; the compiler's files in a temporary folder of their own)."""
+    out, here = {}, os.getcwd()
     os.chdir(_jit_folder())
     try:
-        for k in range(3):
+        for k, length in sorted(set(segments)):
             m = full_model(k)
             x, p = ca.SX.sym("x", 12), ca.SX.sym("p", len(FullParameters.names()))
             ode = m.rhs(x, ca.DM.zeros(3), p)
-            out.append(ca.integrator(f"cv{k}", "cvodes", {"x": x, "p": p, "ode": ode}, 0.0, chunk,
-                                     {"abstol": rtol * 1e-3, "reltol": rtol, "max_num_steps": 10 ** 6,
-                                      "linear_multistep_method": multistep, "jit": True, "compiler": "shell",
-                                      "jit_options": {"flags": ["-O2"], "verbose": False}}))
+            out[k, length] = ca.integrator(
+                f"cv{k}", "cvodes", {"x": x, "p": p, "ode": ode}, 0.0, length,
+                {"abstol": rtol * 1e-3, "reltol": rtol, "max_num_steps": 10 ** 6,
+                 "linear_multistep_method": multistep, "jit": True, "compiler": "shell",
+                 "jit_options": {"flags": ["-O2"], "verbose": False}})
     finally:
         os.chdir(here)
     return out
 
 
-def cvodes_flight(problem, integrators, chunk):
-    """CVODES in chunks, the chart checked between chunks (as a Co-Simulation master would)."""
-    chart, x, t, stats = problem.chart, problem.x0.copy(), 0.0, {"nfev": 0, "njev": 0, "nlu": 0}
-    while t < problem.t_end - 1e-12:
-        new = select_chart(axis_of(x, chart), chart)          # the project's one chart rule
-        if new != chart:
-            x, chart = change_chart(x, chart, new), new
-        I = integrators[chart]
+def cvodes_flight(problem, integrators, segments):
+    """CVODES once per (chart, length) segment, changing to each segment's chart at its start."""
+    chart, x, stats = problem.chart, problem.x0.copy(), {"nfev": 0, "njev": 0, "nlu": 0}
+    for planned, length in segments:
+        if planned != chart:
+            x, chart = change_chart(x, chart, planned), planned
+        I = integrators[chart, length]
         x = np.array(I(x0=x, p=problem.p)["xf"]).ravel()
         st = I.stats()
         stats["nfev"] += st.get("nfevals", 0)
         stats["njev"] += st.get("njevals", 0) or st.get("nsetups", 0)
         stats["nlu"] += st.get("nlinsetups", 0)
-        t += chunk
     return x, stats
 
 
+CHART_CHECK = 0.1     # s: how often the chart is checked when the segments are found
+
+
+def chart_segments(problem, multistep):
+    """The flight cut where its chart changes: a CVODES flight (rtol 1e-10) in chunks of CHART_CHECK
+    with the chart rule checked between them, found once before any timing; the timed flights then run
+    one CVODES call per chart (CVODES has no chart rule of its own, so it is given the times for free).
+    [(chart, seconds)], in the order flown."""
+    n = max(1, round(problem.t_end / CHART_CHECK))
+    chunk = problem.t_end / n
+    integrators = _cvodes_integrators(1e-10, [(k, chunk) for k in range(3)], multistep)
+    chart, x, cuts, charts = problem.chart, problem.x0.copy(), [0.0], [problem.chart]
+    for i in range(n):
+        new = select_chart(axis_of(x, chart), chart)
+        if new != chart:
+            x, chart = change_chart(x, chart, new), new
+            cuts.append(i * chunk)
+            charts.append(chart)
+        x = np.array(integrators[chart, chunk](x0=x, p=problem.p)["xf"]).ravel()
+    cuts.append(problem.t_end)
+    return [(k, b - a) for k, a, b in zip(charts, cuts, cuts[1:])]
+
+
 def cvodes(problem, multistep="bdf"):
-    chunk = problem.t_end if problem.t_end <= 1.0 else 0.1
-    integrators = _cvodes_integrators(RTOLS[0], chunk, multistep)
-    cvodes_flight(problem, integrators, chunk)          # the JIT's compiler runs once, outside the timing
+    segments = chart_segments(problem, multistep)
+    integrators = _cvodes_integrators(RTOLS[0], segments, multistep)
+    cvodes_flight(problem, integrators, segments)          # the JIT's compiler runs once, outside the timing
+    note = f"{multistep}, JIT rhs, " + (f"{len(segments)} calls (chart changes given)" if len(segments) > 1
+                                        else "one call")
     for rtol in RTOLS:
-        integrators = _cvodes_integrators(rtol, chunk, multistep)
-        x, stats = cvodes_flight(problem, integrators, chunk)
+        integrators = _cvodes_integrators(rtol, segments, multistep)
+        x, stats = cvodes_flight(problem, integrators, segments)
         if problem.reached(x[0:3]):
-            sec, (x, stats) = timed(lambda: cvodes_flight(problem, integrators, chunk))
+            sec, (x, stats) = timed(lambda: cvodes_flight(problem, integrators, segments))
             return dict(rtol=rtol, sec=sec, err=problem.error(x[0:3]), nfev=stats["nfev"], njev=stats["njev"],
-                        nlu=stats["nlu"], outside=None, note=f"{multistep}, JIT rhs, chunks of {chunk:g} s")
+                        nlu=stats["nlu"], outside=None, note=note)
     return None
 
 
