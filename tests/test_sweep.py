@@ -6,7 +6,24 @@ import numpy as np
 import pytest
 
 from beermat_fmi.runtime.simulate import simulate
-from beermat_fmi.runtime.sweep import orientation_throws, sweep, write_table
+from beermat_fmi.runtime.sweep import GUIDED_SHARE, SMALLEST_SHARE, _batches, orientation_throws, sweep, write_table
+
+
+@pytest.mark.parametrize("n, workers", [(60000, 2), (81, 1), (5, 4), (1, 2)])
+def test_guided_batches_cover_every_throw_once_in_order_and_shrink(n, workers):
+    throws = list(range(n))
+    batches = _batches(throws, None, workers)
+    assert [x for _, batch in batches for x in batch] == throws
+    assert all(start == batch[0] for start, batch in batches)
+    sizes = [len(batch) for _, batch in batches]
+    smallest = -(-n // (workers * SMALLEST_SHARE))
+    assert sizes[0] == max(smallest, -(-n // (workers * GUIDED_SHARE)))     # a share of all at first
+    assert all(a >= b for a, b in zip(sizes, sizes[1:]))                   # then smaller and smaller
+    assert all(s >= smallest for s in sizes[:-1])
+    if n >= 1000:
+        assert sizes[-2] * workers * SMALLEST_SHARE < 1.1 * n               # the last ones small
+    fixed = [len(b) for _, b in _batches(throws, 7, workers)]                # batch_size: that size
+    assert fixed[:-1] == [7] * (len(fixed) - 1) and 0 < fixed[-1] <= 7 and sum(fixed) == n
 
 
 @pytest.mark.slow
@@ -14,7 +31,7 @@ def test_sweep_serial_vs_local_cluster_two_workers(build_dir, tmp_path):
     throws = orientation_throws(60, seed=3) + [{"m": -1.0}] + orientation_throws(20, seed=4)
     serial = sweep(throws, stop_time=1.0, scheduler="serial", batch_size=7)
     dask2 = sweep(throws, stop_time=1.0, n_workers=2, batch_size=7)
-    dask1 = sweep(throws, stop_time=1.0, n_workers=1, batch_size=13)
+    dask1 = sweep(throws, stop_time=1.0, n_workers=1)      # guided batch sizes
     assert serial == dask2 == dask1                        # independent of workers and batches
     bad = serial[60]
     assert bad["error"] and "m must be > 0" in bad["error"] and bad["landing_time"] is None

@@ -310,17 +310,23 @@ def check_backend(backend: str) -> str:
     return "fmpy"
 
 
-#: tasks per worker: few and large (each costs Dask a few ms and a trip of its rows back), enough of them
-#: for the workers to finish together when throws differ in cost
-TASKS_PER_WORKER = 4
+#: the tasks' sizes when none is given ("guided", as OpenMP calls it): each task takes 1/(GUIDED_SHARE x
+#: workers) of the throws still left, so the first are large (each task costs Dask a few ms and a trip of
+#: its rows back) and the last small, and the workers finish together also when throws differ in cost;
+#: none smaller than 1/(SMALLEST_SHARE x workers) of all
+GUIDED_SHARE = 2
+SMALLEST_SHARE = 48
 
 
 def _batches(throws: list[dict], batch_size: int | None, workers: int) -> list[tuple]:
-    """(index of the first throw, throws) of tasks of batch_size throws (default: TASKS_PER_WORKER tasks
-    per worker)."""
-    if batch_size is None:
-        batch_size = max(1, math.ceil(len(throws) / (workers * TASKS_PER_WORKER)))
-    return [(i, throws[i:i + batch_size]) for i in range(0, len(throws), batch_size)]
+    """(index of the first throw, throws) of tasks of batch_size throws, or guided sizes (GUIDED_SHARE)."""
+    n, out, i = len(throws), [], 0
+    smallest = max(1, math.ceil(n / (workers * SMALLEST_SHARE)))
+    while i < n:
+        size = batch_size or max(smallest, math.ceil((n - i) / (workers * GUIDED_SHARE)))
+        out.append((i, throws[i:i + size]))
+        i += size
+    return out
 
 
 def sweep(throws: list[dict], fmu: str | Path = "full", *, fmi_version: int = 3, stop_time: float = 2.0,
@@ -332,7 +338,7 @@ def sweep(throws: list[dict], fmu: str | Path = "full", *, fmi_version: int = 3,
     scheduler: None for a LocalCluster on this machine's cores (n_workers >= 1), "serial" for this
     process, or the address of a running Dask scheduler ("tcp://HOST:PORT"). backend: "auto" or
     "fmpy" (the same: FMPy's low-level API, one instance per worker). batch_size: throws per task
-    (default: TASKS_PER_WORKER tasks per worker).
+    (default: guided, the first tasks large and the last small; see GUIDED_SHARE).
     """
     if not throws:
         raise ValueError("no throws to sweep")
