@@ -99,3 +99,16 @@ def test_the_removed_batch_backend_is_named_before_any_work():
         sweep([{}], "/no/such.fmu", backend="fast")
     with pytest.raises(ValueError, match="each throw must be a dict of start values by name, got 5"):
         sweep([{}, 5], "/no/such.fmu")
+
+
+@pytest.mark.slow
+def test_a_serial_sweep_flies_the_fmu_a_path_holds_now(build_dir, tmp_path):
+    """An FMU rebuilt (here: replaced) at the same path is flown as it is now, not as extracted before."""
+    import shutil
+    from beermat_fmi.runtime.fmu_files import fmu_path
+    path = tmp_path / "model.fmu"
+    shutil.copy(fmu_path("full", 3), path)
+    full = sweep([{}], path, stop_time=0.5, scheduler="serial")
+    shutil.copy(fmu_path("effective", 3), path)
+    now = sweep([{}], path, stop_time=0.5, scheduler="serial")
+    assert now == sweep([{}], fmu_path("effective", 3), stop_time=0.5, scheduler="serial") != full

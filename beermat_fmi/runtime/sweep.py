@@ -206,7 +206,7 @@ def run_batch(fmu, stop_time: float, interval, batch: list[dict]) -> list[dict]:
         key, path = _worker_fmu(bytes(fmu))
     else:
         path = Path(fmu)
-        key = str(path.resolve())
+        key = hashlib.sha256(path.read_bytes()).hexdigest()   # by contents: an FMU rebuilt at the same path is new
     runner_key = (key, stop_time, interval)
     if runner_key not in _RUNNERS:
         _RUNNERS[runner_key] = ThrowRunner(str(path), stop_time, interval)
