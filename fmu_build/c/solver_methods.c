@@ -164,30 +164,36 @@ int solver_jacobian(Solver *s) {
     return 0;
 }
 
-/* spectral radius of J by power iteration (for switching ROW23 back to DOPRI54) */
+/* spectral radius of J by power iteration (the stiffness tests). J's passive columns are 0, so its
+ * eigenvalues are those of the active block A = J[act, act] and 0: the iteration runs on A alone */
 double solver_spectral_radius(const Solver *s) {
-    int n = s->prob.n;
-    double v[SOLVER_MAX_N], w[SOLVER_MAX_N], logsum = 0;
-    for (int i = 0; i < n; i++) v[i] = 1.0 + 0.1 * i;
-    double nv = 0;
-    for (int i = 0; i < n; i++) nv += v[i] * v[i];
+    const int n = s->prob.n, na = s->n_act;
+    double A[SOLVER_MAX_N * SOLVER_MAX_N], v[SOLVER_MAX_N], w[SOLVER_MAX_N], nv = 0, mantissa = 1.0;
+    long exponent = 0;
+    for (int c = 0; c < na; c++)                   /* A row-major, contiguous */
+        for (int r = 0; r < na; r++) A[r * na + c] = s->J[s->act[r] + s->act[c] * n];
+    for (int i = 0; i < na; i++) { v[i] = 1.0 + 0.1 * i; nv += v[i] * v[i]; }
     nv = sqrt(nv);
-    for (int i = 0; i < n; i++) v[i] /= nv;
+    for (int i = 0; i < na; i++) v[i] /= nv;
     const int iters = 12;
     for (int it = 0; it < iters; it++) {
         double nw = 0;
-        for (int r = 0; r < n; r++) {
+        for (int r = 0; r < na; r++) {
+            const double *restrict row = A + r * na;
             double acc = 0;
-            for (int c = 0; c < n; c++) acc += s->J[r + c * n] * v[c];
+            for (int c = 0; c < na; c++) acc += row[c] * v[c];
             w[r] = acc;
             nw += acc * acc;
         }
         nw = sqrt(nw);
-        if (nw == 0.0) return 0.0;
-        logsum += log(nw);
-        for (int i = 0; i < n; i++) v[i] = w[i] / nw;
+        if (!(nw > 0.0)) return nw == 0.0 ? 0.0 : nw;   /* A nilpotent on v; or not finite */
+        int e;
+        mantissa = frexp(mantissa * nw, &e);            /* the product of the norms, without overflow */
+        exponent += e;
+        double inv = 1.0 / nw;
+        for (int i = 0; i < na; i++) v[i] = w[i] * inv;
     }
-    return exp(logsum / iters);
+    return exp((log(mantissa) + (double)exponent * 0.69314718055994530942) / iters);   /* their geometric mean */
 }
 
 int solver_all_finite(const double *v, int n) {
