@@ -136,3 +136,14 @@ def test_a_preset_sets_its_disk_and_throw_and_values_override_it(build_dir):
     assert r["vx"][0] == pytest.approx(p.throw.v0) and r["z"][0] == pytest.approx(1.1)
     e = simulate("effective", preset="frisbee", stop_time=0.5)
     assert e.start_values["omega0"] == preset("frisbee").throw.omega0
+
+
+def test_fly_states_are_the_flights_states_without_its_outputs():
+    """fly_states (the calibration's y(t)) is fly without the outputs: the same times, positions and landing."""
+    from beermat_fmi.runtime.integrate import fly_states
+    flight = fly(FullParameters(), 2.0, floor=True)
+    t, states, charts, res = fly_states(FullParameters(), 2.0, floor=True)
+    assert res.event_time == flight.landing_time and flight.landing_time is not None
+    assert np.array_equal(t, flight.t) and np.array_equal(charts, flight.chart)
+    assert np.array_equal(states[:, 0:3], flight.position)      # the position outputs are the states
+    assert states[-1, 2] == pytest.approx(0.0, abs=1e-9)          # ends on the floor

@@ -14,7 +14,7 @@ import numpy as np
 from beermat_fmi.fits.flightdata import FlightData
 from beermat_fmi.fits.flight_tables import CalibrationError, TableRow
 from beermat_fmi.fits.identify import fit_flight
-from beermat_fmi.model import FullParameters, InitialConditions
+from beermat_fmi.model import STATE_NAMES, FullParameters, InitialConditions
 from beermat_fmi.model.throws import LAUNCH_HEIGHT, rpm_to_throw
 
 RTOL, ATOL = 1e-9, 1e-12     # the full model's flights
@@ -74,20 +74,21 @@ def throw_fit(params: FullParameters, v0: float, omega0: float, launch: Launch =
     and t_i are continuous in the coefficients (with whole frames they jump by ~1e-3 of their value).
     start: the (tau, t_i, c2eps) fit_flight starts from (a nearby flight's). extension, extra: a model
     extension (model.full.EXTENSIONS) and its parameters' values."""
-    from beermat_fmi.runtime.integrate import fly
+    from beermat_fmi.runtime.integrate import fly_states
     t_end = launch.longest if launch.window is None else launch.window
     t_eval = np.arange(int(t_end * launch.fps) + 1) / launch.fps
-    try:
-        flight = fly(params, t_end, launch.initial(v0, omega0), floor=True, t_eval=t_eval, rtol=RTOL, atol=ATOL,
-                     extension=extension, extra=extra)
+    try:                                               # y(t) is a state: no outputs needed
+        t, states, _, res = fly_states(params, t_end, launch.initial(v0, omega0), floor=True, t_eval=t_eval,
+                                       rtol=RTOL, atol=ATOL, extension=extension, extra=extra)
     except RuntimeError:
         return None
-    if launch.window is None and flight.landing_time is None:
+    landing_time = res.event_time
+    if launch.window is None and landing_time is None:
         return None                                    # still flying: not a thrown set's flight
-    t, y = np.asarray(flight.t), np.asarray(flight["y"])
+    y = states[:, STATE_NAMES.index("y")]
     weights = None
-    if flight.landing_time is not None:                # the camera's frames only, not the event's instant
-        frames = flight.landing_time * launch.fps
+    if landing_time is not None:                       # the camera's frames only, not the event's instant
+        frames = landing_time * launch.fps
         keep = t <= np.floor(frames) / launch.fps + 1e-12
         t, y = t[keep], y[keep]
         weights = np.ones(t.size)
