@@ -6,7 +6,7 @@ to the landing or 2 s), how well Dask workers use their cores, and the first sim
    calls, the row made from them), per throw over the same 4000 throws: the sweep's backend should be no
    slower (target ratio <= 1.0).
 2. A sweep of N = 60000 throws in this process and on a running 2-worker cluster (the toolkit's
-   local_cluster, started before the clock), measured in pairs (each repetition times the in-process and
+   local_cluster and a Client of it, started before the clock and given to sweep), measured in pairs (each repetition times the in-process and
    the Dask sweep one after the other, so both see the same load on this shared machine; the median of
    the ratios): per-core efficiency = Dask throughput / (2 x in-process throughput), target >= 0.95. Also
    printed: a plain multiprocessing.Pool(2) flying the two halves, the machine's own parallel efficiency.
@@ -36,6 +36,7 @@ N = 60000
 N_PER_THROW = 4000
 STOP = 2.0
 REPEATS = 5
+SWEEP_PAIRS = 9         # the sweeps' pairs: this machine's noise is as wide as the gap to the target
 ROW = ("t_landing", "x", "y", "vx", "vy", "backspin_angle", "spin")
 
 
@@ -158,11 +159,11 @@ def main():
     client = Client(cluster)
     started = time.perf_counter() - t0
     try:
-        sweep(throws[:40], path, stop_time=STOP, scheduler=cluster.scheduler_address)     # workers load the FMU
+        sweep(throws[:40], path, stop_time=STOP, scheduler=client)     # the workers load the FMU
         pairs = []
-        for _ in range(REPEATS):     # paired: each repetition times both, under the same load
+        for _ in range(SWEEP_PAIRS):     # paired: each repetition times both, under the same load
             serial = median(lambda: sweep(throws, path, stop_time=STOP, scheduler="serial"), 1)
-            parallel = median(lambda: sweep(throws, path, stop_time=STOP, scheduler=cluster.scheduler_address), 1)
+            parallel = median(lambda: sweep(throws, path, stop_time=STOP, scheduler=client), 1)
             pairs.append((serial, parallel))
     finally:
         client.close()
@@ -171,7 +172,7 @@ def main():
     serial, parallel = (float(np.median(v)) for v in zip(*pairs))
     eff = float(np.median([s / (2 * p) for s, p in pairs]))
     print(f"sweep of {N} throws: in process {N / serial:6.0f} throws/s, 2 Dask workers {N / parallel:6.0f} "
-          f"throws/s: per-core efficiency {eff:.2f} (the {REPEATS} pairs: "
+          f"throws/s: per-core efficiency {eff:.2f} (the {SWEEP_PAIRS} pairs: "
           f"{', '.join(f'{s / (2 * p):.2f}' for s, p in pairs)}); the cluster's start ({started:.1f} s) not timed")
     print(f"two plain processes (multiprocessing.Pool(2)) flying the halves: efficiency "
           f"{machine_parallel_efficiency(path):.2f} (the machine's own)")

@@ -83,6 +83,32 @@ def test_sweep_on_an_existing_scheduler(build_dir, tmp_path):
     assert remote == sweep(throws, stop_time=1.0, scheduler="serial")
 
 
+@pytest.mark.slow
+def test_sweep_on_a_client_of_ones_own_leaves_it_open(build_dir, tmp_path):
+    import shutil
+    import dask
+    from dask.distributed import Client, LocalCluster
+    from beermat_fmi.runtime.fmu_files import fmu_path
+    throws = orientation_throws(10, seed=8)
+    other = tmp_path / "other.fmu"
+    shutil.copy(fmu_path("full", 2), other)
+    with dask.config.set({"temporary-directory": str(tmp_path)}), \
+            LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None,
+                         local_directory=str(tmp_path)) as cluster, Client(cluster) as client:
+        first = sweep(throws, stop_time=1.0, scheduler=client)
+        again = sweep(throws, stop_time=1.0, scheduler=client)
+        fmi2 = sweep(throws, other, stop_time=1.0, scheduler=client)    # another FMU on the same client
+        assert client.status == "running"                               # left open
+    assert first == again == sweep(throws, stop_time=1.0, scheduler="serial")
+    assert fmi2 == sweep(throws, other, stop_time=1.0, scheduler="serial")
+
+
+@pytest.mark.parametrize("scheduler", [3, object(), ["tcp://x"]])
+def test_a_scheduler_of_another_kind_is_refused_before_any_work(scheduler):
+    with pytest.raises(ValueError, match="scheduler: None, 'serial', a scheduler's address or a dask"):
+        sweep([{}], "no-such.fmu", scheduler=scheduler)
+
+
 def test_sweep_summary_counts_backspin_within_ten_degrees_of_the_flown_throws():
     from beermat_fmi.runtime.sweep import summary
     rows = [{"error": "", "final_tilt_deg": 9.9}, {"error": "", "final_tilt_deg": 10.1},

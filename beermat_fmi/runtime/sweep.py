@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import functools
 import hashlib
 import math
 import os
@@ -21,6 +22,7 @@ import sys
 import tempfile
 import weakref
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from fmpy.fmi1 import FMICallException
@@ -29,6 +31,9 @@ from beermat_fmi.runtime.fmu_files import fmu_path
 from beermat_fmi.runtime.instances import coerce, getters, initialize, instantiate_logging, load_fmu, settable
 from beermat_fmi.runtime.simulate import halving_time, set_value, tilt_from_backspin, tilt_variable
 from beermat_fmi.output_files import atomic, check_file
+
+if TYPE_CHECKING:
+    from dask.distributed import Client
 
 #: a disk throw's row: the landing (s, m), the final tilt from backspin (degrees), spin (rad/s) and horizontal
 #: speed (m/s), the time the tilt from backspin has halved (s; sampled sweeps only) and the error
@@ -273,7 +278,8 @@ def _on_cluster(client, path: Path, stop_time: float, interval, throws: list[dic
 
     from beermat_fmi.progress import shown
     workers = sum(w.get("nthreads", 1) for w in client.scheduler_info()["workers"].values())
-    shared = client.scatter(path.read_bytes(), broadcast=True)
+    shared = client.scatter(path.read_bytes(), broadcast=True)   # (at every sweep: a future kept from an
+    # earlier sweep made Dask's scheduler hand the tasks out out of order, the large ones last)
     futures = {}
     for start, batch in _batches(throws, batch_size, max(workers, 1)):
         future = client.submit(run_batch_packed, shared, stop_time, interval, start, _Throws(batch), pure=False)
@@ -287,14 +293,20 @@ def _on_cluster(client, path: Path, stop_time: float, interval, throws: list[dic
     return [row for start in sorted(done) for row in done[start]]
 
 
+@functools.lru_cache(maxsize=8)
+def _settable_names(digest: str, path: str) -> tuple[frozenset, bool]:
+    """(the names a throw may set, whether it is a disk FMU) of the FMU with this digest."""
+    from fmpy import read_model_description
+    variables = {v.name: v for v in read_model_description(path).modelVariables}
+    return frozenset(n for n, v in variables.items() if settable(v)), is_disk(variables)
+
+
 def _check_names(path: Path, throws: list[dict]) -> None:
     """Every value a throw sets is a parameter of the FMU (before any work)."""
-    from fmpy import read_model_description
-    variables = {v.name: v for v in read_model_description(str(path)).modelVariables}
-    names = {n for n, v in variables.items() if settable(v)}
+    names, disk = _settable_names(hashlib.sha256(path.read_bytes()).hexdigest(), str(path))
     unknown = sorted({k for t in throws for k in t} - names)
     if unknown:
-        hint = "" if is_disk(variables) else " (this is no disk FMU: give the values to vary, e.g. --vary NAME=LOW:HIGH:N)"
+        hint = "" if disk else " (this is no disk FMU: give the values to vary, e.g. --vary NAME=LOW:HIGH:N)"
         raise ValueError(f"{path.name} has no parameter {', '.join(repr(n) for n in unknown)}; parameters: "
                          f"{', '.join(sorted(names))}{hint}")
 
@@ -329,14 +341,20 @@ def _batches(throws: list[dict], batch_size: int | None, workers: int) -> list[t
     return out
 
 
+def _is_client(value) -> bool:
+    from dask.distributed import Client
+    return isinstance(value, Client)
+
+
 def sweep(throws: list[dict], fmu: str | Path = "full", *, fmi_version: int = 3, stop_time: float = 2.0,
-          output_interval: float | None = None, common: dict | None = None, scheduler: str | None = None,
+          output_interval: float | None = None, common: dict | None = None, scheduler: str | Client | None = None,
           n_workers: int | None = None, batch_size: int | None = None, progress: bool = False,
           backend: str = "auto") -> list[dict]:
     """Fly every throw (a dict of start values, merged over ``common``); one result row per throw.
 
     scheduler: None for a LocalCluster on this machine's cores (n_workers >= 1), "serial" for this
-    process, or the address of a running Dask scheduler ("tcp://HOST:PORT"). backend: "auto" or
+    process, the address of a running Dask scheduler ("tcp://HOST:PORT"), or a dask.distributed.Client
+    (left open). backend: "auto" or
     "fmpy" (the same: FMPy's low-level API, one instance per worker). batch_size: throws per task
     (default: guided, the first tasks large and the last small; see GUIDED_SHARE).
     """
@@ -351,6 +369,9 @@ def sweep(throws: list[dict], fmu: str | Path = "full", *, fmi_version: int = 3,
         raise ValueError(f"batch_size must be a positive integer, got {batch_size!r}")
     if n_workers is not None and not (isinstance(n_workers, int) and n_workers >= 1):
         raise ValueError(f"the number of workers (--workers) must be an integer >= 1, got {n_workers!r}")
+    if scheduler is not None and not isinstance(scheduler, str) and not _is_client(scheduler):
+        raise ValueError(f"scheduler: None, 'serial', a scheduler's address or a dask.distributed.Client; "
+                         f"got {scheduler!r}")
     bad = next((t for t in throws if not isinstance(t, dict)), None)
     if bad is not None:
         raise ValueError(f"each throw must be a dict of start values by name, got {bad!r}")
@@ -360,6 +381,8 @@ def sweep(throws: list[dict], fmu: str | Path = "full", *, fmi_version: int = 3,
     if scheduler == "serial":
         return _numbered_rows(0, merged, run_batch(path, stop_time, output_interval, merged))
     from dask.distributed import Client
+    if isinstance(scheduler, Client):                 # the caller's: left open
+        return _on_cluster(scheduler, path, stop_time, output_interval, merged, batch_size, progress)
     cluster = local_cluster(n_workers or os.cpu_count() or 1) if scheduler is None else None
     client = Client(cluster if cluster is not None else scheduler)
     try:
