@@ -7,7 +7,7 @@ variant) every method runs at the loosest tolerance (rtol from 1e-3 down to
 1e-13, atol = rtol/1000) whose final state is within that level of a
 DOP853 rtol 1e-13 reference; it prints wall time per flight, the ratio to the
 compiled default (auto), f/J evaluations, LU factorisations and, for the
-compiled solvers, the share of time spent outside the f and J evaluations.
+compiled solvers, the share of time spent outside the f and J evaluations (times: medians of rounds).
 What each row times: "compiled" the embedded solver in a C loop (no Python, no FMI); "toolkit
 (ctypes)" the same solver called from Python once per flight (NativeModel.integrate); "CasADi
 cvodes adams/bdf" CVODES with its right-hand side and Jacobian JIT-compiled by CasADi, called from
@@ -39,6 +39,7 @@ from beermat_fmi.runtime.native import full_native
 
 TARGET = 1e-6        # m: position error at the end, against the reference (set per problem in main)
 RTOLS = [10.0 ** (-k / 2) for k in range(6, 27)]      # 1e-3 ... 1e-13, half decades
+ROUNDS = 5           # a compiled flight's time: the median of this many rounds (a noisy machine's bursts left out)
 
 
 def timed(fn, min_time=0.3, max_repeats=200):
@@ -74,9 +75,11 @@ def compiled(problem, method):
         sec, x_end, stats = lib.time_flight(problem.x0, problem.p, problem.t_end, chart=problem.chart,
                                             method=method, rtol=rtol, atol=rtol * 1e-3, repeats=1)
         if problem.reached(x_end[0:3]):
-            reps = max(1, int(0.3 / max(sec, 1e-6)))
-            sec, x_end, stats = lib.time_flight(problem.x0, problem.p, problem.t_end, chart=problem.chart,
-                                                method=method, rtol=rtol, atol=rtol * 1e-3, repeats=reps)
+            reps = max(1, int(0.3 / ROUNDS / max(sec, 1e-6)))    # the median of ROUNDS rounds of 0.06 s each
+            rounds = [lib.time_flight(problem.x0, problem.p, problem.t_end, chart=problem.chart, method=method,
+                                      rtol=rtol, atol=rtol * 1e-3, repeats=reps) for _ in range(ROUNDS)]
+            _, x_end, stats = rounds[0]
+            sec = float(np.median([r[0] for r in rounds]))
             t_f, t_j = lib.time_functions(problem.x0, problem.p, chart=problem.chart)
             inside = stats["nfev"] * t_f + stats["njev"] * t_j
             return dict(rtol=rtol, sec=sec, err=problem.error(x_end[0:3]), nfev=stats["nfev"],

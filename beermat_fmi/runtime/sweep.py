@@ -126,7 +126,7 @@ class ThrowRunner:
                 raise ValueError(f"unknown parameter {name!r}")
             if real:
                 reals_vr.append(var.valueReference)
-                reals.append(coerce(var, value))
+                reals.append(value if type(value) is float else coerce(var, value))   # (a float is one already)
             else:
                 set_value(self.fmu, self.version, var, value)
         if reals_vr:
@@ -354,9 +354,9 @@ def sweep(throws: list[dict], fmu: str | Path = "full", *, fmi_version: int = 3,
 
     scheduler: None for a LocalCluster on this machine's cores (n_workers >= 1), "serial" for this
     process, the address of a running Dask scheduler ("tcp://HOST:PORT"), or a dask.distributed.Client
-    (left open). backend: "auto" or
-    "fmpy" (the same: FMPy's low-level API, one instance per worker). batch_size: throws per task
-    (default: guided, the first tasks large and the last small; see GUIDED_SHARE).
+    (left open). backend: "auto" or "fmpy" (the same: FMPy's low-level API, one instance per worker).
+    batch_size: throws per task (default: guided, the first tasks large and the last small; see
+    GUIDED_SHARE).
     """
     if not throws:
         raise ValueError("no throws to sweep")

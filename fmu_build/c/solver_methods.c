@@ -63,8 +63,8 @@ static const double RD_DENSE[2][RD_STAGES - 1] = {
 /* (solver_factor_W: see solver_internal.h) */
 /* what solve_W reads: the gather P b, 1 / U's diagonal, and by rows the non-zero entries of L, of U off its
  * diagonal (last row first) and of W_hd J's passive rows; from W, piv, J and W_hd (also after solver_load).
- * The rows keep the order of a column-wise substitution's operations, so leaving out the zeros changes no
- * result. */
+ * The rows keep the order of a column-wise substitution's operations, so leaving out the exact zeros
+ * changes no finite result (the flights are those of the dense solve, bit for bit). */
 static int keep(Solver *s, int e, int col, double val) {
     if (val == 0.0) return e;
     s->lu_col[e] = col;
