@@ -8,8 +8,9 @@ to the landing or 2 s), how well Dask workers use their cores, and the first sim
 2. A sweep of N = 60000 throws in this process and on a running 2-worker cluster (the toolkit's
    local_cluster and a Client of it, started before the clock and given to sweep), measured in
    SWEEP_PAIRS pairs (each times the in-process and the Dask sweep one after the other, so both see the
-   same load on this shared machine; the median of the ratios): per-core efficiency = Dask throughput / (2 x in-process throughput), target >= 0.95. Also
-   printed: a plain multiprocessing.Pool(2) flying the two halves, the machine's own parallel efficiency.
+   same load on this shared machine; the median of the ratios): per-core efficiency = Dask throughput /
+   (2 x in-process throughput), target >= 0.95. Also printed: a plain multiprocessing.Pool(2) flying the
+   two halves, the machine's own parallel efficiency.
 3. The first simulate(output_times=...) in a fresh process with an empty cache (the FMU given as a
    file): nothing to compile, target <= 1 s for the call (the imports before it are printed apart).
 Every other figure is the median of REPEATS repetitions in this run: compare the ratios, not the seconds.
