@@ -214,29 +214,38 @@ int solver_eval_f(Solver *s, double t, const double *x, double *dx) {
     return solver_all_finite(dx, s->prob.n) ? 0 : 1;
 }
 
-/* ---- DOPRI54 ---- */
-/* y = x + h (sum_j a[j] k_j) over the stages j < st, written out per stage (the tableau's zeros
- * skipped, the sums in the tableau's order) so that the compiler keeps it in registers */
-static void dopri_stage(int n, int st, double h, const double *restrict x, double *const K[DP_STAGES],
-                        double *restrict y) {
-    const double *a = DP_A[st];
+/* ---- stage sums (DOPRI54's stages, RODAS4's stages and right-hand sides) ---- */
+/* out = base + (sum_{j < m} c[j] K_j) scale (1 <= m <= 5), the sum in the order of j, written out per m for
+ * the compiler */
+static void combine(int n, int m, const double *c, double *const K[], const double *restrict base, double scale,
+                    double *restrict out) {
     const double *restrict k0 = K[0], *restrict k1 = K[1], *restrict k2 = K[2], *restrict k3 = K[3],
-                 *restrict k4 = K[4], *restrict k5 = K[5];
-    switch (st) {
-    case 1: for (int i = 0; i < n; i++) y[i] = x[i] + h * (a[0] * k0[i]); break;
-    case 2: for (int i = 0; i < n; i++) y[i] = x[i] + h * (a[0] * k0[i] + a[1] * k1[i]); break;
-    case 3: for (int i = 0; i < n; i++) y[i] = x[i] + h * (a[0] * k0[i] + a[1] * k1[i] + a[2] * k2[i]); break;
+                 *restrict k4 = K[4];
+    switch (m) {
+    case 1: for (int i = 0; i < n; i++) out[i] = base[i] + (c[0] * k0[i]) * scale; break;
+    case 2: for (int i = 0; i < n; i++) out[i] = base[i] + (c[0] * k0[i] + c[1] * k1[i]) * scale; break;
+    case 3:
+        for (int i = 0; i < n; i++) out[i] = base[i] + (c[0] * k0[i] + c[1] * k1[i] + c[2] * k2[i]) * scale;
+        break;
     case 4:
-        for (int i = 0; i < n; i++) y[i] = x[i] + h * (a[0] * k0[i] + a[1] * k1[i] + a[2] * k2[i] + a[3] * k3[i]);
-        break;
-    case 5:
         for (int i = 0; i < n; i++)
-            y[i] = x[i] + h * (a[0] * k0[i] + a[1] * k1[i] + a[2] * k2[i] + a[3] * k3[i] + a[4] * k4[i]);
+            out[i] = base[i] + (c[0] * k0[i] + c[1] * k1[i] + c[2] * k2[i] + c[3] * k3[i]) * scale;
         break;
-    default:   /* the solution: a[1] = 0 */
+    default:
         for (int i = 0; i < n; i++)
-            y[i] = x[i] + h * (a[0] * k0[i] + a[2] * k2[i] + a[3] * k3[i] + a[4] * k4[i] + a[5] * k5[i]);
+            out[i] = base[i] + (c[0] * k0[i] + c[1] * k1[i] + c[2] * k2[i] + c[3] * k3[i] + c[4] * k4[i]) * scale;
     }
+}
+
+/* ---- DOPRI54 ---- */
+/* the solution y1 = x + h (sum_j b_j k_j), DP_A's last row (a[1] = 0 left out) */
+static void dopri_solution(int n, double h, const double *restrict x, double *const K[DP_STAGES],
+                           double *restrict y) {
+    const double *a = DP_A[DP_STAGES - 1];
+    const double *restrict k0 = K[0], *restrict k2 = K[2], *restrict k3 = K[3], *restrict k4 = K[4],
+                 *restrict k5 = K[5];
+    for (int i = 0; i < n; i++)
+        y[i] = x[i] + h * (a[0] * k0[i] + a[2] * k2[i] + a[3] * k3[i] + a[4] * k4[i] + a[5] * k5[i]);
 }
 
 static int dopri_attempt(Solver *s, double h) {
@@ -245,7 +254,8 @@ static int dopri_attempt(Solver *s, double h) {
     double *const K[DP_STAGES] = {s->f0, s->k[1], s->k[2], s->k[3], s->k[4], s->k[5], s->k[6]};
     for (int st = 1; st < DP_STAGES; st++) {       /* stage 5's state stays in ytmp (stiffness test), 6 is y1 */
         double *y = st == DP_STAGES - 1 ? s->y1 : s->ytmp;
-        dopri_stage(n, st, h, s->x, K, y);
+        if (st < DP_STAGES - 1) combine(n, st, DP_A[st], K, s->x, h, y);     /* y = x + (sum a K) h */
+        else dopri_solution(n, h, s->x, K, y);
         if ((r = solver_eval_f(s, t + DP_C[st] * h, y, K[st]))) return r < 0 ? -1 : 1;
     }
     const double *restrict k0 = K[0], *restrict k2 = K[2], *restrict k3 = K[3], *restrict k4 = K[4],
@@ -359,28 +369,6 @@ static void row_dense(const Solver *s, double th, double *x) {
 }
 
 /* ---- RODAS4 ---- */
-/* out = base + (sum_{j < m} c[j] K_j) scale (1 <= m <= 5), the sum in the order of j, written out per m for
- * the compiler */
-static void combine(int n, int m, const double *c, double *const K[], const double *restrict base, double scale,
-                    double *restrict out) {
-    const double *restrict k0 = K[0], *restrict k1 = K[1], *restrict k2 = K[2], *restrict k3 = K[3],
-                 *restrict k4 = K[4];
-    switch (m) {
-    case 1: for (int i = 0; i < n; i++) out[i] = base[i] + (c[0] * k0[i]) * scale; break;
-    case 2: for (int i = 0; i < n; i++) out[i] = base[i] + (c[0] * k0[i] + c[1] * k1[i]) * scale; break;
-    case 3:
-        for (int i = 0; i < n; i++) out[i] = base[i] + (c[0] * k0[i] + c[1] * k1[i] + c[2] * k2[i]) * scale;
-        break;
-    case 4:
-        for (int i = 0; i < n; i++)
-            out[i] = base[i] + (c[0] * k0[i] + c[1] * k1[i] + c[2] * k2[i] + c[3] * k3[i]) * scale;
-        break;
-    default:
-        for (int i = 0; i < n; i++)
-            out[i] = base[i] + (c[0] * k0[i] + c[1] * k1[i] + c[2] * k2[i] + c[3] * k3[i] + c[4] * k4[i]) * scale;
-    }
-}
-
 static int rodas_attempt(Solver *s, double h) {
     int n = s->prob.n, r = 0, autonomous = 1;
     double t = s->t, *restrict y = s->ytmp, *restrict F = s->y1, *restrict T = s->T;
