@@ -89,6 +89,30 @@ def getters(fmu, version: int) -> dict:
     return {"Float64": fmu.getFloat64, "Boolean": fmu.getBoolean, "Int32": fmu.getInt32}
 
 
+#: the Python type of each numeric FMI variable type's values (others: float)
+_VALUE_TYPES = {"Boolean": bool, "Integer": int, "Int32": int}
+
+
+def value_reader(fmu, version: int, variables: dict, names):
+    """A function reading the named numeric variables of an FMPy FMU instance (FMI 2 or 3): their values in
+    the order of names, each of its type (bool, int or float), one getter call per variable type."""
+    get, by_type = getters(fmu, version), {}
+    for k, name in enumerate(names):
+        var = variables[name]
+        by_type.setdefault(var.type, ([], []))
+        by_type[var.type][0].append(k)
+        by_type[var.type][1].append(var.valueReference)
+    groups = [(get[kind], _VALUE_TYPES.get(kind, float), index, vrs) for kind, (index, vrs) in by_type.items()]
+
+    def read() -> list:
+        out = [None] * len(names)
+        for getter, kind, index, vrs in groups:
+            for k, value in zip(index, getter(vrs)):
+                out[k] = kind(value)
+        return out
+    return read
+
+
 def variables_by_name(md) -> dict:
     """An FMPy model description's variables by name."""
     return {v.name: v for v in md.modelVariables}

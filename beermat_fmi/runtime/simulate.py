@@ -12,7 +12,8 @@ from fmpy import read_model_description, simulate_fmu
 from fmpy.fmi1 import FMICallException
 
 from beermat_fmi.runtime.fmu_files import fmu_path
-from beermat_fmi.runtime.instances import coerce, getters, initialize, open_instance, settable, variables_by_name
+from beermat_fmi.runtime.instances import (coerce, initialize, open_instance, settable, value_reader,
+                                           variables_by_name)
 from beermat_fmi.model import preset as disk_preset
 from beermat_fmi.model.throws import LAUNCH_HEIGHT, rpm_to_throw
 from beermat_fmi.output_files import atomic, save_figure
@@ -341,7 +342,7 @@ def simulate(fmu: str | Path = "full", *, interface: str = "cs", fmi_version: in
     if output_times is not None:
         if relative_tolerance is not None and "rtol" in variables:    # as the FMU takes an importer's tolerance
             sv = {"rtol": float(relative_tolerance), **sv}
-        return _simulate_at(path, fmi_type, sv, names, output_times, wind, {n: variables[n] for n in names})
+        return _simulate_at(path, md, fmi_type, sv, names, output_times, wind)
     run_values = dict(sv)
     if until_landing and "terminate_on_landing" in variables and "terminate_on_landing" not in sv:
         run_values["terminate_on_landing"] = True
@@ -378,7 +379,7 @@ def simulate(fmu: str | Path = "full", *, interface: str = "cs", fmi_version: in
 _DTYPES = {"Boolean": bool, "Integer": np.int32, "Int32": np.int32}
 
 
-def _simulate_at(path: Path, fmi_type: str, sv: dict, names: list, output_times, wind, variables) -> SimulationResult:
+def _simulate_at(path: Path, md, fmi_type: str, sv: dict, names: list, output_times, wind) -> SimulationResult:
     """One Co-Simulation flight sampled at output_times: one doStep to each (FMPy's low-level API)."""
     if fmi_type != "CoSimulation":
         raise ValueError("output_times needs interface cs (Model Exchange samples every output_interval)")
@@ -391,13 +392,13 @@ def _simulate_at(path: Path, fmi_type: str, sv: dict, names: list, output_times,
     times = np.asarray(output_times, dtype=float).ravel()
     if not (times.size and np.all(np.isfinite(times)) and times[0] >= 0 and np.all(np.diff(times) > 0)):
         raise ValueError("output_times must be finite, strictly ascending times in s from 0")
+    variables = variables_by_name(md)
     strings = [n for n in names if variables[n].type == "String"]
     if strings:
         raise ValueError(f"output {strings[0]} is a String; give numeric outputs with output_times")
-    md = read_model_description(str(path))
     with open_instance(path, md, fmi_type) as (_, fmu, log):
         try:
-            values = _sampled(fmu, 2 if md.fmiVersion == "2.0" else 3, variables_by_name(md), start, names, times)
+            values = _sampled(fmu, 2 if md.fmiVersion == "2.0" else 3, variables, start, names, times)
         except FMICallException as err:
             errors = [message for status, _, message in log if status >= 3] or [str(err)]
             raise RuntimeError(f"{path.name}: {'; '.join(errors)}") from None
@@ -414,10 +415,7 @@ def _sampled(fmu, version: int, variables: dict, start: dict, names: list, times
     for name, value in start.items():
         set_value(fmu, version, variables[name], value)
     initialize(fmu, version)
-    by_type: dict = {}
-    for k, n in enumerate(names):
-        by_type.setdefault(variables[n].type, []).append((k, variables[n].valueReference))
-    get = getters(fmu, version)
+    read = value_reader(fmu, version, variables, names)
     out = np.empty((times.size, len(names)))
     now, ended = 0.0, False
     for i, t in enumerate(times):
@@ -430,7 +428,5 @@ def _sampled(fmu, version: int, variables: dict, start: dict, names: list, times
                     raise
                 ended = True
             now = t
-        for kind, entries in by_type.items():
-            for (k, _), value in zip(entries, get[kind]([vr for _, vr in entries])):
-                out[i, k] = float(value)
+        out[i] = read()
     return out

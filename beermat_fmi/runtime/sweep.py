@@ -28,7 +28,7 @@ import numpy as np
 from fmpy.fmi1 import FMICallException
 
 from beermat_fmi.runtime.fmu_files import fmu_path
-from beermat_fmi.runtime.instances import coerce, getters, initialize, instantiate_logging, load_fmu, settable
+from beermat_fmi.runtime.instances import coerce, initialize, instantiate_logging, load_fmu, settable, value_reader
 from beermat_fmi.runtime.simulate import halving_time, set_value, tilt_from_backspin, tilt_variable
 from beermat_fmi.output_files import atomic, check_file
 
@@ -107,6 +107,7 @@ class ThrowRunner:
         self._spin = "spin" if "spin" in self.vars else None
         self.disk = is_disk(self.vars)
         self.outputs = numeric_outputs(self.vars)
+        self._read_outputs = value_reader(self.fmu, self.version, self.vars, self.outputs)   # (non-disk rows)
         self._fresh = True
         self._set_reals = self.fmu.setReal if self.version == 2 else self.fmu.setFloat64
         self._get_reals = self.fmu.getReal if self.version == 2 else self.fmu.getFloat64
@@ -135,13 +136,6 @@ class ThrowRunner:
     def _get(self, *names) -> list:
         return self._get_reals([self.vars[n].valueReference for n in names])
 
-    def _values(self, names) -> list:
-        """The current values of numeric variables (each by its type)."""
-        get = getters(self.fmu, self.version)
-        kinds = {"Boolean": bool, "Integer": int, "Int32": int}
-        return [kinds.get(self.vars[n].type, float)(get[self.vars[n].type]([self.vars[n].valueReference])[0])
-                for n in names]
-
     def _tilt_value(self) -> float:
         return float(tilt_from_backspin(self._tilt, self._get(self._tilt)[0]))
 
@@ -165,7 +159,7 @@ class ThrowRunner:
             if not self.disk:
                 for i in range(1, self._times.size):
                     self.fmu.doStep(self._times[i - 1], self._times[i] - self._times[i - 1])
-                return {**{f"final_{n}": v for n, v in zip(self.outputs, self._values(self.outputs))}, "error": None}
+                return {**{f"final_{n}": v for n, v in zip(self.outputs, self._read_outputs())}, "error": None}
             tilt = []
             if self.interval:                                   # the tilt at every sample (its halving time)
                 tilt.append(self._tilt_value())
