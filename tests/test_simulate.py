@@ -139,11 +139,17 @@ def test_a_preset_sets_its_disk_and_throw_and_values_override_it(build_dir):
 
 
 def test_fly_states_are_the_flights_states_without_its_outputs():
-    """fly_states (the calibration's y(t)) is fly without the outputs: the same times, positions and landing."""
+    """fly_states (the calibration's y(t)) is fly without the outputs: the same times, positions and landing,
+    and those of SciPy's DOP853 on the CasADi right-hand side (an independent integration)."""
+    from beermat_fmi.model.scipy_flight import fly_scipy
     from beermat_fmi.runtime.integrate import fly_states
     flight = fly(FullParameters(), 2.0, floor=True)
     t, states, charts, res = fly_states(FullParameters(), 2.0, floor=True)
     assert res.event_time == flight.landing_time and flight.landing_time is not None
     assert np.array_equal(t, flight.t) and np.array_equal(charts, flight.chart)
     assert np.array_equal(states[:, 0:3], flight.position)      # the position outputs are the states
+    ref = fly_scipy(FullParameters(), 2.0, t_eval=t[:-1], floor=True)
+    assert ref.t.size == t.size - 1                             # every frame before the landing
+    assert np.max(np.abs(states[:-1, 0:3] - ref.position)) < 1e-7
+    assert res.event_time == pytest.approx(ref.landing_time, abs=1e-8)
     assert states[-1, 2] == pytest.approx(0.0, abs=1e-9)          # ends on the floor
