@@ -63,3 +63,16 @@ def dahlquist():
     """y' = lambda y (lambda = p): one step of size h multiplies y by the method's R(h lambda)."""
     t, x, p = _sym(1, 1)
     return native_model("test-dahlquist", lambda: ode_spec("dahl", t, x, p, p[0] * x[0]))
+
+
+def non_normal():
+    """y' = A y with A = [[-1, a], [0, -1]] (a = p): its spectral radius 1 whatever a, its norm about |a|."""
+    t, x, p = _sym(2, 1)
+    return native_model("test-non-normal", lambda: ode_spec(
+        "nonnormal", t, x, p, ca.vertcat(-x[0] + p[0] * x[1], -x[1])))
+
+
+def square_root():
+    """y' = sqrt(y): at y = 0 the derivative is 0 and the Jacobian 1 / (2 sqrt(y)) infinite."""
+    t, x, p = _sym(1, 0)
+    return native_model("test-sqrt", lambda: ode_spec("sqrty", t, x, p, ca.sqrt(x[0])))

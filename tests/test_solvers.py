@@ -11,7 +11,8 @@ from beermat_fmi.runtime.integrate import fly
 from beermat_fmi.model import FullParameters, InitialConditions, initial_state
 from beermat_fmi.model.scipy_flight import fly_scipy
 from beermat_fmi.runtime.native import SolverError, full_native
-from solver_problems import blow_up, limit_cycle, robertson, time_dependent, van_der_pol
+from solver_problems import (blow_up, limit_cycle, non_normal, robertson, square_root, time_dependent,
+                             van_der_pol)
 
 
 def _slope(hs, errs):
@@ -173,6 +174,14 @@ def test_bad_state_and_times():
         lib.integrate([0.0] * 12, p, [1.0, 0.5])
 
 
+@pytest.mark.parametrize("method", ["ROW23", "RODAS4"])
+def test_a_non_finite_jacobian_fails_with_the_time(method):
+    with pytest.raises(SolverError, match=r"non-finite Jacobian at t = 0 s"):
+        square_root().integrate([0.0], [], [1.0], method=method)
+    run = square_root().integrate([1.0], [], [1.0], method=method, rtol=1e-8, atol=1e-10)   # away from 0: fine
+    assert run.x[-1][0] == pytest.approx(2.25, rel=1e-6)                                    # (1 + t/2)^2
+
+
 def test_native_library_compiles_warning_free():
     assert full_native().warnings == ""
 
@@ -204,3 +213,16 @@ def test_the_benchmark_floor_records_the_flight_it_times():
         assert times["points"] == (stats["nfev"], stats["njev"])
         assert times["flight"] > 0 and times["rhs"] > 0
         assert (times["jac"] > 0 and times["lu"] >= 0) if stats["njev"] else times["jac"] == times["lu"] == 0
+
+
+def test_auto_starts_stiff_by_the_spectral_radius_not_by_a_norm():
+    """y' = A y, A = [[-1, a], [0, -1]]: at auto's first step h rho(A) is far inside DOPRI54's stability
+    region while h ||A|| is far outside; auto starts (and stays) with DOPRI54 (a norm bound may only
+    shorten the spectral radius's test where it decides it the same way)."""
+    a = 1e3
+    run = non_normal().integrate([1.0, 0.0], [a], [2.0], method="auto", rtol=1e-6, atol=1e-9, log_steps=10 ** 4)
+    A = np.array([[-1.0, a], [0.0, -1.0]])
+    h0 = run.step_h[0]
+    assert h0 * max(abs(np.linalg.eigvals(A))) < 0.1 and h0 * np.linalg.norm(A, 2) > 10 * 3.25
+    assert run.step_method[0] == SOLVER_METHODS.index("DOPRI54") and run.stats["nswitch"] == 0
+    np.testing.assert_allclose(run.x[-1], [math.exp(-2.0), 0.0], rtol=1e-5)

@@ -258,7 +258,7 @@ static int stiff_at_start(Solver *s) {
     if (s->method != SOLVER_AUTO || s->current != SOLVER_DOPRI54 || s->stats[STAT_STEPS] > 0) return 0;
     int r = solver_jacobian(s);
     if (r < 0) return -1;
-    if (r > 0 || !(s->h * solver_spectral_radius(s) > STIFF_HRHO)) return 0;
+    if (r > 0 || !(s->h * solver_spectral_radius(s, STIFF_HRHO / s->h) > STIFF_HRHO)) return 0;
     s->current = s->stiff_method;
     s->stiff_count = s->nonstiff_count = s->row_checks_ok = 0;
     s->stats[STAT_NSWITCH]++;
@@ -375,7 +375,8 @@ static int after_step(Solver *s) {
     }
     if (s->method != SOLVER_AUTO) return 0;
     if (solver_is_rosenbrock(s->current) && s->stats[STAT_STEPS_ROW] % ROW_CHECK_EVERY == 0)
-        s->row_checks_ok = (s->h * solver_spectral_radius(s) < ROW_RELAX_HRHO) ? s->row_checks_ok + 1 : 0;
+        s->row_checks_ok = (s->h * solver_spectral_radius(s, ROW_RELAX_HRHO / s->h) < ROW_RELAX_HRHO)
+                           ? s->row_checks_ok + 1 : 0;
     if (s->current == SOLVER_DOPRI54 && s->stiff_count >= STIFF_STEPS) {
         s->current = s->stiff_method;
         s->stiff_count = s->nonstiff_count = s->row_checks_ok = 0;

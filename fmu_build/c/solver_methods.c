@@ -158,18 +158,37 @@ int solver_jacobian(Solver *s) {
     memset(s->T, 0, sizeof(double) * n);            /* (J is written in full by the callback) */
     s->stats[STAT_NJEV]++;
     if (s->prob.jac(s->prob.ctx, s->t, s->x, s->J, s->T) != 0) return -1;
-    if (!solver_all_finite(s->J, n * n) || !solver_all_finite(s->T, n)) return 1;
+    for (int c = 0; c < s->n_act; c++)             /* the passive columns are not read */
+        if (!solver_all_finite(s->J + s->act[c] * n, n)) return 1;
+    if (!solver_all_finite(s->T, n)) return 1;
     s->J_valid = 1;
     s->W_valid = 0;
     return 0;
 }
 
 /* spectral radius of J by power iteration (the stiffness tests). J's passive columns are 0, so its
- * eigenvalues are those of the active block A = J[act, act] and 0: the iteration runs on A alone */
-double solver_spectral_radius(const Solver *s) {
+ * eigenvalues are those of the active block A = J[act, act] and 0: the iteration runs on A alone.
+ * Each norm ratio of the iteration is at most ||A||_2 <= sqrt(||A||_1 ||A||_inf), so when that bound
+ * (with a margin for rounding) lies below `cap`, it is returned instead: the tests compare h rho with
+ * a threshold, and a bound below it decides the test as the estimate would, without the iteration. */
+double solver_spectral_radius(const Solver *s, double cap) {
     const int n = s->prob.n, na = s->n_act;
     double A[SOLVER_MAX_N * SOLVER_MAX_N], v[SOLVER_MAX_N], w[SOLVER_MAX_N], nv = 0, mantissa = 1.0;
+    double row_sum[SOLVER_MAX_N] = {0}, norm_1 = 0, norm_inf = 0;
     long exponent = 0;
+    for (int c = 0; c < na; c++) {                 /* A's column and row sums */
+        const double *restrict column = s->J + s->act[c] * n;
+        double col_sum = 0;
+        for (int r = 0; r < na; r++) {
+            double a = fabs(column[s->act[r]]);
+            col_sum += a;
+            row_sum[r] += a;
+        }
+        norm_1 = fmax(norm_1, col_sum);
+    }
+    for (int r = 0; r < na; r++) norm_inf = fmax(norm_inf, row_sum[r]);
+    double bound = sqrt(norm_1 * norm_inf);
+    if (bound * (1.0 + 1e-12) < cap) return bound;
     for (int c = 0; c < na; c++)                   /* A row-major, contiguous */
         for (int r = 0; r < na; r++) A[r * na + c] = s->J[s->act[r] + s->act[c] * n];
     for (int i = 0; i < na; i++) { v[i] = 1.0 + 0.1 * i; nv += v[i] * v[i]; }
@@ -197,15 +216,16 @@ double solver_spectral_radius(const Solver *s) {
 }
 
 int solver_all_finite(const double *v, int n) {
-    /* not finite: all exponent bits set; checked without branches or a chain of dependent operations */
-    const uint64_t exponent = 0x7ff0000000000000ULL;
-    uint64_t bad = 0;
+    /* not finite: all exponent bits set, the one pattern to which adding 1 at the exponent's lowest bit
+     * carries into the sign bit; checked without branches or a chain of dependent operations */
+    const uint64_t exponent = 0x7ff0000000000000ULL, exponent_one = 0x0010000000000000ULL;
+    uint64_t carry = 0;
     for (int i = 0; i < n; i++) {
         uint64_t bits;
         memcpy(&bits, v + i, sizeof bits);
-        bad |= (uint64_t)((bits & exponent) == exponent);
+        carry |= (bits & exponent) + exponent_one;
     }
-    return bad == 0;
+    return (carry >> 63) == 0;
 }
 
 int solver_eval_f(Solver *s, double t, const double *x, double *dx) {
