@@ -65,6 +65,14 @@ def dahlquist():
     return native_model("test-dahlquist", lambda: ode_spec("dahl", t, x, p, p[0] * x[0]))
 
 
+def stiff_oscillator():
+    """x0' = x1, x1' = -k x0 - c x1 (k, c = p), x2' = x0 (passive: no derivative depends on it); linear:
+    x(t) = expm(A t) x(0)."""
+    t, x, p = _sym(3, 2)
+    return native_model("test-stiff-oscillator", lambda: ode_spec(
+        "osc", t, x, p, ca.vertcat(x[1], -p[0] * x[0] - p[1] * x[1], x[0])))
+
+
 def non_normal():
     """y' = A y with A = [[-1, a], [0, -1]] (a = p): its spectral radius 1 whatever a, its norm about |a|."""
     t, x, p = _sym(2, 1)

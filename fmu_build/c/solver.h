@@ -45,6 +45,15 @@ typedef struct {
     /* each state's typical size (> 0): the error test's absolute tolerance of state i is
      * atol * nominal[i], as CVODE's under FMPy; NULL: all 1 */
     const double *nominal;
+    /* optional (NULL: the general code): W = I - hd J (dense, column-major on the active block) and its
+     * LU without row swaps, in place, with inv_diag = 1 / U's diagonal; 0, or 1 when a pivot is 0, not
+     * finite, or so small that it needs a row swap (the general factorisation with partial pivoting
+     * then factors W again) */
+    int (*lu_factor)(const double *J, double hd, double *W, double *inv_diag);
+    /* with lu_factor's W: out = scale W^{-1} b over all n states (W's passive columns are identity
+     * columns, its passive rows -hd J[passive, active]) */
+    void (*lu_solve)(const double *W, const double *inv_diag, const double *J, double hd,
+                     const double *b, double scale, double *out);
 } OdeProblem;
 
 typedef struct {
@@ -83,6 +92,7 @@ typedef struct {
     int lu_col[SOLVER_MAX_N * SOLVER_MAX_N];
     double lu_val[SOLVER_MAX_N * SOLVER_MAX_N];   /* L, U off the diagonal, W_hd J's passive rows */
     double lu_inv_diag[SOLVER_MAX_N];
+    int W_static;                  /* W was factored without row swaps and prob.lu_solve solves with it */
     /* ---- scratch ---- */
     double k[7][SOLVER_MAX_N], y1[SOLVER_MAX_N], ytmp[SOLVER_MAX_N];
     double err[SOLVER_MAX_N];      /* error estimate of the last attempted step */

@@ -97,12 +97,31 @@ void solver_derive_lu(Solver *s) {
     }
 }
 
+/* W = I - hd J on the active block (column-major, na x na) */
+static void fill_W(Solver *s, double hd) {
+    const int na = s->n_act, *restrict act = s->act;
+    double *restrict W = s->W;
+    for (int c = 0; c < na; c++) {
+        const double *restrict column = s->J + act[c] * s->prob.n;
+        for (int r = 0; r < na; r++) W[r + c * na] = 0.0 - hd * column[act[r]];
+        W[c + c * na] = 1.0 - hd * column[act[c]];
+    }
+}
+
+/* W = I - hd J factored: by the model's straight-line code without row swaps where the pivots allow it
+ * (lu_codegen.py), else with partial pivoting; 0, or -1 if W is singular */
 int solver_factor_W(Solver *s, double hd) {
-    int na = s->n_act, n = s->prob.n;
+    int na = s->n_act;
     double *W = s->W;
-    for (int c = 0; c < na; c++)
-        for (int r = 0; r < na; r++)
-            W[r + c * na] = (r == c ? 1.0 : 0.0) - hd * s->J[s->act[r] + s->act[c] * n];
+    s->W_valid = s->W_static = 0;
+    if (s->prob.lu_factor && s->prob.lu_solve && s->prob.lu_factor(s->J, hd, W, s->lu_inv_diag) == 0) {
+        for (int c = 0; c < na; c++) s->piv[c] = c;
+        s->stats[STAT_NLU]++;
+        s->W_hd = hd;
+        s->W_static = s->W_valid = 1;
+        return 0;
+    }
+    fill_W(s, hd);
     for (int c = 0; c < na; c++) {
         int p = c;
         double best = fabs(W[c + c * na]);
@@ -131,6 +150,7 @@ int solver_factor_W(Solver *s, double hd) {
 
 /* out = scale W^{-1} b, using W's block structure (passive columns are identity columns) */
 static void solve_W(const Solver *s, const double *restrict b, double scale, double *restrict out) {
+    if (s->W_static) { s->prob.lu_solve(s->W, s->lu_inv_diag, s->J, s->W_hd, b, scale, out); return; }
     const int na = s->n_act, *restrict col = s->lu_col, *restrict end = s->lu_end;
     const double *restrict val = s->lu_val;
     double z[SOLVER_MAX_N];

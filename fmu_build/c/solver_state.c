@@ -102,6 +102,8 @@ int solver_load(Solver *s, const OdeProblem *prob, StateReader *r) {
     }
     if (s->W_valid && (!solver_all_finite(s->W, n * n) || !isfinite(s->W_hd))) return bad_field(s, "W (not finite)");
     if (s->W_valid) solver_derive_lu(s);
+    s->W_static = s->W_valid && s->prob.lu_factor && s->prob.lu_solve;   /* factors without row swaps */
+    for (int c = 0; c < s->n_act; c++) s->W_static &= s->piv[c] == c;
     s->g_prev = sr_f64(r);
     if (!isfinite(s->g_prev)) return bad_field(s, "g_prev");
     long long outflags[3];

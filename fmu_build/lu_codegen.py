@@ -1,0 +1,123 @@
+"""Straight-line C for the Rosenbrock methods' linear algebra on one model's Jacobian pattern.
+
+The embedded solvers factor W = I - hd J on J's active block (the columns that may be non-zero) by
+LU with partial pivoting, and solve with it six times a RODAS4 step. When pivoting swaps no row, the
+factors have a fixed pattern: W's own (the union of J's patterns over the model's modes, and the
+diagonal) and its fill. For that case this module writes
+
+- ``model_lu_factor(J, hd, W, inv_diag)``: W from J, and its factorisation without row swaps, only over
+  that pattern. It returns 1, leaving W to the general factorisation (with partial pivoting), as soon
+  as an entry below a pivot is more than PIVOT_GROWTH times larger in magnitude or a pivot is 0 or not
+  finite; otherwise 0, with W's factors in place and inv_diag = 1 / U's diagonal.
+- ``model_lu_solve(W, inv_diag, J, hd, b, scale, out)``: out = scale W^{-1} b over the full state,
+  the passive states' rows (identity columns of W) included.
+
+Each does the operations of solver_methods.c's general code in the same order, less those on
+structural zeros (which change no finite result): where that code swaps no row, the factors and the
+solutions are the same bit for bit.
+"""
+
+from __future__ import annotations
+
+import re
+
+import casadi as ca
+
+#: threshold pivoting with diagonal preference: a pivot is kept while no entry below it is larger
+#: than PIVOT_GROWTH times it in magnitude (the multipliers |l| <= PIVOT_GROWTH; a threshold u = 0.1
+#: in Duff, Erisman & Reid's terms, as sparse direct solvers use); else the general code pivots
+PIVOT_GROWTH = 10.0
+
+
+def w_pattern(jacs: list[ca.Function], n_x: int, active: list[int]) -> list[list[bool]]:
+    """pattern[r][c]: W's entry (r, c) on the active block may be non-zero (rows, columns: active's order)."""
+    nz = {(r, c) for J in jacs for c, r in _entries(J.sparsity_out(0))}
+    return [[r == c or (active[r], active[c]) in nz for c in range(len(active))] for r in range(len(active))]
+
+
+def passive_pattern(jacs: list[ca.Function], n_x: int, active: list[int]) -> dict[int, list[int]]:
+    """For each passive state: the positions in `active` of the columns its row of J may have."""
+    nz = {(r, c) for J in jacs for c, r in _entries(J.sparsity_out(0))}
+    passive = [i for i in range(n_x) if i not in active]
+    return {p: [k for k, c in enumerate(active) if (p, c) in nz] for p in passive}
+
+
+def _entries(sp: ca.Sparsity):
+    colind, row = sp.colind(), sp.row()
+    for c in range(sp.size2()):
+        for k in range(colind[c], colind[c + 1]):
+            yield c, row[k]
+
+
+def factor_pattern(pattern: list[list[bool]]) -> list[list[bool]]:
+    """The pattern of the LU factors (in place, no row swaps): W's with the fill of the elimination."""
+    lu = [row[:] for row in pattern]
+    na = len(lu)
+    for c in range(na):
+        for r in range(c + 1, na):
+            if lu[r][c]:
+                for k in range(c + 1, na):
+                    lu[r][k] = lu[r][k] or lu[c][k]
+    return lu
+
+
+def lu_c(jacs: list[ca.Function], n_x: int, active: list[int]) -> str:
+    """C source of model_lu_factor and model_lu_solve for this Jacobian pattern."""
+    na = len(active)
+    pattern = w_pattern(jacs, n_x, active)
+    lu = factor_pattern(pattern)
+
+    def w(r: int, c: int) -> str:
+        return f"W[{r + c * na}]"
+
+    factor = []
+    for c in range(na):                                   # W = I - hd J (its structural zeros 0)
+        for r in range(na):
+            j = f"J[{active[r] + active[c] * n_x}]"
+            factor.append(f"    {w(r, c)} = " + ("1.0 - hd * " + j if r == c else
+                                                  "0.0 - hd * " + j if pattern[r][c] else "0.0") + ";")
+    for c in range(na):
+        below = [r for r in range(c + 1, na) if lu[r][c]]
+        right = [k for k in range(c + 1, na) if lu[c][k]]
+        factor.append(f"    pivot = {w(c, c)};")
+        factor.append("    if (!(fabs(pivot) > 0.0) || !isfinite(pivot)) return 1;")
+        for r in below:
+            factor.append(f"    if (fabs({w(r, c)}) > {PIVOT_GROWTH!r} * fabs(pivot)) return 1;")
+        if below:
+            factor.append("    inv = 1.0 / pivot;")
+        for r in below:
+            updates = " ".join(f"{w(r, k)} -= l * {w(c, k)};" for k in right)
+            factor.append(f"    l = {w(r, c)} * inv; {w(r, c)} = l;" + (f" if (l != 0.0) {{ {updates} }}" if updates else ""))
+    factor += [f"    inv_diag[{r}] = 1.0 / {w(r, r)};" for r in range(na)]
+    factor = ["int model_lu_factor(const double *J, double hd, double *W, double *inv_diag) {",
+              *_declare(factor, {"pivot": "double", "inv": "double", "l": "double"},
+                        ("J", "hd", "W", "inv_diag")), *factor, "    return 0;", "}"]
+
+    solve = []
+    for r in range(na):                                   # L y = b (L unit lower), sums in the columns' order
+        terms = "".join(f" - {w(r, c)} * z[{c}]" for c in range(r) if lu[r][c])
+        solve.append(f"    z[{r}] = b[{active[r]}]{terms};")
+    for r in reversed(range(na)):                         # U z = y, sums from the last column
+        terms = "".join(f" - {w(r, c)} * z[{c}]" for c in reversed(range(r + 1, na)) if lu[r][c])
+        solve.append(f"    z[{r}] = (z[{r}]{terms}) * inv_diag[{r}];" if terms
+                     else f"    z[{r}] = z[{r}] * inv_diag[{r}];")
+    solve += [f"    out[{active[r]}] = z[{r}] * scale;" for r in range(na)]
+    for p, cols in passive_pattern(jacs, n_x, active).items():   # W's passive rows: b + hd J[p, act] z
+        terms = "".join(f" + hd * J[{p + active[k] * n_x}] * z[{k}]" for k in cols)
+        solve.append(f"    out[{p}] = (b[{p}]{terms}) * scale;" if terms else f"    out[{p}] = b[{p}] * scale;")
+    solve = ["void model_lu_solve(const double *W, const double *inv_diag, const double *J, double hd,",
+             "                    const double *b, double scale, double *out) {",
+             *_declare(solve, {"z": f"double z[{max(na, 1)}]"}, ("W", "inv_diag", "J", "hd")), *solve, "}"]
+    return "\n".join(["", *factor, "", *solve, ""])
+
+
+def _declare(body: list[str], local: dict[str, str], parameters: tuple[str, ...]) -> list[str]:
+    """The declarations of the locals the body uses, and (void) for the parameters it does not (the
+    code compiles without warnings for every pattern)."""
+    def used(name: str) -> bool:
+        return any(re.search(rf"\b{name}\b", line) for line in body)
+
+    names = [name for name in local if used(name)]
+    lines = [f"    {local[name] if '[' in local[name] else local[name] + ' ' + name};" for name in names]
+    unused = [f"(void){name};" for name in parameters if not used(name)]
+    return lines + ([f"    {' '.join(unused)}"] if unused else [])
