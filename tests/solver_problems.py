@@ -84,3 +84,12 @@ def square_root():
     """y' = sqrt(y): at y = 0 the derivative is 0 and the Jacobian 1 / (2 sqrt(y)) infinite."""
     t, x, p = _sym(1, 0)
     return native_model("test-sqrt", lambda: ode_spec("sqrty", t, x, p, ca.sqrt(x[0])))
+
+
+def prothero_robinson():
+    """y' = -lambda(t) (y - sin t) + cos t with lambda(t) = p0 exp(-p1 t): y = sin t from y(0) = 0, stiff
+    while h lambda(t) is large, then not."""
+    t, x, p = _sym(1, 2)
+    lam = p[0] * ca.exp(-p[1] * t)
+    return native_model("test-prothero-robinson", lambda: ode_spec(
+        "prorob", t, x, p, -lam * (x[0] - ca.sin(t)) + ca.cos(t)))

@@ -11,8 +11,8 @@ from beermat_fmi.runtime.integrate import fly
 from beermat_fmi.model import FullParameters, InitialConditions, initial_state
 from beermat_fmi.model.scipy_flight import fly_scipy
 from beermat_fmi.runtime.native import SolverError, full_native
-from solver_problems import (blow_up, limit_cycle, non_normal, robertson, square_root, time_dependent,
-                             van_der_pol)
+from solver_problems import (blow_up, limit_cycle, non_normal, prothero_robinson, robertson, square_root,
+                             time_dependent, van_der_pol)
 
 
 def _slope(hs, errs):
@@ -226,3 +226,18 @@ def test_auto_starts_stiff_by_the_spectral_radius_not_by_a_norm():
     assert h0 * max(abs(np.linalg.eigvals(A))) < 0.1 and h0 * np.linalg.norm(A, 2) > 10 * 3.25
     assert run.step_method[0] == SOLVER_METHODS.index("DOPRI54") and run.stats["nswitch"] == 0
     np.testing.assert_allclose(run.x[-1], [math.exp(-2.0), 0.0], rtol=1e-5)
+
+
+def test_auto_goes_back_to_dopri54_once_h_rho_stays_below_one():
+    """Prothero-Robinson with a stiffness that fades, lambda(t) = 1e5 exp(-3 t) (rho(J) = lambda exactly):
+    auto starts with RODAS4 and returns to DOPRI54 within 40 Rosenbrock steps (3 checks 10 steps apart,
+    and the steps up to the next check) of h lambda falling below 1; y keeps to sin t."""
+    decay = 3.0
+    run = prothero_robinson().integrate([0.0], [1e5, decay], [6.0], method="auto", rtol=1e-7, atol=1e-10,
+                                        log_steps=10 ** 5)
+    dopri = SOLVER_METHODS.index("DOPRI54")
+    assert run.step_method[0] != dopri and run.step_method[-1] == dopri and run.stats["nswitch"] == 2
+    back = int(np.argmax(run.step_method == dopri))
+    h_lambda = run.step_h[:back] * 1e5 * np.exp(-decay * run.step_t[:back])
+    assert 0 < np.sum(h_lambda < 1.0) <= 40
+    assert abs(run.x[-1][0] - math.sin(6.0)) < 1e-6

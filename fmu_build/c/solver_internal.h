@@ -50,7 +50,8 @@ void solver_derive_lu(Solver *s);
 /* J and T at (t, x) (sets J_valid): 0, 1 not finite, -1 the callback failed */
 int solver_jacobian(Solver *s);
 /* spectral radius of J by power iteration (the stiffness tests: auto's first step, a Rosenbrock method back to
- * DOPRI54), or an upper bound of that estimate when the bound is below cap (1/s) */
+ * DOPRI54), or a bound that lies on the same side of cap (1/s): an upper bound of the estimate below it,
+ * or a lower bound of the spectral radius above it */
 double solver_spectral_radius(const Solver *s, double cap);
 
 /* stiffness switching: Hairer's test for DOPRI54 (h |lambda| estimate above STIFF_HRHO,

@@ -188,15 +188,17 @@ int solver_jacobian(Solver *s) {
 
 /* spectral radius of J by power iteration (the stiffness tests). J's passive columns are 0, so its
  * eigenvalues are those of the active block A = J[act, act] and 0: the iteration runs on A alone.
- * Each norm ratio of the iteration is at most ||A||_2 <= sqrt(||A||_1 ||A||_inf), so when that bound
- * (with a margin for rounding) lies below `cap`, it is returned instead: the tests compare h rho with
- * a threshold, and a bound below it decides the test as the estimate would, without the iteration. */
+ * The tests compare h rho with a threshold (cap = threshold / h), and two bounds decide them without
+ * the iteration, each with a margin for rounding: every norm ratio of the iteration is at most
+ * ||A||_2 <= sqrt(||A||_1 ||A||_inf), so that bound is returned when it lies below cap (the estimate
+ * would too); and rho is at least the magnitude of the eigenvalues' mean, |trace A| / na, returned
+ * when it lies above cap (rho does). */
 double solver_spectral_radius(const Solver *s, double cap) {
     const int n = s->prob.n, na = s->n_act;
     double A[SOLVER_MAX_N * SOLVER_MAX_N], v[SOLVER_MAX_N], w[SOLVER_MAX_N], nv = 0, mantissa = 1.0;
-    double row_sum[SOLVER_MAX_N] = {0}, norm_1 = 0, norm_inf = 0;
+    double row_sum[SOLVER_MAX_N] = {0}, norm_1 = 0, norm_inf = 0, trace = 0;
     long exponent = 0;
-    for (int c = 0; c < na; c++) {                 /* A's column and row sums */
+    for (int c = 0; c < na; c++) {                 /* A's column and row sums, its trace */
         const double *restrict column = s->J + s->act[c] * n;
         double col_sum = 0;
         for (int r = 0; r < na; r++) {
@@ -205,10 +207,12 @@ double solver_spectral_radius(const Solver *s, double cap) {
             row_sum[r] += a;
         }
         norm_1 = fmax(norm_1, col_sum);
+        trace += column[s->act[c]];
     }
     for (int r = 0; r < na; r++) norm_inf = fmax(norm_inf, row_sum[r]);
-    double bound = sqrt(norm_1 * norm_inf);
-    if (bound * (1.0 + 1e-12) < cap) return bound;
+    double upper = sqrt(norm_1 * norm_inf), lower = na > 0 ? fabs(trace) / na : 0.0;
+    if (upper * (1.0 + 1e-12) < cap) return upper;
+    if (lower * (1.0 - 1e-12) > cap) return lower;
     for (int c = 0; c < na; c++)                   /* A row-major, contiguous */
         for (int r = 0; r < na; r++) A[r * na + c] = s->J[s->act[r] + s->act[c] * n];
     for (int i = 0; i < na; i++) { v[i] = 1.0 + 0.1 * i; nv += v[i] * v[i]; }
