@@ -29,24 +29,25 @@ import casadi as ca
 PIVOT_GROWTH = 10.0
 
 
-def w_pattern(jacs: list[ca.Function], n_x: int, active: list[int]) -> list[list[bool]]:
+def jacobian_entries(jacs: list[ca.Function]) -> set[tuple[int, int]]:
+    """The (row, column) entries of J that may be non-zero in any of the model's modes."""
+    out = set()
+    for J in jacs:
+        sp = J.sparsity_out(0)
+        colind, row = sp.colind(), sp.row()
+        out.update((row[k], c) for c in range(sp.size2()) for k in range(colind[c], colind[c + 1]))
+    return out
+
+
+def w_pattern(nz: set, active: list[int]) -> list[list[bool]]:
     """pattern[r][c]: W's entry (r, c) on the active block may be non-zero (rows, columns: active's order)."""
-    nz = {(r, c) for J in jacs for c, r in _entries(J.sparsity_out(0))}
     return [[r == c or (active[r], active[c]) in nz for c in range(len(active))] for r in range(len(active))]
 
 
-def passive_pattern(jacs: list[ca.Function], n_x: int, active: list[int]) -> dict[int, list[int]]:
+def passive_pattern(nz: set, n_x: int, active: list[int]) -> dict[int, list[int]]:
     """For each passive state: the positions in `active` of the columns its row of J may have."""
-    nz = {(r, c) for J in jacs for c, r in _entries(J.sparsity_out(0))}
     passive = [i for i in range(n_x) if i not in active]
     return {p: [k for k, c in enumerate(active) if (p, c) in nz] for p in passive}
-
-
-def _entries(sp: ca.Sparsity):
-    colind, row = sp.colind(), sp.row()
-    for c in range(sp.size2()):
-        for k in range(colind[c], colind[c + 1]):
-            yield c, row[k]
 
 
 def factor_pattern(pattern: list[list[bool]]) -> list[list[bool]]:
@@ -63,8 +64,8 @@ def factor_pattern(pattern: list[list[bool]]) -> list[list[bool]]:
 
 def lu_c(jacs: list[ca.Function], n_x: int, active: list[int]) -> str:
     """C source of model_lu_factor and model_lu_solve for this Jacobian pattern."""
-    na = len(active)
-    pattern = w_pattern(jacs, n_x, active)
+    na, nz = len(active), jacobian_entries(jacs)
+    pattern = w_pattern(nz, active)
     lu = factor_pattern(pattern)
 
     def w(r: int, c: int) -> str:
@@ -102,7 +103,7 @@ def lu_c(jacs: list[ca.Function], n_x: int, active: list[int]) -> str:
         solve.append(f"    z[{r}] = (z[{r}]{terms}) * inv_diag[{r}];" if terms
                      else f"    z[{r}] = z[{r}] * inv_diag[{r}];")
     solve += [f"    out[{active[r]}] = z[{r}] * scale;" for r in range(na)]
-    for p, cols in passive_pattern(jacs, n_x, active).items():   # W's passive rows: b + hd J[p, act] z
+    for p, cols in passive_pattern(nz, n_x, active).items():   # W's passive rows: b + hd J[p, act] z
         terms = "".join(f" + hd * J[{p + active[k] * n_x}] * z[{k}]" for k in cols)
         solve.append(f"    out[{p}] = (b[{p}]{terms}) * scale;" if terms else f"    out[{p}] = b[{p}] * scale;")
     solve = ["void model_lu_solve(const double *W, const double *inv_diag, const double *J, double hd,",
