@@ -93,3 +93,13 @@ def prothero_robinson():
     lam = p[0] * ca.exp(-p[1] * t)
     return native_model("test-prothero-robinson", lambda: ode_spec(
         "prorob", t, x, p, -lam * (x[0] - ca.sin(t)) + ca.cos(t)))
+
+
+def stiff_rotation():
+    """y' = M (y - g) + g' with M = [[0, -mu], [mu, 0]] (mu = p), g = (sin t, cos t): y = g from y(0) = g(0);
+    the eigenvalues +-i mu, trace 0."""
+    t, x, p = _sym(2, 1)
+    g, dg = ca.vertcat(ca.sin(t), ca.cos(t)), ca.vertcat(ca.cos(t), -ca.sin(t))
+    d = x - g
+    return native_model("test-stiff-rotation", lambda: ode_spec(
+        "rotation", t, x, p, ca.vertcat(-p[0] * d[1], p[0] * d[0]) + dg))

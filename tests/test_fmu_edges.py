@@ -198,7 +198,7 @@ def test_the_ends_of_the_tolerance_ranges_land_near_the_reference(fmus, rtol, at
 
 # ---- what is wrong, said plainly -------------------------------------------------------------
 
-@pytest.mark.parametrize("name, value", [("eta", 1e300), ("c_lever", 1e300), ("rho", 1e300)])
+@pytest.mark.parametrize("name, value", [("c_lever", 1e300), ("rho", 1e300)])
 def test_parameters_near_the_largest_double_fail_naming_the_fastest_state(fmus, name, value):
     with Opened(fmus[("full", 2)], 2, "cs") as o:
         o.init(**{name: value})
@@ -207,6 +207,21 @@ def test_parameters_near_the_largest_double_fail_naming_the_fastest_state(fmus, 
         text = o.messages()
         assert "check that the parameters are physical" in text or "non-finite" in text, text
         assert "step size underflow at t = 0" not in text
+
+
+def test_an_astronomically_viscous_disk_flies_as_the_viscous_limit(fmus):
+    """eta = 1e300: the laminar damping's rate (~1e300 /s) is out of every explicit method's reach, and
+    auto, seeing it at the first step, takes RODAS4 (L-stable, stiffly accurate), which resolves the
+    damping's limit: the flight agrees with SciPy's Radau at eta = 1e10, already in that limit."""
+    from beermat_fmi.model import FullParameters
+    from beermat_fmi.model.scipy_flight import fly_scipy
+    ref = fly_scipy(FullParameters().replace(eta=1e10), 0.1, t_eval=np.array([0.0, 0.1]), method="Radau",
+                    rtol=1e-10, atol=1e-12).position[-1]
+    with Opened(fmus[("full", 2)], 2, "cs") as o:
+        o.init(eta=1e300)
+        o.do_step(0.0, 0.1)
+        position = np.array(o.get("x", "y", "z"))
+    assert np.all(np.abs(position - ref) < 1e-5), position - ref
 
 
 @pytest.mark.parametrize("version", [2, 3])

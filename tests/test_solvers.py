@@ -12,7 +12,7 @@ from beermat_fmi.model import FullParameters, InitialConditions, initial_state
 from beermat_fmi.model.scipy_flight import fly_scipy
 from beermat_fmi.runtime.native import SolverError, full_native
 from solver_problems import (blow_up, limit_cycle, non_normal, prothero_robinson, robertson, square_root,
-                             time_dependent, van_der_pol)
+                             stiff_rotation, time_dependent, van_der_pol)
 
 
 def _slope(hs, errs):
@@ -241,3 +241,13 @@ def test_auto_goes_back_to_dopri54_once_h_rho_stays_below_one():
     h_lambda = run.step_h[:back] * 1e5 * np.exp(-decay * run.step_t[:back])
     assert 0 < np.sum(h_lambda < 1.0) <= 40
     assert abs(run.x[-1][0] - math.sin(6.0)) < 1e-6
+
+
+@pytest.mark.parametrize("mu", [1e8, 1e160, 1e300])
+def test_the_spectral_radius_is_found_also_where_its_squares_overflow(mu):
+    """A stiff rotation (eigenvalues +-i mu, trace 0: neither bound decides) starting on its slow solution:
+    auto's first step h0 lies far outside DOPRI54's stability region, so it starts with RODAS4, also
+    where mu^2 overflows a double."""
+    run = stiff_rotation().integrate([0.0, 1.0], [mu], [1.0], method="auto", rtol=1e-6, atol=1e-9, log_steps=10)
+    assert run.step_h[0] * mu > 10 * 3.25
+    assert run.step_method[0] == SOLVER_METHODS.index("RODAS4") and np.all(np.isfinite(run.x))

@@ -196,7 +196,7 @@ int solver_jacobian(Solver *s) {
 double solver_spectral_radius(const Solver *s, double cap) {
     const int n = s->prob.n, na = s->n_act;
     double A[SOLVER_MAX_N * SOLVER_MAX_N], v[SOLVER_MAX_N], w[SOLVER_MAX_N], nv = 0, mantissa = 1.0;
-    double row_sum[SOLVER_MAX_N] = {0}, norm_1 = 0, norm_inf = 0, trace = 0;
+    double row_sum[SOLVER_MAX_N] = {0}, norm_1 = 0, norm_inf = 0, trace = 0, largest = 0;
     long exponent = 0;
     for (int c = 0; c < na; c++) {                 /* A's column and row sums, its trace */
         const double *restrict column = s->J + s->act[c] * n;
@@ -205,6 +205,7 @@ double solver_spectral_radius(const Solver *s, double cap) {
             double a = fabs(column[s->act[r]]);
             col_sum += a;
             row_sum[r] += a;
+            largest = fmax(largest, a);
         }
         norm_1 = fmax(norm_1, col_sum);
         trace += column[s->act[c]];
@@ -213,8 +214,11 @@ double solver_spectral_radius(const Solver *s, double cap) {
     double upper = sqrt(norm_1 * norm_inf), lower = na > 0 ? fabs(trace) / na : 0.0;
     if (upper * (1.0 + 1e-12) < cap) return upper;
     if (lower * (1.0 - 1e-12) > cap) return lower;
-    for (int c = 0; c < na; c++)                   /* A row-major, contiguous */
-        for (int r = 0; r < na; r++) A[r * na + c] = s->J[s->act[r] + s->act[c] * n];
+    if (!(largest >= DBL_MIN)) return upper;       /* (J negligible: 0 or subnormal) */
+    int shift;
+    frexp(largest, &shift);                        /* the iteration on A 2^-shift, entries <= 1: no overflow */
+    for (int c = 0; c < na; c++)                   /* row-major, contiguous */
+        for (int r = 0; r < na; r++) A[r * na + c] = ldexp(s->J[s->act[r] + s->act[c] * n], -shift);
     for (int i = 0; i < na; i++) { v[i] = 1.0 + 0.1 * i; nv += v[i] * v[i]; }
     nv = sqrt(nv);
     for (int i = 0; i < na; i++) v[i] /= nv;
@@ -229,14 +233,14 @@ double solver_spectral_radius(const Solver *s, double cap) {
             nw += acc * acc;
         }
         nw = sqrt(nw);
-        if (!(nw > 0.0)) return nw == 0.0 ? 0.0 : nw;   /* A nilpotent on v; or not finite */
+        if (!(nw > 0.0)) return nw == 0.0 ? 0.0 : nw;   /* A nilpotent on v (or not finite: J is checked) */
         int e;
         mantissa = frexp(mantissa * nw, &e);            /* the product of the norms, without overflow */
         exponent += e;
         double inv = 1.0 / nw;
         for (int i = 0; i < na; i++) v[i] = w[i] * inv;
     }
-    return exp((log(mantissa) + (double)exponent * 0.69314718055994530942) / iters);   /* their geometric mean */
+    return ldexp(exp((log(mantissa) + (double)exponent * 0.69314718055994530942) / iters), shift);   /* geometric mean */
 }
 
 int solver_all_finite(const double *v, int n) {
