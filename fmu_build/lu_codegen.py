@@ -1,9 +1,9 @@
 """Straight-line C for the Rosenbrock methods' linear algebra on one model's Jacobian pattern.
 
 The embedded solvers factor W = I - hd J on J's active block (the columns that may be non-zero) by
-LU with partial pivoting, and solve with it six times a RODAS4 step. When pivoting swaps no row, the
-factors have a fixed pattern: W's own (the union of J's patterns over the model's modes, and the
-diagonal) and its fill. For that case this module writes
+LU, and solve with it six times a RODAS4 step. Where the diagonal pivots are kept (threshold
+pivoting, PIVOT_GROWTH), the factors have a fixed pattern: W's own (the union of J's patterns over the
+model's modes, and the diagonal) and its fill. For that case this module writes
 
 - ``model_lu_factor(J, hd, W, inv_diag)``: W from J, and its factorisation without row swaps, only over
   that pattern. It returns 1, leaving W to the general factorisation (with partial pivoting), as soon
@@ -12,9 +12,9 @@ diagonal) and its fill. For that case this module writes
 - ``model_lu_solve(W, inv_diag, J, hd, b, scale, out)``: out = scale W^{-1} b over the full state,
   the passive states' rows (identity columns of W) included.
 
-Each does the operations of solver_methods.c's general code in the same order, less those on
-structural zeros (which change no finite result): where that code swaps no row, the factors and the
-solutions are the same bit for bit.
+Each does the operations of solver_methods.c's general code (partial pivoting) in the same order,
+less those on structural zeros (which change no finite result): where that code would swap no row,
+the factors and the solutions are the same bit for bit.
 """
 
 from __future__ import annotations
