@@ -1,8 +1,8 @@
 """Run in a fresh Python process by the FMU-state tests: fly an FMU in Co-Simulation, saving or
 restoring its serialised state, and print the outputs as exact hex floats (JSON on stdout).
 
-    python state_worker.py FMU VERSION save STATE_FILE    -> fly 0 .. 0.3 s, save, fly on to 0.6 s
-    python state_worker.py FMU VERSION restore STATE_FILE -> restore, fly 0.3 .. 0.6 s
+    python state_worker.py FMU VERSION save STATE_FILE [START_VALUES_JSON] -> fly 0 .. 0.3 s, save, fly on to 0.6 s
+    python state_worker.py FMU VERSION restore STATE_FILE                  -> restore, fly 0.3 .. 0.6 s
 """
 
 import json
@@ -24,11 +24,11 @@ def fly(o, start, stop):
     return rows
 
 
-def main(path, version, action, state_file):
+def main(path, version, action, state_file, start_values="{}"):
     version = int(version)
     with Opened(path, version, "cs") as o:
         if action == "save":
-            o.init()
+            o.init(**json.loads(start_values))
             fly(o, 0, SAVE_AT)
             Path(state_file).write_bytes(o.save_state())
             rows = fly(o, SAVE_AT, END)

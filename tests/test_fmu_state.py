@@ -34,6 +34,22 @@ def test_state_saved_in_one_process_continues_bit_for_bit_in_another(fmus, key, 
     assert float.fromhex(restored[-1][-1]) == pytest.approx(0.6)
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("version", [2, 3])
+@pytest.mark.parametrize("solver", ["RODAS4", "ROW23"])
+def test_a_stiff_flight_on_a_rosenbrock_method_continues_bit_for_bit_in_another_process(fmus, version, solver,
+                                                                                       tmp_path):
+    """The stiff variant (c_dyn = 2e4) on a Rosenbrock method: its state (Jacobian, factors, the
+    controller's memory) saved mid-flight continues in a fresh process as the flight that was not
+    interrupted."""
+    state = tmp_path / "state.bin"
+    start = json.dumps({"c_dyn": 2e4, "solver": solver, "rtol": 1e-6})
+    uninterrupted = _worker(fmus[("full", version)], version, "save", state, start)
+    restored = _worker(fmus[("full", version)], version, "restore", state)
+    assert restored == uninterrupted
+    assert float.fromhex(restored[-1][-1]) == pytest.approx(0.6)
+
+
 @pytest.mark.parametrize("key", ALL)
 def test_state_survives_unloading_and_reloading_the_library(fmus, key):
     with Opened(fmus[key], key[1], "cs") as o:
