@@ -26,6 +26,7 @@ _STAT_NAMES = SOLVER_STATS
 _DP = ctypes.POINTER(ctypes.c_double)
 _IP = ctypes.POINTER(ctypes.c_int)
 _LP = ctypes.POINTER(ctypes.c_long)
+_LONG = np.dtype(ctypes.c_long)           # the C long arrays (statistics, counts)
 _lock = threading.Lock()
 _loaded: dict[str, "NativeModel"] = {}
 
@@ -67,10 +68,11 @@ class NativeModel:
         lib.bm_sizes(sizes)
         self.n_x, self.n_u, self.n_p, self.n_y, self.n_chart, self.stop_event = list(sizes)
         lib.bm_simulate.restype = ctypes.c_int
+        ptr = ctypes.c_void_p      # integrate passes its arrays' addresses (a cast each costs ~2 us)
         lib.bm_simulate.argtypes = [ctypes.c_int, ctypes.c_double, ctypes.c_double, ctypes.c_double,
-                                    ctypes.c_double, ctypes.c_int, _DP, _DP, _DP,
-                                    ctypes.c_int, _DP, _DP, _IP, ctypes.c_int, _DP, _LP,
-                                    _DP, _DP, _IP, ctypes.c_long, _LP, ctypes.c_char_p, ctypes.c_int]
+                                    ctypes.c_double, ctypes.c_int, ptr, ptr, ptr,
+                                    ctypes.c_int, ptr, ptr, ptr, ctypes.c_int, ptr, ptr,
+                                    ptr, ptr, ptr, ctypes.c_long, ptr, ctypes.c_char_p, ctypes.c_int]
         for name in ("bm_rhs", "bm_outputs"):
             getattr(lib, name).argtypes = [ctypes.c_int, ctypes.c_double, _DP, _DP, _DP, _DP]
 
@@ -172,7 +174,8 @@ class NativeModel:
         p = self._vec(p, self.n_p, "p")
         u = self._vec(np.zeros(self.n_u) if u is None else u, self.n_u, "u")
         t_out = np.ascontiguousarray(np.asarray(t_out, dtype=float).ravel())
-        if t_out.size == 0 or not np.all(np.isfinite(t_out)) or np.any(np.diff(t_out) < 0) or t_out[0] < t0:
+        if (t_out.size == 0 or not np.isfinite(t_out).all() or (t_out[1:] < t_out[:-1]).any()
+                or not t_out[0] >= t0):
             raise ValueError("t_out must be finite, ascending and not before t0")
         if not 0 <= chart < self.n_chart:
             raise ValueError(f"chart must be in 0..{self.n_chart - 1}, got {chart}")
@@ -180,23 +183,21 @@ class NativeModel:
         x_out = np.empty((n, self.n_x))
         chart_out = np.empty(n, dtype=np.intc)
         result = np.empty(2 + self.n_x)
-        stats = np.zeros(len(SOLVER_STATS), dtype=np.int_)
+        stats = np.zeros(len(SOLVER_STATS), dtype=_LONG)
         cap = int(log_steps)
         log_t, log_h = np.empty(max(cap, 1)), np.empty(max(cap, 1))
         log_m = np.empty(max(cap, 1), dtype=np.intc)
-        log_n = ctypes.c_long(0)
+        log_n = np.zeros(1, dtype=_LONG)
         msg = ctypes.create_string_buffer(512)
         rows = self._lib.bm_simulate(
             code, float(rtol), float(atol), float(h_fixed), float(t0), int(chart),
-            x0.ctypes.data_as(_DP), u.ctypes.data_as(_DP), p.ctypes.data_as(_DP),
-            n, t_out.ctypes.data_as(_DP), x_out.ctypes.data_as(_DP), chart_out.ctypes.data_as(_IP),
-            int(stop_at_event), result.ctypes.data_as(_DP), stats.ctypes.data_as(_LP),
-            log_t.ctypes.data_as(_DP), log_h.ctypes.data_as(_DP), log_m.ctypes.data_as(_IP),
-            cap, ctypes.byref(log_n), msg, len(msg))
+            x0.ctypes.data, u.ctypes.data, p.ctypes.data, n, t_out.ctypes.data, x_out.ctypes.data,
+            chart_out.ctypes.data, int(stop_at_event), result.ctypes.data, stats.ctypes.data,
+            log_t.ctypes.data, log_h.ctypes.data, log_m.ctypes.data, cap, log_n.ctypes.data, msg, len(msg))
         if rows < 0:
             raise SolverError(msg.value.decode())
         hit = not np.isnan(result[0])
-        k = log_n.value
+        k = int(log_n[0])
         return NativeResult(t_out[:rows], x_out[:rows], chart_out[:rows].astype(int),
                             float(result[0]) if hit else None,
                             result[1:1 + self.n_x].copy() if hit else None,
