@@ -374,9 +374,9 @@ def sweep(throws: list[dict], fmu: str | Path = "full", *, fmi_version: int = 3,
     _check_names(path, merged)
     if scheduler == "serial":
         return _numbered_rows(0, merged, run_batch(path, stop_time, output_interval, merged))
-    from dask.distributed import Client
-    if isinstance(scheduler, Client):                 # the caller's: left open
+    if _is_client(scheduler):                         # the caller's: left open
         return _on_cluster(scheduler, path, stop_time, output_interval, merged, batch_size, progress)
+    from dask.distributed import Client
     cluster = local_cluster(n_workers or os.cpu_count() or 1) if scheduler is None else None
     client = Client(cluster if cluster is not None else scheduler)
     try:
