@@ -86,7 +86,7 @@ class NativeModel:
                                        _DP, _DP, _DP, ctypes.c_double, ctypes.c_int, _DP, _LP]
         x0, p = self._vec(x0, self.n_x, "x0"), self._vec(p, self.n_p, "p")
         u = self._vec(np.zeros(self.n_u) if u is None else u, self.n_u, "u")
-        x_end, stats = np.empty(self.n_x), np.zeros(len(SOLVER_STATS), dtype=np.int_)
+        x_end, stats = np.empty(self.n_x), np.zeros(len(SOLVER_STATS), dtype=_LONG)
         sec = lib.bm_time_flight(int(repeats), solver_method(method), rtol, atol, int(chart),
                                  x0.ctypes.data_as(_DP), u.ctypes.data_as(_DP), p.ctypes.data_as(_DP),
                                  float(t_end), int(stop_at_event), x_end.ctypes.data_as(_DP),
@@ -107,7 +107,7 @@ class NativeModel:
                                         _DP, _DP, _DP, ctypes.c_double, ctypes.c_int, ctypes.c_double, _DP, _LP]
         x0, p = self._vec(x0, self.n_x, "x0"), self._vec(p, self.n_p, "p")
         u = self._vec(np.zeros(self.n_u) if u is None else u, self.n_u, "u")
-        times, stats = np.zeros(6), np.zeros(len(SOLVER_STATS), dtype=np.int_)
+        times, stats = np.zeros(6), np.zeros(len(SOLVER_STATS), dtype=_LONG)
         if lib.bm_flight_floor(int(repeats), solver_method(method), rtol, atol, int(chart), x0.ctypes.data_as(_DP),
                                u.ctypes.data_as(_DP), p.ctypes.data_as(_DP), float(t_end), int(stop_at_event),
                                float(min_time), times.ctypes.data_as(_DP), stats.ctypes.data_as(_LP)) != 0:
