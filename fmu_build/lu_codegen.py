@@ -64,61 +64,71 @@ def factor_pattern(pattern: list[list[bool]]) -> list[list[bool]]:
 
 def lu_c(jacs: list[ca.Function], n_x: int, active: list[int]) -> str:
     """C source of model_lu_factor and model_lu_solve for this Jacobian pattern."""
-    na, nz = len(active), jacobian_entries(jacs)
+    nz = jacobian_entries(jacs)
     pattern = w_pattern(nz, active)
     lu = factor_pattern(pattern)
+    return "\n".join(["", *_factor_c(pattern, lu, n_x, active), "", *_solve_c(lu, passive_pattern(nz, n_x, active),
+                                                                             n_x, active), ""])
 
-    def w(r: int, c: int) -> str:
-        return f"W[{r + c * na}]"
 
-    factor = []
-    for c in range(na):                                   # W = I - hd J (its structural zeros 0)
+def _w(r: int, c: int, na: int) -> str:
+    """W's entry (r, c) on the active block (column-major)."""
+    return f"W[{r + c * na}]"
+
+
+def _factor_c(pattern: list[list[bool]], lu: list[list[bool]], n_x: int, active: list[int]) -> list[str]:
+    """model_lu_factor: W = I - hd J (its structural zeros 0), then the elimination over the factors' pattern."""
+    na = len(active)
+    body = []
+    for c in range(na):
         for r in range(na):
             j = f"J[{active[r] + active[c] * n_x}]"
-            factor.append(f"    {w(r, c)} = " + ("1.0 - hd * " + j if r == c else
-                                                  "0.0 - hd * " + j if pattern[r][c] else "0.0") + ";")
+            body.append(f"    {_w(r, c, na)} = " + ("1.0 - hd * " + j if r == c else
+                                                     "0.0 - hd * " + j if pattern[r][c] else "0.0") + ";")
     for c in range(na):
         below = [r for r in range(c + 1, na) if lu[r][c]]
         right = [k for k in range(c + 1, na) if lu[c][k]]
-        factor.append(f"    pivot = {w(c, c)};")
-        factor.append("    if (!(fabs(pivot) > 0.0) || !isfinite(pivot)) return 1;")
-        for r in below:
-            factor.append(f"    if (fabs({w(r, c)}) > {PIVOT_GROWTH!r} * fabs(pivot)) return 1;")
+        body.append(f"    pivot = {_w(c, c, na)};")
+        body.append("    if (!(fabs(pivot) > 0.0) || !isfinite(pivot)) return 1;")
+        body += [f"    if (fabs({_w(r, c, na)}) > {PIVOT_GROWTH!r} * fabs(pivot)) return 1;" for r in below]
         if below:
-            factor.append("    inv = 1.0 / pivot;")
+            body.append("    inv = 1.0 / pivot;")
         for r in below:
-            updates = " ".join(f"{w(r, k)} -= l * {w(c, k)};" for k in right)
-            factor.append(f"    l = {w(r, c)} * inv; {w(r, c)} = l;" + (f" if (l != 0.0) {{ {updates} }}" if updates else ""))
-    factor += [f"    inv_diag[{r}] = 1.0 / {w(r, r)};" for r in range(na)]
-    factor = ["int model_lu_factor(const double *J, double hd, double *W, double *inv_diag) {",
-              *_declare(factor, {"pivot": "double", "inv": "double", "l": "double"},
-                        ("J", "hd", "W", "inv_diag")), *factor, "    return 0;", "}"]
+            updates = " ".join(f"{_w(r, k, na)} -= l * {_w(c, k, na)};" for k in right)
+            body.append(f"    l = {_w(r, c, na)} * inv; {_w(r, c, na)} = l;"
+                        + (f" if (l != 0.0) {{ {updates} }}" if updates else ""))
+    body += [f"    inv_diag[{r}] = 1.0 / {_w(r, r, na)};" for r in range(na)]
+    return ["int model_lu_factor(const double *J, double hd, double *W, double *inv_diag) {",
+            *_declare(body, {"pivot": "double pivot", "inv": "double inv", "l": "double l"},
+                      ("J", "hd", "W", "inv_diag")), *body, "    return 0;", "}"]
 
-    solve = []
-    for r in range(na):                                   # L y = b (L unit lower), sums in the columns' order
-        terms = "".join(f" - {w(r, c)} * z[{c}]" for c in range(r) if lu[r][c])
-        solve.append(f"    z[{r}] = b[{active[r]}]{terms};")
-    for r in reversed(range(na)):                         # U z = y, sums from the last column
-        terms = "".join(f" - {w(r, c)} * z[{c}]" for c in reversed(range(r + 1, na)) if lu[r][c])
-        solve.append(f"    z[{r}] = (z[{r}]{terms}) * inv_diag[{r}];" if terms
-                     else f"    z[{r}] = z[{r}] * inv_diag[{r}];")
-    solve += [f"    out[{active[r]}] = z[{r}] * scale;" for r in range(na)]
-    for p, cols in passive_pattern(nz, n_x, active).items():   # W's passive rows: b + hd J[p, act] z
+
+def _solve_c(lu: list[list[bool]], passive: dict[int, list[int]], n_x: int, active: list[int]) -> list[str]:
+    """model_lu_solve: L y = b, U z = y (the sums in the general code's order), then W's passive rows."""
+    na = len(active)
+    body = []
+    for r in range(na):                                   # L unit lower, sums in the columns' order
+        terms = "".join(f" - {_w(r, c, na)} * z[{c}]" for c in range(r) if lu[r][c])
+        body.append(f"    z[{r}] = b[{active[r]}]{terms};")
+    for r in reversed(range(na)):                         # U, sums from the last column
+        terms = "".join(f" - {_w(r, c, na)} * z[{c}]" for c in reversed(range(r + 1, na)) if lu[r][c])
+        body.append(f"    z[{r}] = (z[{r}]{terms}) * inv_diag[{r}];" if terms
+                    else f"    z[{r}] = z[{r}] * inv_diag[{r}];")
+    body += [f"    out[{active[r]}] = z[{r}] * scale;" for r in range(na)]
+    for p, cols in passive.items():                       # b + hd J[p, act] z
         terms = "".join(f" + hd * J[{p + active[k] * n_x}] * z[{k}]" for k in cols)
-        solve.append(f"    out[{p}] = (b[{p}]{terms}) * scale;" if terms else f"    out[{p}] = b[{p}] * scale;")
-    solve = ["void model_lu_solve(const double *W, const double *inv_diag, const double *J, double hd,",
-             "                    const double *b, double scale, double *out) {",
-             *_declare(solve, {"z": f"double z[{max(na, 1)}]"}, ("W", "inv_diag", "J", "hd")), *solve, "}"]
-    return "\n".join(["", *factor, "", *solve, ""])
+        body.append(f"    out[{p}] = (b[{p}]{terms}) * scale;" if terms else f"    out[{p}] = b[{p}] * scale;")
+    return ["void model_lu_solve(const double *W, const double *inv_diag, const double *J, double hd,",
+            "                    const double *b, double scale, double *out) {",
+            *_declare(body, {"z": f"double z[{max(na, 1)}]"}, ("W", "inv_diag", "J", "hd")), *body, "}"]
 
 
 def _declare(body: list[str], local: dict[str, str], parameters: tuple[str, ...]) -> list[str]:
-    """The declarations of the locals the body uses, and (void) for the parameters it does not (the
-    code compiles without warnings for every pattern)."""
+    """The declarations (local: name -> its declaration) of the locals the body uses, and (void) for the
+    parameters it does not (the code compiles without warnings for every pattern)."""
     def used(name: str) -> bool:
         return any(re.search(rf"\b{name}\b", line) for line in body)
 
-    names = [name for name in local if used(name)]
-    lines = [f"    {local[name] if '[' in local[name] else local[name] + ' ' + name};" for name in names]
+    lines = [f"    {declaration};" for name, declaration in local.items() if used(name)]
     unused = [f"(void){name};" for name in parameters if not used(name)]
     return lines + ([f"    {' '.join(unused)}"] if unused else [])
