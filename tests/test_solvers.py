@@ -103,6 +103,20 @@ def test_stiff_beer_mat_switches_to_row23_and_matches_radau():
         assert np.abs(r.position - ref.position).max() < 1e-6, m
 
 
+@pytest.mark.parametrize("method", ["RODAS4", "ROW23"])
+def test_a_rejected_first_rosenbrock_step_retries_at_a_tenth(method):
+    """The stiff disk's first step (Hairer's estimate, from accuracy alone) lands in its fast transient,
+    where the error falls far more slowly than h^(q+1): the retries at a tenth (as RODAS and RADAU5
+    do) take one or two rejections where the controller's own factor took four to six; the flight
+    still agrees with SciPy's Radau."""
+    params = _stiff_beer_mat()
+    ref = fly_scipy(params, 0.5, t_eval=np.array([0.0, 0.5]), method="Radau", rtol=1e-10, atol=1e-12)
+    for rtol in (1e-4, 10 ** -4.5, 1e-6):
+        run = fly(params, 0.5, t_eval=np.array([0.0, 0.5]), method=method, rtol=rtol, atol=rtol * 1e-3)
+        assert run.native.stats["rejected"] <= 2, (rtol, run.native.stats)
+        assert np.abs(run.position[-1] - ref.position[-1]).max() < 300 * rtol, rtol
+
+
 def test_auto_stays_on_dopri_for_the_papers_throw():
     r = fly(FullParameters(), 1.0, method="auto", floor=True)
     assert r.native.stats["nswitch"] == 0 and r.native.stats["steps_row"] == 0

@@ -288,8 +288,11 @@ static int next_step(Solver *s, double t_target, int interpolating, double *h_ou
 }
 
 /* One attempt of the current method over h, judged by the controller: 1 accepted (*h_new the next
- * proposal), 0 rejected (s->h is the retry), -1 failed with the message. */
-static int attempt(Solver *s, double h, double *h_new) {
+ * proposal), 0 rejected (s->h is the retry), -1 failed with the message. first: no step accepted
+ * since the initial step's estimate (a Rosenbrock method then retries at a tenth, as Hairer's RODAS
+ * and RADAU5 do: the estimate comes from accuracy alone, and where it falls inside a stiff transient
+ * the error shrinks far more slowly than h^(q+1), so that the controller's retries creep down) */
+static int attempt(Solver *s, double h, int first, double *h_new) {
     const Method *m = &solver_methods[s->current];
     s->dense_pending = 0;   /* the attempt overwrites the stages: a dense output not completed by now (an
                                output time, an event, a save would have) is not needed any more */
@@ -298,6 +301,7 @@ static int attempt(Solver *s, double h, double *h_new) {
     if (r == -2) return fail(s, "non-finite Jacobian");
     if (r == 0 && control(s, m, h, err_norm(s, s->err, s->x, s->y1), h_new)) return 1;
     if (r == 1) *h_new = 0.25 * h;       /* a stage failed: shrink */
+    else if (first && m->implicit) *h_new = 0.1 * h;
     s->stats[STAT_REJECTED]++;
     if (s->h_fixed > 0) return fail(s, "fixed step failed (non-finite stage or singular matrix)");
     s->last_rejected = 1;
@@ -420,6 +424,7 @@ SolverStatus solver_advance(Solver *s, double t_target) {
     if (!isfinite(t_target)) { fail(s, "target time is not finite"); return SOLVER_ERROR; }
     if (t_target < s->t_out) { fail(s, "target time lies before the current time"); return SOLVER_ERROR; }
     if (known_output(s, t_target, interpolating, &st)) return st;
+    int first = 0;                          /* no step accepted since the initial step's estimate */
     while (s->t < t_target) {
         double h = 0, h_new = 0;
         int last = 0, r;
@@ -427,9 +432,11 @@ SolverStatus solver_advance(Solver *s, double t_target) {
             snprintf(s->msg, sizeof s->msg, "too many steps (%ld in one call) at t = %.17g s", s->max_steps, s->t);
             return SOLVER_ERROR;
         }
+        if (s->h <= 0 && s->h_fixed == 0) first = 1;
         if (next_step(s, t_target, interpolating, &h, &last)) return SOLVER_ERROR;
-        if ((r = attempt(s, h, &h_new)) < 0) return SOLVER_ERROR;
+        if ((r = attempt(s, h, first, &h_new)) < 0) return SOLVER_ERROR;
         if (r == 0) continue;
+        first = 0;
         take_step(s, h, h_new, last, t_target);
         if (!solver_all_finite(s->x, s->prob.n)) { fail(s, "non-finite state"); return SOLVER_ERROR; }
         if (s->prob.event && step_event(s, t_target, interpolating, &st)) return st;
