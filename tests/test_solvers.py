@@ -117,6 +117,20 @@ def test_a_rejected_first_rosenbrock_step_retries_at_a_tenth(method):
         assert np.abs(run.position[-1] - ref.position[-1]).max() < 300 * rtol, rtol
 
 
+def test_auto_leaves_dopri54_where_stiffness_holds_its_steps_inside_the_boundary():
+    """A moderately stiff disk (c_dyn = 5e3): the laminar mode, driven by the slow flight, holds
+    DOPRI54's steps at h rho(J) = 3.10, inside the stability region, where Hairer's test (3.25) never
+    fires. At rtol 1e-9 auto must find RODAS4 and take about its work (it took 12 times its right-hand
+    sides), and both agree with SciPy's DOP853."""
+    params, rtol = FullParameters().replace(c_dyn=5e3), 1e-9
+    ref = fly_scipy(params, 0.5, t_eval=np.array([0.0, 0.5]), rtol=1e-13, atol=1e-15).position[-1]
+    runs = {m: fly(params, 0.5, t_eval=np.array([0.0, 0.5]), method=m, rtol=rtol, atol=rtol * 1e-3)
+            for m in ("auto", "RODAS4")}
+    assert runs["auto"].native.stats["nfev"] < 1.3 * runs["RODAS4"].native.stats["nfev"], runs["auto"].native.stats
+    for m, run in runs.items():
+        assert np.abs(run.position[-1] - ref).max() < 1e3 * rtol, m
+
+
 def test_auto_stays_on_dopri_for_the_papers_throw():
     r = fly(FullParameters(), 1.0, method="auto", floor=True)
     assert r.native.stats["nswitch"] == 0 and r.native.stats["steps_row"] == 0

@@ -323,7 +323,7 @@ static void dopri_stiffness(Solver *s, double h) {
         num += (k7[i] - k6[i]) * (k7[i] - k6[i]);
         den += (y1[i] - ysti[i]) * (y1[i] - ysti[i]);
     }
-    if (den > 0 && h * sqrt(num / den) > STIFF_HRHO) {
+    if (den > 0 && h * sqrt(num / den) > DOPRI_STIFF_HRHO) {
         s->nonstiff_count = 0;
         s->stiff_count++;
     } else if (++s->nonstiff_count >= NONSTIFF_RESET) {
