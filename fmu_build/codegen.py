@@ -21,7 +21,7 @@ from pathlib import Path
 import casadi as ca
 
 from . import shared_lists
-from .lu_codegen import lu_c
+from .lu_codegen import jacobian_entries, lu_c
 
 C_DIR = Path(__file__).parent / "c"
 #: the hand-written C files whose external symbols are internal to an FMU (namespace.h renames them)
@@ -381,6 +381,9 @@ def generate(spec: ModelSpec, out_dir: Path) -> list[Path]:
     glue.append(f"const int model_jac_active[{max(len(active), 1)}] = {{{', '.join(map(str, active)) or '0'}}};\n")
     glue.append(f"const int model_n_jac_active = {len(active)};\n")
     glue.append(lu_c(jacs, spec.n_x, active))
+    nonzeros = sorted(r + c * spec.n_x for r, c in jacobian_entries(jacs))
+    glue.append(f"const int model_jac_nonzeros[{max(len(nonzeros), 1)}] = {{{', '.join(map(str, nonzeros)) or '0'}}};\n")
+    glue.append(f"const int model_n_jac_nonzeros = {len(nonzeros)};\n")
     nominals = spec.nominals or (1.0,) * spec.n_x
     glue.append(f"const double model_nominals[{spec.n_x}] = {{{', '.join(repr(float(v)) for v in nominals)}}};\n")
     model_c = out_dir / f"{ident}_model.c"

@@ -68,7 +68,7 @@ OdeProblem model_problem(SolverContext *ctx) {
     OdeProblem prob = {MODEL_NX, ctx, ctx_rhs, ctx_jac, model_jac_active, model_n_jac_active,
                        MODEL_NCHART > 1 ? ctx_hook : 0,
                        ((ctx->stop_event && MODEL_STOP_EVENT >= 0) || MODEL_RESET_MASK) ? ctx_event : 0,
-                       model_nominals, model_lu_factor, model_lu_solve};
+                       model_nominals, model_lu_factor, model_lu_solve, model_jac_nonzeros, model_n_jac_nonzeros};
     return prob;
 }
 

@@ -54,6 +54,11 @@ typedef struct {
      * columns, its passive rows -hd J[passive, active]) */
     void (*lu_solve)(const double *W, const double *inv_diag, const double *J, double hd,
                      const double *b, double scale, double *out);
+    /* J's entries that may be non-zero (column-major indices, in the active columns): the only ones the
+     * finiteness check reads (the callback writes the others as exact zeros); NULL: all of the active
+     * columns */
+    const int *jac_nonzeros;
+    int n_jac_nonzeros;
 } OdeProblem;
 
 typedef struct {

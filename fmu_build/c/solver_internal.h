@@ -43,6 +43,8 @@ int solver_is_rosenbrock(int method);
 /* dx = f(t, x): 0 ok, 1 non-finite result, -1 callback error (counts the evaluation) */
 int solver_eval_f(Solver *s, double t, const double *x, double *dx);
 int solver_all_finite(const double *v, int n);
+/* the same over v[index[k]], k < n */
+int solver_all_finite_at(const double *v, const int *index, int n);
 /* W = I - hd J (on the active block of J) factored with partial pivoting: 0, or -1 if singular */
 int solver_factor_W(Solver *s, double hd);
 /* the solves' derived arrays (lu_*) from W, piv, J and W_hd */

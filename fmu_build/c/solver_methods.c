@@ -178,8 +178,12 @@ int solver_jacobian(Solver *s) {
     memset(s->T, 0, sizeof(double) * n);            /* (J is written in full by the callback) */
     s->stats[STAT_NJEV]++;
     if (s->prob.jac(s->prob.ctx, s->t, s->x, s->J, s->T) != 0) return -1;
-    for (int c = 0; c < s->n_act; c++)             /* the passive columns are not read */
-        if (!solver_all_finite(s->J + s->act[c] * n, n)) return 1;
+    if (s->prob.jac_nonzeros) {
+        if (!solver_all_finite_at(s->J, s->prob.jac_nonzeros, s->prob.n_jac_nonzeros)) return 1;
+    } else {
+        for (int c = 0; c < s->n_act; c++)         /* the passive columns are not read */
+            if (!solver_all_finite(s->J + s->act[c] * n, n)) return 1;
+    }
     if (!solver_all_finite(s->T, n)) return 1;
     s->J_valid = 1;
     s->W_valid = 0;
@@ -241,6 +245,18 @@ double solver_spectral_radius(const Solver *s, double cap) {
         for (int i = 0; i < na; i++) v[i] = w[i] * inv;
     }
     return ldexp(exp((log(mantissa) + (double)exponent * 0.69314718055994530942) / iters), shift);   /* geometric mean */
+}
+
+/* v[index[k]] finite for every k < n (as solver_all_finite) */
+int solver_all_finite_at(const double *v, const int *index, int n) {
+    const uint64_t exponent = 0x7ff0000000000000ULL, exponent_one = 0x0010000000000000ULL;
+    uint64_t carry = 0;
+    for (int k = 0; k < n; k++) {
+        uint64_t bits;
+        memcpy(&bits, v + index[k], sizeof bits);
+        carry |= (bits & exponent) + exponent_one;
+    }
+    return (carry >> 63) == 0;
 }
 
 int solver_all_finite(const double *v, int n) {
