@@ -103,3 +103,13 @@ def stiff_rotation():
     d = x - g
     return native_model("test-stiff-rotation", lambda: ode_spec(
         "rotation", t, x, p, ca.vertcat(-p[0] * d[1], p[0] * d[0]) + dg))
+
+
+def damped_rotation():
+    """y' = M (y - g) + g' with M = [[-a, -b], [b, -a]] (a, b = p), g = (sin t, cos t): the eigenvalues
+    -a +- i b; y - g = exp(M t) (y(0) - g(0)), a rotation at b rad/s that decays at a 1/s."""
+    t, x, p = _sym(2, 2)
+    g, dg = ca.vertcat(ca.sin(t), ca.cos(t)), ca.vertcat(ca.cos(t), -ca.sin(t))
+    d = x - g
+    return native_model("test-damped-rotation", lambda: ode_spec(
+        "damprot", t, x, p, ca.vertcat(-p[0] * d[0] - p[1] * d[1], p[1] * d[0] - p[0] * d[1]) + dg))

@@ -11,7 +11,7 @@ from beermat_fmi.runtime.integrate import fly
 from beermat_fmi.model import FullParameters, InitialConditions, initial_state
 from beermat_fmi.model.scipy_flight import fly_scipy
 from beermat_fmi.runtime.native import SolverError, full_native
-from solver_problems import (blow_up, limit_cycle, non_normal, prothero_robinson, robertson, square_root,
+from solver_problems import (blow_up, damped_rotation, limit_cycle, non_normal, prothero_robinson, robertson, square_root,
                              stiff_rotation, time_dependent, van_der_pol)
 
 
@@ -117,18 +117,34 @@ def test_a_rejected_first_rosenbrock_step_retries_at_a_tenth(method):
         assert np.abs(run.position[-1] - ref.position[-1]).max() < 300 * rtol, rtol
 
 
-def test_auto_leaves_dopri54_where_stiffness_holds_its_steps_inside_the_boundary():
-    """A moderately stiff disk (c_dyn = 5e3): the laminar mode, driven by the slow flight, holds
-    DOPRI54's steps at h rho(J) = 3.10, inside the stability region, where Hairer's test (3.25) never
-    fires. At rtol 1e-9 auto must find RODAS4 and take about its work (it took 12 times its right-hand
-    sides), and both agree with SciPy's DOP853."""
-    params, rtol = FullParameters().replace(c_dyn=5e3), 1e-9
+@pytest.mark.parametrize("c_dyn, rtol", [(1e3, 10 ** -7.5), (5e3, 1e-9)])
+def test_auto_leaves_dopri54_where_stiffness_holds_its_steps_inside_the_boundary(c_dyn, rtol):
+    """A moderately stiff disk: the laminar mode, driven by the slow flight, holds DOPRI54's steps at
+    h rho(J) = 2.43 (c_dyn = 1e3) and 3.10 (5e3), inside the stability region, at every tolerance, where
+    Hairer's test (3.25) never fires. auto must find RODAS4 and take about its work (it took 3.6 and 12
+    times its right-hand sides), and both agree with SciPy's DOP853."""
+    params = FullParameters().replace(c_dyn=c_dyn)
     ref = fly_scipy(params, 0.5, t_eval=np.array([0.0, 0.5]), rtol=1e-13, atol=1e-15).position[-1]
     runs = {m: fly(params, 0.5, t_eval=np.array([0.0, 0.5]), method=m, rtol=rtol, atol=rtol * 1e-3)
             for m in ("auto", "RODAS4")}
     assert runs["auto"].native.stats["nfev"] < 1.3 * runs["RODAS4"].native.stats["nfev"], runs["auto"].native.stats
     for m, run in runs.items():
         assert np.abs(run.position[-1] - ref).max() < 1e3 * rtol, m
+
+
+def test_auto_leaves_dopri54_for_a_decaying_oscillation_held_near_the_imaginary_axis():
+    """y - g rotating at 1e4 rad/s and decaying at 1e3 /s (eigenvalues at 95.7 degrees, where DOPRI54's
+    stability region reaches only |h lambda| = 2.6): once the rotation has decayed, DOPRI54 is held at
+    h |lambda| = 2.65, below Hairer's 3.25, and took 20 times RODAS4's right-hand sides. auto must come
+    within 1.3 times RODAS4's work, and y keep to the exact solution (expm)."""
+    from scipy.linalg import expm
+    a, b, y0 = 1e3, 1e4, np.array([0.1, 1.0])
+    exact = np.array([math.sin(1.0), math.cos(1.0)]) + expm(np.array([[-a, -b], [b, -a]])) @ (y0 - [0.0, 1.0])
+    runs = {m: damped_rotation().integrate(y0, [a, b], [1.0], method=m, rtol=1e-4, atol=1e-7)
+            for m in ("auto", "RODAS4")}
+    assert runs["auto"].stats["nfev"] < 1.3 * runs["RODAS4"].stats["nfev"], runs["auto"].stats
+    for m, run in runs.items():
+        assert np.abs(run.x[-1] - exact).max() < 1e-2, m
 
 
 def test_auto_stays_on_dopri_for_the_papers_throw():

@@ -59,15 +59,16 @@ double solver_spectral_radius(const Solver *s, double cap);
 /* stiffness switching: Hairer's test for DOPRI54 (h |lambda| estimate above DOPRI_STIFF_HRHO,
  * STIFF_STEPS times without NONSTIFF_RESET non-stiff steps in between). Hairer's DOPRI5 takes 3.25,
  * just inside the stability region's reach on the negative real axis (3.3). But where a stiff mode is
- * driven by the slow motion, the controller holds DOPRI54's steps inside it at every tolerance: a disk
- * with c_dyn = 5e3 flew at h rho(J) = 3.10 (its estimate read 3.08-3.24) and stayed on DOPRI54 at rtol
- * 1e-9, at 12 times RODAS4's right-hand sides; so the running test takes 3.0. (One with 1e3 flies at
- * 2.43. A test at 2.0 would catch it, but it also moves the effective theory's oscillation, which
- * DOPRI54 follows at h |lambda| > 2 within 1.5e-9 m at the FMU's default tolerance, onto RODAS4:
- * 3e-7 m for a quarter fewer right-hand sides.) STIFF_HRHO is the test at the start, on h0 times
- * rho(J) from the power iteration. */
+ * driven by the slow motion, the controller holds DOPRI54's steps well inside it, at every tolerance:
+ * a disk with c_dyn = 1e3 flew at h rho(J) = 2.43 (its estimate read 2.4-3.0), one with 5e3 at 3.10
+ * (3.08-3.24), and stayed on DOPRI54 at up to 4 and 12 times RODAS4's right-hand sides; near the
+ * imaginary axis the region reaches only 1-2.6 (at 90-96 degrees), so a decaying oscillation held there
+ * was never seen as stiff. The running test takes 2.0, twice ROW_RELAX_HRHO (the way back, solver.c).
+ * An oscillation DOPRI54 follows accurately lies below it: inside the region, |h lambda| > 2 needs a
+ * decay rate above a tenth of the frequency. STIFF_HRHO is the test at the start, on h0 times rho(J)
+ * from the power iteration. */
 #define STIFF_HRHO 3.25
-#define DOPRI_STIFF_HRHO 3.0
+#define DOPRI_STIFF_HRHO 2.0
 #define STIFF_STEPS 15
 #define NONSTIFF_RESET 6
 
