@@ -113,3 +113,13 @@ def damped_rotation():
     d = x - g
     return native_model("test-damped-rotation", lambda: ode_spec(
         "damprot", t, x, p, ca.vertcat(-p[0] * d[0] - p[1] * d[1], p[1] * d[0] - p[0] * d[1]) + dg))
+
+
+
+def nan_below():
+    """y' = -y (y = exp(-t) from 1, never below 0), and NaN where y < 0: a stage that overshoots below 0 is
+    not finite (as the Rosenbrock methods' once their steps are long: RODAS4's second stage lies at
+    y (1 - 1.544 gamma h / (1 + gamma h)), below 0 from h = 7.4)."""
+    t, x, p = _sym(1, 0)
+    return native_model("test-nan-below", lambda: ode_spec(
+        "nanbelow", t, x, p, ca.if_else(x[0] < 0, ca.DM.nan(), -x[0])))

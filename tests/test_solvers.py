@@ -11,8 +11,8 @@ from beermat_fmi.runtime.integrate import fly
 from beermat_fmi.model import FullParameters, InitialConditions, initial_state
 from beermat_fmi.model.scipy_flight import fly_scipy
 from beermat_fmi.runtime.native import SolverError, full_native
-from solver_problems import (blow_up, damped_rotation, limit_cycle, non_normal, prothero_robinson, robertson, square_root,
-                             stiff_rotation, time_dependent, van_der_pol)
+from solver_problems import (blow_up, damped_rotation, limit_cycle, nan_below, non_normal, prothero_robinson,
+                             robertson, square_root, stiff_rotation, time_dependent, van_der_pol)
 
 
 def _slope(hs, errs):
@@ -216,6 +216,16 @@ def test_bad_state_and_times():
         lib.integrate([0.0] * 3, p, [1.0])
     with pytest.raises(ValueError, match="ascending"):
         lib.integrate([0.0] * 12, p, [1.0, 0.5])
+
+
+@pytest.mark.parametrize("method", ["DOPRI54", "ROW23", "RODAS4"])
+def test_a_step_whose_stage_is_not_finite_is_retried_shorter(method):
+    """y' = -y with NaN below 0: the long steps' stages overshoot below 0 (a non-finite stage), and such
+    an attempt must be rejected and retried shorter, never accepted, so that the flight reaches 60 s on
+    exp(-t); accepting one ends in "non-finite state"."""
+    run = nan_below().integrate([1.0], [], [60.0], method=method, rtol=1e-2, atol=1e-6)
+    assert run.stats["rejected"] > 10
+    assert 0 <= run.x[-1][0] < 1e-5
 
 
 @pytest.mark.parametrize("method", ["ROW23", "RODAS4"])

@@ -278,6 +278,20 @@ int solver_eval_f(Solver *s, double t, const double *x, double *dx) {
     return solver_all_finite(dx, s->prob.n) ? 0 : 1;
 }
 
+/* dx = f(t, x) of a stage, without the finiteness check (counts the evaluation): 0, or -1 if the callback
+ * failed. Each attempt checks its stages at once through its solution and error estimate instead: a
+ * non-finite entry of a stage makes one of them non-finite (every stage enters one with a non-zero
+ * coefficient, or is checked on its own), and no sum turns inf or NaN finite */
+static int eval_stage(Solver *s, double t, const double *x, double *dx) {
+    s->stats[STAT_NFEV]++;
+    return s->prob.rhs(s->prob.ctx, t, x, dx) != 0 ? -1 : 0;
+}
+
+/* 1 unless the attempt's solution y1 and error estimate are finite */
+static int attempt_not_finite(const Solver *s) {
+    return !solver_all_finite(s->y1, s->prob.n) || !solver_all_finite(s->err, s->prob.n);
+}
+
 /* ---- stage sums (DOPRI54's stages, RODAS4's stages and right-hand sides) ---- */
 /* out = base + (sum_{j < m} c[j] K_j) scale (1 <= m <= 5), the sum in the order of j, written out per m for
  * the compiler */
@@ -320,7 +334,11 @@ static int dopri_attempt(Solver *s, double h) {
         double *y = st == DP_STAGES - 1 ? s->y1 : s->ytmp;
         if (st < DP_STAGES - 1) combine(n, st, DP_A[st], K, s->x, h, y);     /* y = x + (sum a K) h */
         else dopri_solution(n, h, s->x, K, y);
-        if ((r = solver_eval_f(s, t + DP_C[st] * h, y, K[st]))) return r < 0 ? -1 : 1;
+        if (st == 1) {                             /* k2 enters neither y1 nor err (b2 = e2 = 0): checked itself */
+            if ((r = solver_eval_f(s, t + DP_C[st] * h, y, K[st]))) return r < 0 ? -1 : 1;
+        } else if (eval_stage(s, t + DP_C[st] * h, y, K[st])) {
+            return -1;
+        }
     }
     const double *restrict k0 = K[0], *restrict k2 = K[2], *restrict k3 = K[3], *restrict k4 = K[4],
                  *restrict k5 = K[5], *restrict k6 = K[6];
@@ -328,7 +346,7 @@ static int dopri_attempt(Solver *s, double h) {
     for (int i = 0; i < n; i++)                    /* DP_E[1] = 0 */
         err[i] = h * (DP_E[0] * k0[i] + DP_E[2] * k2[i] + DP_E[3] * k3[i] + DP_E[4] * k4[i] + DP_E[5] * k5[i]
                       + DP_E[6] * k6[i]);
-    return 0;
+    return attempt_not_finite(s);               /* k3..k6 are in y1 (b != 0), k7 in err (e7 != 0) */
 }
 
 /* Hairer's stiffness test: h |lambda| estimated from the last two stages */
@@ -404,16 +422,16 @@ static int row_attempt(Solver *s, double h) {
     for (int i = 0; i < n; i++) b[i] = F0[i] + hdT * s->T[i];
     solve_W(s, b, 1.0, k1);
     for (int i = 0; i < n; i++) s->ytmp[i] = x[i] + 0.5 * h * k1[i];
-    if ((r = solver_eval_f(s, t + 0.5 * h, s->ytmp, F1))) return r < 0 ? -1 : 1;
+    if (eval_stage(s, t + 0.5 * h, s->ytmp, F1)) return -1;          /* F1 is in k2, so in y1 */
     for (int i = 0; i < n; i++) b[i] = F1[i] - k1[i];
     solve_W(s, b, 1.0, k2);
     for (int i = 0; i < n; i++) { k2[i] += k1[i]; s->y1[i] = x[i] + h * k2[i]; }
-    if ((r = solver_eval_f(s, t + h, s->y1, F2))) return r < 0 ? -1 : 1;
+    if (eval_stage(s, t + h, s->y1, F2)) return -1;                  /* F2 is in k3, so in err */
     for (int i = 0; i < n; i++)
         b[i] = F2[i] - ROW_E32 * (k2[i] - F1[i]) - 2.0 * (k1[i] - F0[i]) + hdT * s->T[i];
     solve_W(s, b, 1.0, k3);
     for (int i = 0; i < n; i++) s->err[i] = h / 6.0 * (k1[i] - 2.0 * k2[i] + k3[i]);
-    return 0;
+    return attempt_not_finite(s);
 }
 
 static void row_accept(Solver *s, double h) {
@@ -445,7 +463,7 @@ static int rodas_attempt(Solver *s, double h) {
         const double *restrict Fst = s->f0;
         if (st > 0) {
             combine(n, st, RD_A[st], K, x, 1.0, y);           /* y = x + sum a K */
-            if ((r = solver_eval_f(s, t + RD_ALPHA[st] * h, y, F))) return r < 0 ? -1 : 1;
+            if (eval_stage(s, t + RD_ALPHA[st] * h, y, F)) return -1;   /* F is in K_st, K_st in y1 or err */
             Fst = F;
         }
         const double *restrict rhs = Fst;
@@ -459,7 +477,7 @@ static int rodas_attempt(Solver *s, double h) {
     }
     const double *restrict last = K[RD_STAGES - 1];
     for (int i = 0; i < n; i++) { s->y1[i] = y[i] + last[i]; s->err[i] = last[i]; }
-    return 0;
+    return attempt_not_finite(s);              /* K_1..K_5 are in y1 (RD_A's last row has no zero), K_6 in err */
 }
 
 static void rodas_accept(Solver *s, double h) {
