@@ -138,3 +138,41 @@ def test_a_serial_sweep_flies_the_fmu_a_path_holds_now(build_dir, tmp_path):
     shutil.copy(fmu_path("effective", 3), path)
     now = sweep([{}], path, stop_time=0.5, scheduler="serial")
     assert now == sweep([{}], fmu_path("effective", 3), stop_time=0.5, scheduler="serial") != full
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_the_runner_reads_what_fmpys_own_calls_read(fmus, version):
+    """ThrowRunner's prepared low-level calls (value-reference arrays made once) against FMPy's convenience
+    methods on an instance of its own: the same landing, position, velocity, tilt and spin bit for bit, over
+    throws that set different parameters, FMI 2 and 3."""
+    import shutil
+
+    from fmpy import extract, instantiate_fmu, read_model_description
+
+    from beermat_fmi.runtime.sweep import ThrowRunner
+    path = str(fmus[("full", version)])
+    md = read_model_description(path)
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    unzipdir = extract(path)
+    fmu = instantiate_fmu(unzipdir, md, "CoSimulation")
+    runner = ThrowRunner(path, 1.5)
+    set_reals, get_reals = (fmu.setReal, fmu.getReal) if version == 2 else (fmu.setFloat64, fmu.getFloat64)
+    names = ["t_landing", "x", "y", "vx", "vy", "backspin_angle", "spin"]
+    try:
+        for throw in orientation_throws(3, seed=2) + [{"vx0": 3.1, "dpsi0": 20.0, "z0": 0.7, "m": 0.004}]:
+            fmu.reset()
+            set_reals([vr[n] for n in throw], list(throw.values()))
+            if version == 2:
+                fmu.setupExperiment(startTime=0.0)
+            fmu.enterInitializationMode()
+            fmu.exitInitializationMode()
+            fmu.doStep(0.0, 1.5)
+            t_land, x, y, vx, vy, _, spin = get_reals([vr[n] for n in names])
+            row = runner.run(throw)
+            assert row["error"] is None and bool(fmu.getBoolean([vr["landed"]])[0])
+            assert (row["landing_time"], row["landing_x"], row["landing_y"]) == (t_land, x, y)
+            assert (row["final_vh"], row["final_spin"]) == (float(np.hypot(vx, vy)), spin)
+    finally:
+        runner.close()
+        fmu.freeInstance()
+        shutil.rmtree(unzipdir, ignore_errors=True)

@@ -9,6 +9,7 @@ deleted. Every load in the toolkit goes through LOAD_LOCK.
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import shutil
 import threading
 
@@ -111,6 +112,58 @@ def value_reader(fmu, version: int, variables: dict, names):
                 out[k] = kind(value)
         return out
     return read
+
+
+class PreparedCalls:
+    """FMPy's low-level get, set and doStep calls of a Co-Simulation instance (FMI 2 or 3) with their
+    value-reference arrays and output buffers made once, as a master stepping many runs would: FMPy's
+    convenience methods build them anew at every call (about 2 us of a throw's 80 each). The same C
+    functions are called, through FMPy's wrappers, so errors raise FMICallException as before."""
+
+    def __init__(self, fmu, version: int):
+        self.fmu, self.version = fmu, version
+        self._vr_arrays: dict = {}
+        if version == 2:
+            from fmpy.fmi2 import fmi2Boolean, fmi2Real, fmi2ValueReference
+            self._vr_t, self._real_t, self._bool_t = fmi2ValueReference, fmi2Real, fmi2Boolean
+        else:
+            from fmpy.fmi3 import fmi3Boolean, fmi3Float64, fmi3ValueReference
+            self._vr_t, self._real_t, self._bool_t = fmi3ValueReference, fmi3Float64, fmi3Boolean
+            self._step_flags = [fmi3Boolean(), fmi3Boolean(), fmi3Boolean()]
+            self._step_out = [ctypes.pointer(v) for v in self._step_flags] + [ctypes.pointer(fmi3Float64())]
+
+    def _vr_array(self, vrs: tuple):
+        arr = self._vr_arrays.get(vrs)
+        if arr is None:
+            arr = self._vr_arrays[vrs] = (self._vr_t * len(vrs))(*vrs)
+        return arr
+
+    def reader(self, vrs, kind: str = "real"):
+        """A function returning the values of value references vrs (kind 'real' or 'bool') as a list."""
+        arr, n = self._vr_array(tuple(vrs)), len(vrs)
+        out = ((self._real_t if kind == "real" else self._bool_t) * n)()
+        fmu, c = self.fmu, self.fmu.component
+        if self.version == 2:
+            get = fmu.fmi2GetReal if kind == "real" else fmu.fmi2GetBoolean
+            return lambda: (get(c, arr, n, out), out[:])[1]
+        get = fmu.fmi3GetFloat64 if kind == "real" else fmu.fmi3GetBoolean
+        return lambda: (get(c, arr, n, out, n), out[:])[1]
+
+    def set_reals(self, vrs, values) -> None:
+        """Set the Float64 (Real) value references vrs to values."""
+        n = len(vrs)
+        arr, vals = self._vr_array(tuple(vrs)), (self._real_t * n)(*values)
+        if self.version == 2:
+            self.fmu.fmi2SetReal(self.fmu.component, arr, n, vals)
+        else:
+            self.fmu.fmi3SetFloat64(self.fmu.component, arr, n, vals, n)
+
+    def do_step(self, t: float, h: float) -> None:
+        """One communication step from t over h (s)."""
+        if self.version == 2:
+            self.fmu.fmi2DoStep(self.fmu.component, t, h, 1)
+        else:
+            self.fmu.fmi3DoStep(self.fmu.component, t, h, True, *self._step_out)
 
 
 def variables_by_name(md) -> dict:

@@ -28,7 +28,8 @@ import numpy as np
 from fmpy.fmi1 import FMICallException
 
 from beermat_fmi.runtime.fmu_files import fmu_path
-from beermat_fmi.runtime.instances import coerce, initialize, instantiate_logging, load_fmu, settable, value_reader
+from beermat_fmi.runtime.instances import (PreparedCalls, coerce, initialize, instantiate_logging, load_fmu,
+                                           settable, value_reader)
 from beermat_fmi.runtime.simulate import halving_time, set_value, tilt_from_backspin, tilt_variable
 from beermat_fmi.output_files import atomic, check_file
 
@@ -109,14 +110,14 @@ class ThrowRunner:
         self.outputs = numeric_outputs(self.vars)
         self._read_outputs = value_reader(self.fmu, self.version, self.vars, self.outputs)   # (non-disk rows)
         self._fresh = True
-        self._set_reals = self.fmu.setReal if self.version == 2 else self.fmu.setFloat64
+        self._calls = PreparedCalls(self.fmu, self.version)
         self._get_reals = self.fmu.getReal if self.version == 2 else self.fmu.getFloat64
         self._times = _output_times(stop_time, output_interval)
         self._settable = {n: (v, v.type in ("Real", "Float64")) for n, v in self.vars.items() if settable(v)}
         if self.disk:                       # what a row reads at the end, in one call per type
-            self._landed_vr = [self.vars["landed"].valueReference]
-            self._row_vr = [self.vars[n].valueReference for n in ("t_landing", "x", "y", "vx", "vy", self._tilt,
-                                                                 *([self._spin] if self._spin else []))]
+            self._read_landed = self._calls.reader([self.vars["landed"].valueReference], "bool")
+            self._read_row = self._calls.reader([self.vars[n].valueReference for n in (
+                "t_landing", "x", "y", "vx", "vy", self._tilt, *([self._spin] if self._spin else []))])
 
     def _set_all(self, values: dict) -> None:
         """The throw's start values, the Float64 ones in one call (as a plain FMPy loop would)."""
@@ -131,7 +132,7 @@ class ThrowRunner:
             else:
                 set_value(self.fmu, self.version, var, value)
         if reals_vr:
-            self._set_reals(reals_vr, reals)
+            self._calls.set_reals(reals_vr, reals)
 
     def _get(self, *names) -> list:
         return self._get_reals([self.vars[n].valueReference for n in names])
@@ -167,9 +168,9 @@ class ThrowRunner:
                     self.fmu.doStep(self._times[i - 1], self._times[i] - self._times[i - 1])
                     tilt.append(self._tilt_value())
             else:
-                self.fmu.doStep(0.0, self.stop_time)
-            landed = bool(self.fmu.getBoolean(self._landed_vr)[0])
-            t_land, x, y, vx, vy, last_tilt, *spin = self._get_reals(self._row_vr)
+                self._calls.do_step(0.0, self.stop_time)
+            landed = bool(self._read_landed()[0])
+            t_land, x, y, vx, vy, last_tilt, *spin = self._read_row()
             if not self.interval:
                 tilt.append(float(tilt_from_backspin(self._tilt, last_tilt)))
             return _throw_row(landed, t_land, x, y, vx, vy, tilt, spin[0] if spin else None, self._times,
