@@ -1,6 +1,7 @@
 """Sweeps of many throws: serial, on a Dask cluster, equal to single flights, the summary."""
 
 import csv
+import math
 
 import numpy as np
 import pytest
@@ -144,7 +145,8 @@ def test_a_serial_sweep_flies_the_fmu_a_path_holds_now(build_dir, tmp_path):
 def test_the_runner_reads_what_fmpys_own_calls_read(fmus, version):
     """ThrowRunner's prepared low-level calls (value-reference arrays made once) against FMPy's convenience
     methods on an instance of its own: the same landing, position, velocity, tilt and spin bit for bit, over
-    throws that set different parameters, FMI 2 and 3."""
+    throws that set different parameters, FMI 2 and 3; and, sampled every 0.1 s, the same tilts at every
+    sample (its last one, and the time the tilt halves, from them)."""
     import shutil
 
     from fmpy import extract, instantiate_fmu, read_model_description
@@ -155,24 +157,43 @@ def test_the_runner_reads_what_fmpys_own_calls_read(fmus, version):
     vr = {v.name: v.valueReference for v in md.modelVariables}
     unzipdir = extract(path)
     fmu = instantiate_fmu(unzipdir, md, "CoSimulation")
-    runner = ThrowRunner(path, 1.5)
+    runner, sampled = ThrowRunner(path, 1.5), ThrowRunner(path, 1.5, 0.1)
     set_reals, get_reals = (fmu.setReal, fmu.getReal) if version == 2 else (fmu.setFloat64, fmu.getFloat64)
     names = ["t_landing", "x", "y", "vx", "vy", "backspin_angle", "spin"]
+    def start(throw):
+        fmu.reset()
+        set_reals([vr[n] for n in throw], list(throw.values()))
+        if version == 2:
+            fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+
+    halved = 0
     try:
         for throw in orientation_throws(3, seed=2) + [{"vx0": 3.1, "dpsi0": 20.0, "z0": 0.7, "m": 0.004}]:
-            fmu.reset()
-            set_reals([vr[n] for n in throw], list(throw.values()))
-            if version == 2:
-                fmu.setupExperiment(startTime=0.0)
-            fmu.enterInitializationMode()
-            fmu.exitInitializationMode()
+            start(throw)
             fmu.doStep(0.0, 1.5)
             t_land, x, y, vx, vy, _, spin = get_reals([vr[n] for n in names])
             row = runner.run(throw)
             assert row["error"] is None and bool(fmu.getBoolean([vr["landed"]])[0])
             assert (row["landing_time"], row["landing_x"], row["landing_y"]) == (t_land, x, y)
             assert (row["final_vh"], row["final_spin"]) == (float(np.hypot(vx, vy)), spin)
+            start(throw)
+            times, tilts = np.linspace(0.0, 1.5, 16), [get_reals([vr["backspin_angle"]])[0]]
+            for t0, t1 in zip(times[:-1], times[1:]):
+                fmu.doStep(t0, t1 - t0)
+                tilts.append(get_reals([vr["backspin_angle"]])[0])
+            row = sampled.run(throw)
+            assert row["final_tilt_deg"] == math.degrees(tilts[-1])
+            half = next((k for k, a in enumerate(tilts) if a <= tilts[0] / 2), None)
+            if half is None:
+                assert row["t_tilt_halved"] is None
+            else:
+                assert times[half - 1] <= row["t_tilt_halved"] <= times[half]
+            halved += half is not None
+        assert halved >= 2
     finally:
+        sampled.close()
         runner.close()
         fmu.freeInstance()
         shutil.rmtree(unzipdir, ignore_errors=True)

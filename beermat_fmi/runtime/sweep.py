@@ -111,11 +111,11 @@ class ThrowRunner:
         self._read_outputs = value_reader(self.fmu, self.version, self.vars, self.outputs)   # (non-disk rows)
         self._fresh = True
         self._calls = PreparedCalls(self.fmu, self.version)
-        self._get_reals = self.fmu.getReal if self.version == 2 else self.fmu.getFloat64
         self._times = _output_times(stop_time, output_interval)
         self._settable = {n: (v, v.type in ("Real", "Float64")) for n, v in self.vars.items() if settable(v)}
         if self.disk:                       # what a row reads at the end, in one call per type
             self._read_landed = self._calls.reader([self.vars["landed"].valueReference], "bool")
+            self._read_tilt = self._calls.reader([self.vars[self._tilt].valueReference])
             self._read_row = self._calls.reader([self.vars[n].valueReference for n in (
                 "t_landing", "x", "y", "vx", "vy", self._tilt, *([self._spin] if self._spin else []))])
 
@@ -134,11 +134,8 @@ class ThrowRunner:
         if reals_vr:
             self._calls.set_reals(reals_vr, reals)
 
-    def _get(self, *names) -> list:
-        return self._get_reals([self.vars[n].valueReference for n in names])
-
     def _tilt_value(self) -> float:
-        return float(tilt_from_backspin(self._tilt, self._get(self._tilt)[0]))
+        return float(tilt_from_backspin(self._tilt, self._read_tilt()[0]))
 
     def _start(self, values: dict) -> None:
         if not self._fresh:
@@ -159,13 +156,13 @@ class ThrowRunner:
             self._start(values)
             if not self.disk:
                 for i in range(1, self._times.size):
-                    self.fmu.doStep(self._times[i - 1], self._times[i] - self._times[i - 1])
+                    self._calls.do_step(self._times[i - 1], self._times[i] - self._times[i - 1])
                 return {**{f"final_{n}": v for n, v in zip(self.outputs, self._read_outputs())}, "error": None}
             tilt = []
             if self.interval:                                   # the tilt at every sample (its halving time)
                 tilt.append(self._tilt_value())
                 for i in range(1, self._times.size):
-                    self.fmu.doStep(self._times[i - 1], self._times[i] - self._times[i - 1])
+                    self._calls.do_step(self._times[i - 1], self._times[i] - self._times[i - 1])
                     tilt.append(self._tilt_value())
             else:
                 self._calls.do_step(0.0, self.stop_time)
