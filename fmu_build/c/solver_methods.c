@@ -247,35 +247,26 @@ double solver_spectral_radius(const Solver *s, double cap) {
     return ldexp(exp((log(mantissa) + (double)exponent * 0.69314718055994530942) / iters), shift);   /* geometric mean */
 }
 
-/* v[index[k]] finite for every k < n (as solver_all_finite) */
-int solver_all_finite_at(const double *v, const int *index, int n) {
-    const uint64_t exponent = 0x7ff0000000000000ULL, exponent_one = 0x0010000000000000ULL;
-    uint64_t carry = 0;
-    for (int k = 0; k < n; k++) {
-        uint64_t bits;
-        memcpy(&bits, v + index[k], sizeof bits);
-        carry |= (bits & exponent) + exponent_one;
-    }
-    return (carry >> 63) == 0;
+/* a double's exponent bits plus 1 at their lowest bit: the sign bit is set exactly when it is not finite (all
+ * exponent bits set, the one pattern that carries into it); OR-ed over values, checked without branches
+ * or a chain of dependent operations */
+static uint64_t not_finite_carry(const double *v) {
+    uint64_t bits;
+    memcpy(&bits, v, sizeof bits);
+    return (bits & 0x7ff0000000000000ULL) + 0x0010000000000000ULL;
 }
 
 int solver_all_finite(const double *v, int n) {
-    /* not finite: all exponent bits set, the one pattern to which adding 1 at the exponent's lowest bit
-     * carries into the sign bit; checked without branches or a chain of dependent operations */
-    const uint64_t exponent = 0x7ff0000000000000ULL, exponent_one = 0x0010000000000000ULL;
     uint64_t carry = 0;
-    for (int i = 0; i < n; i++) {
-        uint64_t bits;
-        memcpy(&bits, v + i, sizeof bits);
-        carry |= (bits & exponent) + exponent_one;
-    }
+    for (int i = 0; i < n; i++) carry |= not_finite_carry(v + i);
     return (carry >> 63) == 0;
 }
 
-int solver_eval_f(Solver *s, double t, const double *x, double *dx) {
-    s->stats[STAT_NFEV]++;
-    if (s->prob.rhs(s->prob.ctx, t, x, dx) != 0) return -1;
-    return solver_all_finite(dx, s->prob.n) ? 0 : 1;
+/* v[index[k]] finite for every k < n (as solver_all_finite) */
+int solver_all_finite_at(const double *v, const int *index, int n) {
+    uint64_t carry = 0;
+    for (int k = 0; k < n; k++) carry |= not_finite_carry(v + index[k]);
+    return (carry >> 63) == 0;
 }
 
 /* dx = f(t, x) of a stage, without the finiteness check (counts the evaluation): 0, or -1 if the callback
@@ -285,6 +276,11 @@ int solver_eval_f(Solver *s, double t, const double *x, double *dx) {
 static int eval_stage(Solver *s, double t, const double *x, double *dx) {
     s->stats[STAT_NFEV]++;
     return s->prob.rhs(s->prob.ctx, t, x, dx) != 0 ? -1 : 0;
+}
+
+int solver_eval_f(Solver *s, double t, const double *x, double *dx) {
+    if (eval_stage(s, t, x, dx)) return -1;
+    return solver_all_finite(dx, s->prob.n) ? 0 : 1;
 }
 
 /* 1 unless the attempt's solution y1 and error estimate are finite */
